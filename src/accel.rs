@@ -1,0 +1,233 @@
+//! The scene's query engine: answers closest-hit and any-hit for one ray or a packet, over the
+//! spheres (through their BVH, or brute force) and the planes (always tested apart).
+//!
+//! Both renderers take an `Accel`, so the scalar reference and the packet path always run on the
+//! same geometry in the same (leaf) order through the same tree.
+
+use std::time::{Duration, Instant};
+
+use crate::bvh::traverse::WalkStats;
+use crate::bvh::{self, BuildParams, Bvh};
+use crate::geometry::aabb::{Aabb, SlabRay8};
+use crate::geometry::{Hit1, Hit8, KernelConfig, Ray1, RayPacket8, plane, sphere};
+use crate::real::Real;
+use crate::scene::Scene;
+use crate::simd::{self, Mask8};
+
+/// How spheres are searched.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
+pub enum SphereSearch {
+    /// Through a binned-SAH BVH (the default).
+    #[default]
+    Bvh,
+    /// Every sphere for every ray: the baseline the BVH is tested against.
+    BruteForce,
+}
+
+/// Counters of the queries themselves.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct QueryStats {
+    pub closest: WalkStats,
+    pub occluded: WalkStats,
+    /// Ray–plane tests (one per plane per ray): zero in a scene without planes.
+    pub plane_tests: u64,
+}
+
+impl QueryStats {
+    pub fn merge(&mut self, o: &QueryStats) {
+        self.closest.nodes += o.closest.nodes;
+        self.closest.leaves += o.closest.leaves;
+        self.occluded.nodes += o.occluded.nodes;
+        self.occluded.leaves += o.occluded.leaves;
+        self.plane_tests += o.plane_tests;
+    }
+}
+
+/// A scene prepared for queries: spheres permuted into BVH leaf order, plus the BVH.
+pub struct Accel {
+    pub scene: Scene,
+    pub sphere_bvh: Option<Bvh>,
+    pub kernels: KernelConfig,
+    pub build_time: Duration,
+}
+
+/// The box of every sphere, in the scene's current order.
+pub fn sphere_bounds(scene: &Scene) -> Vec<Aabb> {
+    use rayon::prelude::*;
+    let s = &scene.spheres;
+    (0..s.len())
+        .into_par_iter()
+        .map(|i| Aabb::of_sphere(s.center(i), s.r[i]))
+        .collect()
+}
+
+impl Accel {
+    /// Builds the sphere BVH (unless `search` is brute force) and reorders the spheres to match.
+    pub fn new(mut scene: Scene, search: SphereSearch, params: BuildParams) -> Accel {
+        let start = Instant::now();
+        let sphere_bvh = match search {
+            SphereSearch::Bvh if !scene.spheres.is_empty() => {
+                let bounds = sphere_bounds(&scene);
+                let (bvh, order) = bvh::build(&bounds, params);
+                drop(bounds);
+                scene.spheres.permute(&order);
+                Some(bvh)
+            }
+            _ => None,
+        };
+        let kernels = KernelConfig::from_settings(&scene.settings);
+        Accel {
+            scene,
+            sphere_bvh,
+            kernels,
+            build_time: start.elapsed(),
+        }
+    }
+
+    /// Bytes of the scene plus its acceleration structure.
+    pub fn bytes(&self) -> usize {
+        self.scene.bytes() + self.sphere_bvh.as_ref().map_or(0, Bvh::bytes)
+    }
+
+    /// The closest hit of `ray` in `(0, ray.tmax)`.
+    #[inline]
+    pub fn closest1<R: Real>(&self, ray: &Ray1<R>, stats: &mut QueryStats) -> Hit1<R> {
+        let mut hit = Hit1::miss(ray.tmax);
+        let spheres = &self.scene.spheres;
+        let formula = self.kernels.sphere_formula;
+        match &self.sphere_bvh {
+            Some(bvh) => bvh.closest1(
+                ray.origin,
+                ray.dir,
+                &mut hit,
+                &mut stats.closest,
+                |first, count, hit| {
+                    for i in first..first + count {
+                        sphere::intersect1(ray, spheres, i, formula, hit);
+                    }
+                },
+            ),
+            None => {
+                for i in 0..spheres.len() {
+                    sphere::intersect1(ray, spheres, i, formula, &mut hit);
+                }
+            }
+        }
+        let planes = &self.scene.planes;
+        stats.plane_tests += planes.len() as u64;
+        for i in 0..planes.len() {
+            plane::intersect1(ray, planes, i, &mut hit);
+        }
+        hit
+    }
+
+    /// Whether anything blocks `ray` in `(0, ray.tmax)`.
+    #[inline]
+    pub fn occluded1<R: Real>(&self, ray: &Ray1<R>, stats: &mut QueryStats) -> bool {
+        let planes = &self.scene.planes;
+        stats.plane_tests += planes.len() as u64;
+        if (0..planes.len()).any(|i| plane::occluded1(ray, planes, i)) {
+            return true;
+        }
+        let spheres = &self.scene.spheres;
+        let formula = self.kernels.sphere_formula;
+        match &self.sphere_bvh {
+            Some(bvh) => bvh.occluded1(
+                ray.origin,
+                ray.dir,
+                ray.tmax,
+                &mut stats.occluded,
+                |first, count| {
+                    (first..first + count).any(|i| sphere::occluded1(ray, spheres, i, formula))
+                },
+            ),
+            None => (0..spheres.len()).any(|i| sphere::occluded1(ray, spheres, i, formula)),
+        }
+    }
+
+    /// The closest hits of the packet's active lanes; inactive lanes keep `tmax` and `MISS`.
+    #[inline]
+    pub fn closest8(&self, p: &RayPacket8, stats: &mut QueryStats) -> Hit8 {
+        let mut hit = Hit8::miss(p.tmax);
+        let spheres = &self.scene.spheres;
+        let formula = self.kernels.sphere_formula;
+        match &self.sphere_bvh {
+            Some(bvh) => {
+                let slab = SlabRay8::new(p.origin, p.dir, self.kernels.approx_math);
+                bvh.closest8(
+                    &slab,
+                    p.active,
+                    &mut hit,
+                    &mut stats.closest,
+                    |first, count, hit| {
+                        for i in first..first + count {
+                            sphere::intersect8(p, spheres, i, formula, hit);
+                        }
+                    },
+                )
+            }
+            None => {
+                for i in 0..spheres.len() {
+                    sphere::intersect8(p, spheres, i, formula, &mut hit);
+                }
+            }
+        }
+        let planes = &self.scene.planes;
+        stats.plane_tests += planes.len() as u64;
+        for i in 0..planes.len() {
+            plane::intersect8(p, planes, i, &mut hit);
+        }
+        hit
+    }
+
+    /// The active lanes of the packet that something blocks in `(0, tmax)`.
+    #[inline]
+    pub fn occluded8(&self, p: &RayPacket8, stats: &mut QueryStats) -> Mask8 {
+        let mut blocked = simd::mask_none();
+        let planes = &self.scene.planes;
+        stats.plane_tests += planes.len() as u64;
+        for i in 0..planes.len() {
+            blocked = simd::or(blocked, plane::occluded8(p, planes, i));
+        }
+        let open = simd::and_not(p.active, blocked);
+        if simd::none(open) {
+            return blocked;
+        }
+        let spheres = &self.scene.spheres;
+        let formula = self.kernels.sphere_formula;
+        let sub = RayPacket8 { active: open, ..*p };
+        let by_spheres = match &self.sphere_bvh {
+            Some(bvh) => {
+                let slab = SlabRay8::new(p.origin, p.dir, self.kernels.approx_math);
+                bvh.occluded8(
+                    &slab,
+                    open,
+                    p.tmax,
+                    &mut stats.occluded,
+                    |first, count, open| {
+                        let q = RayPacket8 { active: open, ..*p };
+                        let mut b = simd::mask_none();
+                        for i in first..first + count {
+                            b = simd::or(b, sphere::occluded8(&q, spheres, i, formula));
+                            if simd::none(simd::and_not(open, b)) {
+                                break;
+                            }
+                        }
+                        b
+                    },
+                )
+            }
+            None => {
+                let mut b = simd::mask_none();
+                for i in 0..spheres.len() {
+                    b = simd::or(b, sphere::occluded8(&sub, spheres, i, formula));
+                    if simd::none(simd::and_not(open, b)) {
+                        break;
+                    }
+                }
+                b
+            }
+        };
+        simd::or(blocked, by_spheres)
+    }
+}

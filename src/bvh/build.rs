@@ -1,0 +1,448 @@
+//! Binned SAH build (Wald, "On fast Construction of SAH-based Bounding Volume Hierarchies", 2007),
+//! parallel over subtrees with `rayon::join` and over primitives for the binning of big nodes.
+//!
+//! Primitive references are partitioned in place, so a subtree owns a contiguous range of them;
+//! each subtree also owns a disjoint range of a sparse node array (a node with `n` primitives has at
+//! most `2n − 2` descendants), so subtrees build in parallel without locks. A final pass compacts
+//! the sparse array into depth-first order with sibling pairs adjacent.
+
+use super::{Bvh, Node};
+use crate::geometry::aabb::Aabb;
+use glam::Vec4;
+use rayon::prelude::*;
+
+/// Bins per axis. 16 was no better than 12 in SAH cost on the field scene; 8 cost 2% more rays.
+const BINS: usize = 12;
+
+/// Past this depth the builder stops using SAH and splits at the object median, so that the
+/// depth stays below `FORCE_MEDIAN_DEPTH + log2(n) < STACK_SIZE` even on adversarial inputs (one
+/// huge sphere among tiny ones makes SAH peel one primitive off per level).
+pub const FORCE_MEDIAN_DEPTH: u32 = 32;
+
+/// Subtrees with fewer primitives than this are built on the current thread.
+const PARALLEL_SUBTREE: usize = 4096;
+/// Nodes with more primitives than this bin in parallel.
+const PARALLEL_BINNING: usize = 1 << 16;
+
+/// The SAH cost model and leaf limits.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct BuildParams {
+    /// Cost of one node visit relative to one primitive test.
+    pub traversal_cost: f32,
+    /// Leaves never hold more than this (a hard cap; SAH usually stops earlier).
+    pub max_leaf: usize,
+}
+
+impl Default for BuildParams {
+    fn default() -> Self {
+        // Tuned on million_spheres, 2 threads, packet path: see the README's BVH section.
+        BuildParams {
+            traversal_cost: 1.0,
+            max_leaf: 8,
+        }
+    }
+}
+
+/// A primitive reference: its box, with the original index in the `w` lane of `min`.
+#[derive(Clone, Copy, Debug)]
+#[repr(C, align(16))]
+struct PrimRef {
+    min: Vec4,
+    max: Vec4,
+}
+
+impl PrimRef {
+    #[inline]
+    fn id(&self) -> u32 {
+        self.min.w.to_bits()
+    }
+}
+
+#[derive(Clone, Copy, Debug)]
+struct Box4 {
+    min: Vec4,
+    max: Vec4,
+}
+
+impl Box4 {
+    const EMPTY: Box4 = Box4 {
+        min: Vec4::splat(f32::INFINITY),
+        max: Vec4::splat(f32::NEG_INFINITY),
+    };
+
+    #[inline]
+    fn grow(&mut self, p: &PrimRef) {
+        self.min = self.min.min(p.min);
+        self.max = self.max.max(p.max);
+    }
+
+    #[inline]
+    fn union(self, o: Box4) -> Box4 {
+        Box4 {
+            min: self.min.min(o.min),
+            max: self.max.max(o.max),
+        }
+    }
+
+    #[inline]
+    fn half_area(&self) -> f32 {
+        let e = self.max - self.min;
+        if e.x < 0.0 {
+            return 0.0;
+        }
+        e.x * e.y + e.y * e.z + e.z * e.x
+    }
+
+    fn to_aabb(self) -> Aabb {
+        Aabb {
+            min: [self.min.x, self.min.y, self.min.z],
+            max: [self.max.x, self.max.y, self.max.z],
+        }
+    }
+}
+
+#[derive(Clone, Copy)]
+struct Bins {
+    boxes: [[Box4; BINS]; 3],
+    counts: [[u32; BINS]; 3],
+}
+
+impl Bins {
+    fn empty() -> Self {
+        Bins {
+            boxes: [[Box4::EMPTY; BINS]; 3],
+            counts: [[0; BINS]; 3],
+        }
+    }
+
+    fn merge(mut self, o: &Bins) -> Self {
+        for a in 0..3 {
+            for b in 0..BINS {
+                self.boxes[a][b] = self.boxes[a][b].union(o.boxes[a][b]);
+                self.counts[a][b] += o.counts[a][b];
+            }
+        }
+        self
+    }
+}
+
+/// Maps a primitive's doubled centroid to its bin on each axis.
+#[derive(Clone, Copy)]
+struct BinMap {
+    origin2: Vec4,
+    scale: Vec4,
+}
+
+impl BinMap {
+    fn new(bounds: &Box4) -> Self {
+        let extent2 = (bounds.max - bounds.min) * 2.0;
+        let s = |e: f32| if e > 0.0 { BINS as f32 / e } else { 0.0 };
+        BinMap {
+            origin2: bounds.min * 2.0,
+            scale: Vec4::new(s(extent2.x), s(extent2.y), s(extent2.z), 0.0),
+        }
+    }
+
+    #[inline]
+    fn bins(&self, p: &PrimRef) -> [usize; 3] {
+        let f = ((p.min + p.max - self.origin2) * self.scale)
+            .clamp(Vec4::ZERO, Vec4::splat((BINS - 1) as f32));
+        [f.x as usize, f.y as usize, f.z as usize]
+    }
+
+    #[inline]
+    fn bin(&self, p: &PrimRef, axis: usize) -> usize {
+        self.bins(p)[axis]
+    }
+}
+
+fn bin_serial(prims: &[PrimRef], map: &BinMap) -> Bins {
+    let mut bins = Bins::empty();
+    for p in prims {
+        let b = map.bins(p);
+        for a in 0..3 {
+            bins.boxes[a][b[a]].grow(p);
+            bins.counts[a][b[a]] += 1;
+        }
+    }
+    bins
+}
+
+fn bin_prims(prims: &[PrimRef], map: &BinMap) -> Bins {
+    if prims.len() > PARALLEL_BINNING {
+        prims
+            .par_chunks(PARALLEL_BINNING / 4)
+            .map(|c| bin_serial(c, map))
+            .reduce(Bins::empty, |a, b| a.merge(&b))
+    } else {
+        bin_serial(prims, map)
+    }
+}
+
+struct Split {
+    axis: usize,
+    /// Primitives in bins `< bin` go left.
+    bin: usize,
+    cost: f32,
+    left: Box4,
+    right: Box4,
+}
+
+fn best_split(bins: &Bins) -> Option<Split> {
+    let mut best: Option<Split> = None;
+    for axis in 0..3 {
+        let mut right_area = [0.0f32; BINS];
+        let mut right_count = [0u32; BINS];
+        let mut right_box = [Box4::EMPTY; BINS];
+        let (mut acc, mut n) = (Box4::EMPTY, 0u32);
+        for b in (1..BINS).rev() {
+            acc = acc.union(bins.boxes[axis][b]);
+            n += bins.counts[axis][b];
+            right_area[b] = acc.half_area();
+            right_count[b] = n;
+            right_box[b] = acc;
+        }
+        let (mut acc, mut n) = (Box4::EMPTY, 0u32);
+        for b in 1..BINS {
+            acc = acc.union(bins.boxes[axis][b - 1]);
+            n += bins.counts[axis][b - 1];
+            if n == 0 || right_count[b] == 0 {
+                continue;
+            }
+            let cost = acc.half_area() * n as f32 + right_area[b] * right_count[b] as f32;
+            if best.as_ref().is_none_or(|s| cost < s.cost) {
+                best = Some(Split {
+                    axis,
+                    bin: b,
+                    cost,
+                    left: acc,
+                    right: right_box[b],
+                });
+            }
+        }
+    }
+    best
+}
+
+fn bounds_of(prims: &[PrimRef]) -> Box4 {
+    if prims.len() > PARALLEL_BINNING {
+        prims
+            .par_chunks(PARALLEL_BINNING / 4)
+            .map(bounds_of)
+            .reduce(|| Box4::EMPTY, Box4::union)
+    } else {
+        let mut b = Box4::EMPTY;
+        for p in prims {
+            b.grow(p);
+        }
+        b
+    }
+}
+
+/// In-place partition; returns how many satisfy `left`.
+fn partition(prims: &mut [PrimRef], left: impl Fn(&PrimRef) -> bool) -> usize {
+    let (mut i, mut j) = (0usize, prims.len());
+    while i < j {
+        if left(&prims[i]) {
+            i += 1;
+        } else {
+            j -= 1;
+            prims.swap(i, j);
+        }
+    }
+    i
+}
+
+struct Ctx {
+    params: BuildParams,
+}
+
+/// Builds the subtree of `prims` (which start at primitive index `first`) into `node`, using
+/// `region` (whose first element is sparse node index `region_base`) for its descendants.
+/// Returns the subtree's depth.
+#[allow(clippy::too_many_arguments)]
+fn build_rec(
+    ctx: &Ctx,
+    prims: &mut [PrimRef],
+    first: u32,
+    node: &mut Node,
+    bounds: Box4,
+    region: &mut [Node],
+    region_base: u32,
+    depth: u32,
+) -> u32 {
+    let n = prims.len();
+    let aabb = bounds.to_aabb();
+    node.min = aabb.min;
+    node.max = aabb.max;
+    let make_leaf = |node: &mut Node| {
+        node.left_first = first;
+        node.count = n as u32;
+        1
+    };
+    if n <= 1 {
+        return make_leaf(node);
+    }
+
+    let mut split_at = None;
+    if depth < FORCE_MEDIAN_DEPTH {
+        let map = BinMap::new(&bounds);
+        let bins = bin_prims(prims, &map);
+        if let Some(s) = best_split(&bins) {
+            let leaf_cost = n as f32;
+            let split_cost = ctx.params.traversal_cost + s.cost / bounds.half_area().max(1e-30);
+            if split_cost >= leaf_cost && n <= ctx.params.max_leaf {
+                return make_leaf(node);
+            }
+            let nl = partition(prims, |p| map.bin(p, s.axis) < s.bin);
+            debug_assert!(nl > 0 && nl < n);
+            split_at = Some((nl, s.left, s.right));
+        } else if n <= ctx.params.max_leaf {
+            return make_leaf(node);
+        }
+    } else if n <= ctx.params.max_leaf {
+        return make_leaf(node);
+    }
+    let (nl, lb, rb) = match split_at {
+        Some(s) => s,
+        None => {
+            // Object median along the longest axis: all centroids share one bin (coincident
+            // primitives), or the depth limit was reached.
+            let e = bounds.max - bounds.min;
+            let axis = if e.x >= e.y && e.x >= e.z {
+                0
+            } else if e.y >= e.z {
+                1
+            } else {
+                2
+            };
+            let key = |p: &PrimRef| (p.min + p.max)[axis];
+            let mid = n / 2;
+            prims.select_nth_unstable_by(mid, |a, b| key(a).total_cmp(&key(b)));
+            (mid, bounds_of(&prims[..mid]), bounds_of(&prims[mid..]))
+        }
+    };
+    let nr = n - nl;
+
+    node.left_first = region_base;
+    node.count = 0;
+    let (pair, rest) = region.split_at_mut(2);
+    let (left_region, rest) = rest.split_at_mut(2 * (nl - 1));
+    let right_region = &mut rest[..2 * (nr - 1)];
+    let (left_node, right_node) = pair.split_at_mut(1);
+    let (left_prims, right_prims) = prims.split_at_mut(nl);
+    let left_base = region_base + 2;
+    let right_base = left_base + 2 * (nl as u32 - 1);
+    let left_first = first;
+    let right_first = first + nl as u32;
+
+    let (dl, dr) = if n > PARALLEL_SUBTREE {
+        rayon::join(
+            || {
+                build_rec(
+                    ctx,
+                    left_prims,
+                    left_first,
+                    &mut left_node[0],
+                    lb,
+                    left_region,
+                    left_base,
+                    depth + 1,
+                )
+            },
+            || {
+                build_rec(
+                    ctx,
+                    right_prims,
+                    right_first,
+                    &mut right_node[0],
+                    rb,
+                    right_region,
+                    right_base,
+                    depth + 1,
+                )
+            },
+        )
+    } else {
+        (
+            build_rec(
+                ctx,
+                left_prims,
+                left_first,
+                &mut left_node[0],
+                lb,
+                left_region,
+                left_base,
+                depth + 1,
+            ),
+            build_rec(
+                ctx,
+                right_prims,
+                right_first,
+                &mut right_node[0],
+                rb,
+                right_region,
+                right_base,
+                depth + 1,
+            ),
+        )
+    };
+    1 + dl.max(dr)
+}
+
+/// Builds a BVH over primitives with the given boxes. Returns the BVH and the permutation into
+/// leaf order: new primitive `k` is old primitive `order[k]`; the caller permutes its SoA arrays.
+pub fn build(prim_bounds: &[Aabb], params: BuildParams) -> (Bvh, Vec<u32>) {
+    let n = prim_bounds.len();
+    if n == 0 {
+        return (Bvh::default(), Vec::new());
+    }
+    let mut prims: Vec<PrimRef> = prim_bounds
+        .par_iter()
+        .enumerate()
+        .map(|(i, b)| PrimRef {
+            min: Vec4::new(b.min[0], b.min[1], b.min[2], f32::from_bits(i as u32)),
+            max: Vec4::new(b.max[0], b.max[1], b.max[2], 0.0),
+        })
+        .collect();
+    // `w` carries the id bits; keep it out of the box arithmetic.
+    let root_bounds = {
+        let mut b = bounds_of(&prims);
+        b.min.w = 0.0;
+        b.max.w = 0.0;
+        b
+    };
+    let ctx = Ctx { params };
+    let mut sparse = vec![Node::EMPTY; 2 * n - 1];
+    let (root, region) = sparse.split_at_mut(1);
+    let depth = build_rec(&ctx, &mut prims, 0, &mut root[0], root_bounds, region, 1, 1);
+    let order: Vec<u32> = prims.par_iter().map(PrimRef::id).collect();
+    drop(prims);
+
+    // Compact the sparse array into depth-first order, sibling pairs adjacent.
+    let mut nodes = Vec::with_capacity(n);
+    nodes.push(sparse[0]);
+    let mut stack = vec![0usize];
+    while let Some(out) = stack.pop() {
+        let node = nodes[out];
+        if node.is_leaf() {
+            continue;
+        }
+        let l = node.left_first as usize;
+        let new_l = nodes.len();
+        nodes.push(sparse[l]);
+        nodes.push(sparse[l + 1]);
+        nodes[out].left_first = new_l as u32;
+        stack.push(new_l + 1);
+        stack.push(new_l);
+    }
+    nodes.shrink_to_fit();
+    (
+        Bvh {
+            nodes,
+            depth,
+            prim_count: n,
+        },
+        order,
+    )
+}

@@ -1,0 +1,129 @@
+//! A binary BVH over finite primitives of one kind, with fixed-size nodes and primitives
+//! permuted into leaf order, so that a leaf is a contiguous SoA range.
+//!
+//! `build` makes it (binned SAH, parallel), `traverse` walks it (ordered single-ray and 8-wide
+//! packet traversal, closest-hit and any-hit). The node format knows nothing about spheres: a
+//! leaf is a range `[first, first + count)` of whatever primitive arrays the BVH was built over.
+
+pub mod build;
+pub mod traverse;
+
+use crate::geometry::aabb::Aabb;
+
+pub use build::{BuildParams, build};
+
+/// The deepest tree the traversal stacks can hold. The builder switches to median splits past
+/// `build::FORCE_MEDIAN_DEPTH`, which bounds the depth by that plus log2 of the primitive count.
+pub const STACK_SIZE: usize = 64;
+
+/// One node: 32 bytes, two per cache line. Children of an interior node are adjacent.
+#[derive(Clone, Copy, Debug, PartialEq)]
+#[repr(C)]
+pub struct Node {
+    pub min: [f32; 3], // 12 bytes
+    /// Interior: index of the left child (the right one is `left_first + 1`). Leaf: first primitive.
+    pub left_first: u32, // 4 bytes, total 16
+    pub max: [f32; 3], // 12 bytes
+    /// Primitives in the leaf; 0 marks an interior node.
+    pub count: u32, // 4 bytes, total 32
+}
+
+const _: () = assert!(std::mem::size_of::<Node>() == 32);
+
+impl Node {
+    pub const EMPTY: Node = Node {
+        min: [f32::INFINITY; 3],
+        left_first: 0,
+        max: [f32::NEG_INFINITY; 3],
+        count: 0,
+    };
+
+    #[inline]
+    pub fn is_leaf(&self) -> bool {
+        self.count > 0
+    }
+
+    #[inline]
+    pub fn bounds(&self) -> Aabb {
+        Aabb {
+            min: self.min,
+            max: self.max,
+        }
+    }
+}
+
+/// A built BVH. Node 0 is the root; an empty BVH has no nodes.
+#[derive(Clone, Debug, Default)]
+pub struct Bvh {
+    pub nodes: Vec<Node>,
+    /// Levels from the root to the deepest leaf (a lone leaf root has depth 1).
+    pub depth: u32,
+    /// Primitives the BVH was built over.
+    pub prim_count: usize,
+}
+
+impl Bvh {
+    pub fn bytes(&self) -> usize {
+        self.nodes.len() * std::mem::size_of::<Node>()
+    }
+
+    /// Checks the invariants traversal relies on: every child box lies inside its parent's, every
+    /// leaf's primitives lie inside its box, every primitive is in exactly one leaf, and the depth
+    /// fits the traversal stack. `prim_bounds` are the primitives' boxes in leaf order.
+    pub fn validate(&self, prim_bounds: &[Aabb]) -> Result<(), String> {
+        if prim_bounds.len() != self.prim_count {
+            return Err(format!(
+                "built over {} primitives, validated against {}",
+                self.prim_count,
+                prim_bounds.len()
+            ));
+        }
+        if self.nodes.is_empty() {
+            return if self.prim_count == 0 {
+                Ok(())
+            } else {
+                Err("no nodes but primitives".into())
+            };
+        }
+        let mut seen = vec![0u8; self.prim_count];
+        let mut max_depth = 0u32;
+        let mut stack = vec![(0usize, 1u32)];
+        while let Some((i, depth)) = stack.pop() {
+            let node = self.nodes.get(i).ok_or(format!("node {i} out of range"))?;
+            max_depth = max_depth.max(depth);
+            if node.is_leaf() {
+                let (first, count) = (node.left_first as usize, node.count as usize);
+                if first + count > self.prim_count {
+                    return Err(format!("leaf {i} range {first}+{count} out of range"));
+                }
+                for p in first..first + count {
+                    seen[p] += 1;
+                    if !node.bounds().contains(&prim_bounds[p]) {
+                        return Err(format!("leaf {i} does not contain primitive {p}"));
+                    }
+                }
+            } else {
+                let l = node.left_first as usize;
+                if l == 0 || l + 1 >= self.nodes.len() {
+                    return Err(format!("node {i} has children {l} out of range"));
+                }
+                for c in [l, l + 1] {
+                    if !node.bounds().contains(&self.nodes[c].bounds()) {
+                        return Err(format!("node {i} does not contain child {c}"));
+                    }
+                    stack.push((c, depth + 1));
+                }
+            }
+        }
+        if let Some(p) = seen.iter().position(|&s| s != 1) {
+            return Err(format!("primitive {p} reached {} times", seen[p]));
+        }
+        if max_depth != self.depth {
+            return Err(format!("depth {max_depth}, recorded {}", self.depth));
+        }
+        if max_depth as usize > STACK_SIZE {
+            return Err(format!("depth {max_depth} exceeds stack {STACK_SIZE}"));
+        }
+        Ok(())
+    }
+}

@@ -1,0 +1,185 @@
+//! Axis-aligned boxes and the ray/box slab test, scalar and 8-wide side by side.
+//!
+//! The slab test multiplies by a *safe* reciprocal of the direction (`simd::safe_rcp`): a zero
+//! component gives a huge finite value instead of inf, so `(min − o) · inv` is never `0 · inf =
+//! NaN`. Any remaining inf is ordered correctly by min/max.
+
+use crate::real::{Real, Vec3R};
+use crate::simd::{self, F8, Mask8, Vec3x8};
+
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Aabb {
+    pub min: [f32; 3],
+    pub max: [f32; 3],
+}
+
+impl Aabb {
+    pub const EMPTY: Aabb = Aabb {
+        min: [f32::INFINITY; 3],
+        max: [f32::NEG_INFINITY; 3],
+    };
+
+    #[inline]
+    pub fn grow(&mut self, o: &Aabb) {
+        for k in 0..3 {
+            self.min[k] = self.min[k].min(o.min[k]);
+            self.max[k] = self.max[k].max(o.max[k]);
+        }
+    }
+
+    #[inline]
+    pub fn union(mut self, o: &Aabb) -> Aabb {
+        self.grow(o);
+        self
+    }
+
+    #[inline]
+    pub fn grow_point(&mut self, p: [f32; 3]) {
+        for k in 0..3 {
+            self.min[k] = self.min[k].min(p[k]);
+            self.max[k] = self.max[k].max(p[k]);
+        }
+    }
+
+    /// Half the surface area (all SAH needs); 0 for an empty box.
+    #[inline]
+    pub fn half_area(&self) -> f32 {
+        let e = [
+            self.max[0] - self.min[0],
+            self.max[1] - self.min[1],
+            self.max[2] - self.min[2],
+        ];
+        if e[0] < 0.0 {
+            return 0.0;
+        }
+        e[0] * e[1] + e[1] * e[2] + e[2] * e[0]
+    }
+
+    #[inline]
+    pub fn contains(&self, o: &Aabb) -> bool {
+        (0..3).all(|k| self.min[k] <= o.min[k] && self.max[k] >= o.max[k])
+    }
+
+    #[inline]
+    pub fn centroid(&self) -> [f32; 3] {
+        [
+            0.5 * (self.min[0] + self.max[0]),
+            0.5 * (self.min[1] + self.max[1]),
+            0.5 * (self.min[2] + self.max[2]),
+        ]
+    }
+
+    /// The box of a sphere, widened by a few ULPs so that it encloses the exact sphere even though
+    /// `c ± r` was rounded, and the f64 reference (which tests the same f32 sphere exactly) is
+    /// never culled by a box that is half an ULP too small.
+    #[inline]
+    pub fn of_sphere(c: [f32; 3], r: f32) -> Aabb {
+        let pad = |x: f32| x.abs() * (4.0 * f32::EPSILON) + f32::MIN_POSITIVE;
+        let mut b = Aabb::EMPTY;
+        for k in 0..3 {
+            let lo = c[k] - r;
+            let hi = c[k] + r;
+            b.min[k] = lo - pad(lo);
+            b.max[k] = hi + pad(hi);
+        }
+        b
+    }
+}
+
+/// A ray prepared for slab tests: origin and safe reciprocal direction.
+#[derive(Clone, Copy, Debug)]
+pub struct SlabRay1<R: Real> {
+    pub origin: R::V,
+    pub inv_dir: R::V,
+}
+
+impl<R: Real> SlabRay1<R> {
+    #[inline]
+    pub fn new(origin: R::V, dir: R::V) -> Self {
+        let rcp = |x: R| {
+            let min = R::from_f32(simd::SAFE_RCP_MIN);
+            let d = if x.abs() < min {
+                if x.to_f64().is_sign_negative() {
+                    -min
+                } else {
+                    min
+                }
+            } else {
+                x
+            };
+            R::ONE / d
+        };
+        SlabRay1 {
+            origin,
+            inv_dir: R::v(rcp(dir.x()), rcp(dir.y()), rcp(dir.z())),
+        }
+    }
+}
+
+/// Entry distance of the ray into `b` within `[0, tmax]`, or `None` when it misses.
+/// `tnear <= tfar` is inclusive, so a ray grazing a face still enters.
+#[inline]
+pub fn slab1<R: Real>(ray: &SlabRay1<R>, b: &Aabb, tmax: R) -> Option<R> {
+    let axis = |o: R, inv: R, lo: f32, hi: f32| {
+        let t1 = (R::from_f32(lo) - o) * inv;
+        let t2 = (R::from_f32(hi) - o) * inv;
+        (t1.min(t2), t1.max(t2))
+    };
+    let (nx, fx) = axis(ray.origin.x(), ray.inv_dir.x(), b.min[0], b.max[0]);
+    let (ny, fy) = axis(ray.origin.y(), ray.inv_dir.y(), b.min[1], b.max[1]);
+    let (nz, fz) = axis(ray.origin.z(), ray.inv_dir.z(), b.min[2], b.max[2]);
+    let tnear = nx.max(ny).max(nz).max(R::ZERO);
+    let tfar = fx.min(fy).min(fz).min(tmax);
+    if tnear <= tfar { Some(tnear) } else { None }
+}
+
+/// Eight rays prepared for slab tests.
+#[derive(Clone, Copy, Debug)]
+pub struct SlabRay8 {
+    pub origin: Vec3x8,
+    pub inv_dir: Vec3x8,
+}
+
+impl SlabRay8 {
+    #[inline]
+    pub fn new(origin: Vec3x8, dir: Vec3x8, approx: crate::scene::ApproxMath) -> Self {
+        use crate::scene::ApproxMath;
+        let rcp = match approx {
+            ApproxMath::Exact => simd::safe_rcp,
+            ApproxMath::Estimate => simd::safe_rcp_estimate,
+            ApproxMath::EstimateNewton => simd::safe_rcp_newton,
+        };
+        SlabRay8 {
+            origin,
+            inv_dir: Vec3x8::new(rcp(dir.x), rcp(dir.y), rcp(dir.z)),
+        }
+    }
+}
+
+/// The 8-wide `slab1`: per-lane entry distance, and the mask of lanes that enter `b` before
+/// their `tmax`. Same operations as `slab1`, so with the exact reciprocal the lanes agree bit for
+/// bit. `min`/`max` here drop a NaN operand the way `f32::min`/`max` do.
+#[inline]
+pub fn slab8(ray: &SlabRay8, b: &Aabb, tmax: F8) -> (F8, Mask8) {
+    let t1x = (simd::splat(b.min[0]) - ray.origin.x) * ray.inv_dir.x;
+    let t2x = (simd::splat(b.max[0]) - ray.origin.x) * ray.inv_dir.x;
+    let t1y = (simd::splat(b.min[1]) - ray.origin.y) * ray.inv_dir.y;
+    let t2y = (simd::splat(b.max[1]) - ray.origin.y) * ray.inv_dir.y;
+    let t1z = (simd::splat(b.min[2]) - ray.origin.z) * ray.inv_dir.z;
+    let t2z = (simd::splat(b.max[2]) - ray.origin.z) * ray.inv_dir.z;
+    let tnear = simd::max(
+        simd::max(
+            simd::max(simd::min(t1x, t2x), simd::min(t1y, t2y)),
+            simd::min(t1z, t2z),
+        ),
+        simd::splat(0.0),
+    );
+    let tfar = simd::min(
+        simd::min(
+            simd::min(simd::max(t1x, t2x), simd::max(t1y, t2y)),
+            simd::max(t1z, t2z),
+        ),
+        tmax,
+    );
+    (tnear, simd::le(tnear, tfar))
+}

@@ -1,0 +1,125 @@
+//! Rays, hits and the ray/primitive kernels, each in a scalar (`*1`) and an 8-wide (`*8`) form
+//! side by side, with the same formulas in the same order of operations.
+//!
+//! Neither form uses fused multiply-add: `wide` fuses only when the FMA target feature is on, so
+//! FMA in one form would make the default-target build disagree with the native one. (DESIGN.md
+//! measured explicit FMA at 3–12% in a ray–sphere kernel; we keep bit-identical t instead.)
+
+pub mod aabb;
+pub mod offset;
+pub mod plane;
+pub mod sphere;
+
+use crate::real::Real;
+use crate::scene::{ApproxMath, SphereFormula, prim_id};
+use crate::simd::{F8, LANES, Mask8, U8, Vec3x8};
+
+/// One ray. Hits are accepted for `0 < t < tmax`: secondary origins are already offset off the
+/// surface, so no `tmin` epsilon is needed.
+#[derive(Clone, Copy, Debug)]
+pub struct Ray1<R: Real> {
+    pub origin: R::V,
+    pub dir: R::V,
+    pub tmax: R,
+}
+
+/// The closest hit so far: its distance and primitive id (`prim_id::MISS` if none).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Hit1<R: Real> {
+    pub t: R,
+    pub prim: u32,
+}
+
+impl<R: Real> Hit1<R> {
+    #[inline]
+    pub fn miss(tmax: R) -> Self {
+        Hit1 {
+            t: tmax,
+            prim: prim_id::MISS,
+        }
+    }
+
+    #[inline]
+    pub fn is_hit(&self) -> bool {
+        self.prim != prim_id::MISS
+    }
+}
+
+/// Eight rays in SoA form with an active mask. Kernels never change an inactive lane's result.
+#[derive(Clone, Copy, Debug)]
+pub struct RayPacket8 {
+    pub origin: Vec3x8,
+    pub dir: Vec3x8,
+    pub tmax: F8,
+    pub active: Mask8,
+}
+
+/// Eight closest hits: `t` starts at the ray's `tmax`, `prim` at `prim_id::MISS`.
+#[derive(Clone, Copy, Debug)]
+pub struct Hit8 {
+    pub t: F8,
+    pub prim: U8,
+}
+
+impl Hit8 {
+    #[inline]
+    pub fn miss(tmax: F8) -> Self {
+        Hit8 {
+            t: tmax,
+            prim: crate::simd::u_splat(prim_id::MISS),
+        }
+    }
+
+    /// Lane `i` as a scalar hit.
+    #[inline]
+    pub fn lane(&self, i: usize) -> Hit1<f32> {
+        Hit1 {
+            t: self.t.as_array()[i],
+            prim: crate::simd::u_to_array(self.prim)[i],
+        }
+    }
+}
+
+impl RayPacket8 {
+    /// Lane `i` as a scalar ray.
+    #[inline]
+    pub fn lane(&self, i: usize) -> Ray1<f32> {
+        Ray1 {
+            origin: f32::v_f32(self.origin.lane(i)),
+            dir: f32::v_f32(self.dir.lane(i)),
+            tmax: self.tmax.as_array()[i],
+        }
+    }
+
+    /// Packs eight scalar rays; lanes whose bit is clear in `active_bits` are inactive.
+    pub fn from_rays(rays: &[Ray1<f32>; LANES], active_bits: u32) -> Self {
+        let to3 = |v: glam::Vec3A| [v.x, v.y, v.z];
+        let mut tmax = [0.0; LANES];
+        for (i, r) in rays.iter().enumerate() {
+            tmax[i] = r.tmax;
+        }
+        RayPacket8 {
+            origin: Vec3x8::from_lanes(std::array::from_fn(|i| to3(rays[i].origin))),
+            dir: Vec3x8::from_lanes(std::array::from_fn(|i| to3(rays[i].dir))),
+            tmax: F8::new(tmax),
+            active: crate::simd::mask_from_bits(active_bits),
+        }
+    }
+}
+
+/// The kernel-level knobs, resolved once per render from `Settings`.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct KernelConfig {
+    pub sphere_formula: SphereFormula,
+    /// Packet path only: the scalar reference is always exact.
+    pub approx_math: ApproxMath,
+}
+
+impl KernelConfig {
+    pub fn from_settings(s: &crate::scene::Settings) -> Self {
+        KernelConfig {
+            sphere_formula: s.sphere_formula,
+            approx_math: s.approx_math,
+        }
+    }
+}

@@ -1,0 +1,176 @@
+//! Ray/sphere kernels over the SoA sphere set: `intersect1`/`intersect8` (closest hit) and
+//! `occluded1`/`occluded8` (any hit), robust by default.
+//!
+//! Robust form (Ray Tracing Gems, ch. 7, "Precision Improvements for Ray/Sphere Intersection"):
+//! with `f = O − C`, `a = d·d`, `b = −f·d` and `c = f·f − r²`,
+//! - the discriminant is Hearn & Baker's `a·(r² − |f + (b/a)·d|²)`, which equals `b² − a·c` but does
+//!   not lose `r` to cancellation when the sphere is small and far away;
+//! - the roots are `c/q` and `q/a` with `q = b + sign(b)·√disc` (Press et al.), so neither root is
+//!   formed by cancelling `b` against `√disc` near a huge sphere.
+//!
+//! The naive form (`b² − a·c`, `(b ± √disc)/a`) is kept as a speed-against-error knob.
+
+use super::{Hit1, Hit8, Ray1, RayPacket8};
+use crate::real::{Real, Vec3R};
+use crate::scene::{SphereFormula, Spheres, prim_id};
+use crate::simd::{self, F8, Mask8, Vec3x8};
+
+/// The nearest positive root of the ray/sphere quadratic, or `None` when the ray's line misses.
+/// The caller still checks `0 < t < tmax`: `t` may be ≤ 0 when the sphere lies behind.
+#[inline]
+pub fn sphere_t1<R: Real>(o: R::V, d: R::V, c: R::V, r: R, formula: SphereFormula) -> Option<R> {
+    let f = o - c;
+    let a = R::dot(d, d);
+    let b = -R::dot(f, d);
+    let cc = R::dot(f, f) - r * r;
+    let (tn, tf) = match formula {
+        SphereFormula::Robust => {
+            let l = f + d * (b / a);
+            let disc = a * (r * r - R::dot(l, l));
+            if !(disc >= R::ZERO) {
+                return None;
+            }
+            let s = disc.sqrt();
+            let q = if b >= R::ZERO { b + s } else { b - s };
+            let t0 = cc / q;
+            let t1 = q / a;
+            if t0 < t1 { (t0, t1) } else { (t1, t0) }
+        }
+        SphereFormula::Naive => {
+            let disc = b * b - a * cc;
+            if !(disc >= R::ZERO) {
+                return None;
+            }
+            let s = disc.sqrt();
+            ((b - s) / a, (b + s) / a)
+        }
+    };
+    Some(if tn > R::ZERO { tn } else { tf })
+}
+
+/// The 8-wide `sphere_t1`: the same operations in the same order. Lanes outside the returned mask
+/// missed the sphere's line (or were NaN) and their `t` is meaningless.
+#[inline]
+pub fn sphere_t8(o: Vec3x8, d: Vec3x8, c: Vec3x8, r: F8, formula: SphereFormula) -> (F8, Mask8) {
+    let zero = simd::splat(0.0);
+    let f = o - c;
+    let a = d.dot(d);
+    let b = -f.dot(d);
+    let cc = f.dot(f) - r * r;
+    let (tn, tf, valid) = match formula {
+        SphereFormula::Robust => {
+            let l = f + d * (b / a);
+            let disc = a * (r * r - l.dot(l));
+            let valid = simd::ge(disc, zero);
+            if simd::none(valid) {
+                return (zero, valid);
+            }
+            let s = simd::sqrt(disc);
+            let q = simd::select(simd::ge(b, zero), b + s, b - s);
+            let t0 = cc / q;
+            let t1 = q / a;
+            let near0 = simd::lt(t0, t1);
+            (
+                simd::select(near0, t0, t1),
+                simd::select(near0, t1, t0),
+                valid,
+            )
+        }
+        SphereFormula::Naive => {
+            let disc = b * b - a * cc;
+            let valid = simd::ge(disc, zero);
+            if simd::none(valid) {
+                return (zero, valid);
+            }
+            let s = simd::sqrt(disc);
+            ((b - s) / a, (b + s) / a, valid)
+        }
+    };
+    (simd::select(simd::gt(tn, zero), tn, tf), valid)
+}
+
+#[inline]
+fn center1<R: Real>(s: &Spheres, i: usize) -> (R::V, R) {
+    (
+        R::V::new(
+            R::from_f32(s.cx[i]),
+            R::from_f32(s.cy[i]),
+            R::from_f32(s.cz[i]),
+        ),
+        R::from_f32(s.r[i]),
+    )
+}
+
+#[inline]
+fn center8(s: &Spheres, i: usize) -> (Vec3x8, F8) {
+    (
+        Vec3x8::splat([s.cx[i], s.cy[i], s.cz[i]]),
+        simd::splat(s.r[i]),
+    )
+}
+
+/// Closest hit of one ray against sphere `i`: updates `hit` when `0 < t < hit.t`.
+#[inline]
+pub fn intersect1<R: Real>(
+    ray: &Ray1<R>,
+    s: &Spheres,
+    i: usize,
+    formula: SphereFormula,
+    hit: &mut Hit1<R>,
+) {
+    let (c, r) = center1::<R>(s, i);
+    if let Some(t) = sphere_t1(ray.origin, ray.dir, c, r, formula)
+        && t > R::ZERO
+        && t < hit.t
+    {
+        hit.t = t;
+        hit.prim = prim_id::SPHERE | i as u32;
+    }
+}
+
+/// Closest hit of eight rays against sphere `i` (broadcast). Inactive lanes are never changed.
+#[inline]
+pub fn intersect8(p: &RayPacket8, s: &Spheres, i: usize, formula: SphereFormula, hit: &mut Hit8) {
+    let (c, r) = center8(s, i);
+    let (t, valid) = sphere_t8(p.origin, p.dir, c, r, formula);
+    let closer = simd::and(
+        simd::and(p.active, valid),
+        simd::and(simd::gt(t, simd::splat(0.0)), simd::lt(t, hit.t)),
+    );
+    if simd::any(closer) {
+        hit.t = simd::select(closer, t, hit.t);
+        hit.prim = simd::select_u(closer, simd::u_splat(prim_id::SPHERE | i as u32), hit.prim);
+    }
+}
+
+/// Any hit of one ray against sphere `i` in `(0, ray.tmax)`.
+#[inline]
+pub fn occluded1<R: Real>(ray: &Ray1<R>, s: &Spheres, i: usize, formula: SphereFormula) -> bool {
+    let (c, r) = center1::<R>(s, i);
+    matches!(sphere_t1(ray.origin, ray.dir, c, r, formula), Some(t) if t > R::ZERO && t < ray.tmax)
+}
+
+/// The lanes of `p` that sphere `i` blocks in `(0, tmax)`, among the active ones.
+#[inline]
+pub fn occluded8(p: &RayPacket8, s: &Spheres, i: usize, formula: SphereFormula) -> Mask8 {
+    let (c, r) = center8(s, i);
+    let (t, valid) = sphere_t8(p.origin, p.dir, c, r, formula);
+    simd::and(
+        simd::and(p.active, valid),
+        simd::and(simd::gt(t, simd::splat(0.0)), simd::lt(t, p.tmax)),
+    )
+}
+
+/// The outward unit normal at hit point `p` of sphere `i`: `(P − C) / r`.
+#[inline]
+pub fn normal1<R: Real>(s: &Spheres, i: usize, p: R::V) -> R::V {
+    let (c, r) = center1::<R>(s, i);
+    let v = p - c;
+    R::v(v.x() / r, v.y() / r, v.z() / r)
+}
+
+/// `normal1` for eight lanes whose sphere centres and radii were gathered into `c` and `r`.
+#[inline]
+pub fn normal8(c: Vec3x8, r: F8, p: Vec3x8) -> Vec3x8 {
+    (p - c).div_s(r)
+}

@@ -1,0 +1,89 @@
+//! The two renderers and what they share: the framebuffer, the shading constants, the modes.
+//!
+//! `reference` is the scalar oracle (f32 or f64), `packet` the 8-wide wavefront product. Both
+//! take an `Accel` and return a linear-RGB `Framebuffer` and `Stats`.
+
+pub mod camera;
+pub mod packet;
+pub mod reference;
+pub mod stats;
+
+use crate::accel::Accel;
+pub use stats::Stats;
+
+/// Rows per band and the side of a packet-path tile. 16 measured faster than 8 (more reflection
+/// rays per wave, so fuller packets) and than 32 (no gain, coarser load balancing).
+pub const TILE: usize = 16;
+
+/// A shadow ray stops this fraction short of the light: "the distance d less a small margin", so
+/// geometry touching the light does not shadow it. Relative, so it works at every scale.
+pub const SHADOW_TMAX_SCALE: f32 = 1.0 - 1.0 / 4096.0;
+
+/// Linear RGB, row-major, y down.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Framebuffer {
+    pub width: u32,
+    pub height: u32,
+    pub pixels: Vec<[f32; 3]>,
+}
+
+impl Framebuffer {
+    pub fn new(width: u32, height: u32) -> Self {
+        Framebuffer {
+            width,
+            height,
+            pixels: vec![[0.0; 3]; width as usize * height as usize],
+        }
+    }
+
+    pub fn get(&self, x: u32, y: u32) -> [f32; 3] {
+        self.pixels[(y * self.width + x) as usize]
+    }
+}
+
+/// Which renderer to run.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+pub enum Mode {
+    /// Scalar reference in f32: the packet path's formulas, one ray at a time.
+    Reference,
+    /// Scalar reference in f64: the ground truth.
+    Reference64,
+    /// The 8-wide packet wavefront.
+    Packet,
+}
+
+impl Mode {
+    pub fn name(self) -> &'static str {
+        match self {
+            Mode::Reference => "reference",
+            Mode::Reference64 => "reference64",
+            Mode::Packet => "packet",
+        }
+    }
+}
+
+/// Renders one frame in `mode` on the current rayon pool.
+pub fn render(accel: &Accel, mode: Mode, progress: &(dyn Fn() + Sync)) -> (Framebuffer, Stats) {
+    match mode {
+        Mode::Reference => reference::render::<f32>(accel, progress),
+        Mode::Reference64 => reference::render::<f64>(accel, progress),
+        Mode::Packet => packet::render(accel, progress),
+    }
+}
+
+/// How many bands (progress steps) a frame has.
+pub fn bands(height: u32) -> u64 {
+    (height as usize).div_ceil(TILE) as u64
+}
+
+/// Pixels whose primary ray hits a different primitive (or hits where the other misses) in the
+/// packet path and in the `reference` mode. Both run on the same `Accel`.
+pub fn primary_mismatches(accel: &Accel, reference: Mode) -> usize {
+    let packet = packet::primary_ids(accel);
+    let other = match reference {
+        Mode::Reference => reference::primary_ids::<f32>(accel),
+        Mode::Reference64 => reference::primary_ids::<f64>(accel),
+        Mode::Packet => packet::primary_ids(accel),
+    };
+    packet.iter().zip(&other).filter(|(a, b)| a != b).count()
+}

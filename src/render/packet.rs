@@ -1,0 +1,431 @@
+//! The packet renderer (the product): per-tile wavefront with 8-wide packets.
+//!
+//! A rayon task owns a band of `TILE` rows and walks its `TILE`×`TILE` tiles. For each tile:
+//! primary rays go out in 4×2-pixel packets → closest hit → 8-wide shading, where each light gets
+//! one shadow packet holding only the lanes with N·L > 0, and mirror lanes push their reflection
+//! ray (offset origin, direction, colour weight, pixel) onto the next wave's queue. The queue is
+//! appended in lane order, packet after packet, so it is already compacted *stably*; it is read
+//! back as full 8-lane packets plus one masked tail. Then: swap → trace → shade → push, until the
+//! wave is empty or `max_depth` is reached. Every pixel receives exactly one contribution, so
+//! the image is bit-identical for any thread count.
+
+use super::camera::CameraBasis;
+use super::stats::Stats;
+use super::{Framebuffer, SHADOW_TMAX_SCALE, TILE};
+use crate::accel::Accel;
+use crate::geometry::offset::offset8;
+use crate::geometry::{Hit8, RayPacket8};
+use crate::scene::{MaterialKind, prim_id};
+use crate::simd::{self, LANES, Mask8, Vec3x8};
+use rayon::prelude::*;
+
+/// Primary packet footprint: 4 columns × 2 rows. (2×4 measured the same on million_spheres.)
+const PACKET_W: usize = 4;
+const PACKET_H: usize = 2;
+
+/// One wave of reflection rays, structure-of-arrays, reused across tiles.
+#[derive(Default)]
+struct WaveQueue {
+    origin: [Vec<f32>; 3],
+    dir: [Vec<f32>; 3],
+    weight: [Vec<f32>; 3],
+    /// Index of the pixel (in the band) that the ray's radiance goes to.
+    pixel: Vec<u32>,
+}
+
+impl WaveQueue {
+    fn with_capacity(n: usize) -> Self {
+        let v = || Vec::with_capacity(n);
+        WaveQueue {
+            origin: [v(), v(), v()],
+            dir: [v(), v(), v()],
+            weight: [v(), v(), v()],
+            pixel: Vec::with_capacity(n),
+        }
+    }
+
+    fn len(&self) -> usize {
+        self.pixel.len()
+    }
+
+    fn clear(&mut self) {
+        for k in 0..3 {
+            self.origin[k].clear();
+            self.dir[k].clear();
+            self.weight[k].clear();
+        }
+        self.pixel.clear();
+    }
+
+    /// Appends the lanes in `bits`, lowest lane first (stable compaction).
+    fn push(
+        &mut self,
+        bits: u32,
+        origin: &Vec3x8,
+        dir: &Vec3x8,
+        weight: &Vec3x8,
+        pixel: &[u32; LANES],
+    ) {
+        let comps = |v: &Vec3x8| {
+            [
+                simd::to_array(v.x),
+                simd::to_array(v.y),
+                simd::to_array(v.z),
+            ]
+        };
+        let (o, d, w) = (comps(origin), comps(dir), comps(weight));
+        simd::for_each_lane(bits, |lane| {
+            for k in 0..3 {
+                self.origin[k].push(o[k][lane]);
+                self.dir[k].push(d[k][lane]);
+                self.weight[k].push(w[k][lane]);
+            }
+            self.pixel.push(pixel[lane]);
+        });
+    }
+
+    /// The packet of entries `start..start + 8`; past the end lanes are inactive.
+    fn load(&self, start: usize) -> (RayPacket8, Vec3x8, [u32; LANES]) {
+        let v3 = |c: &[Vec<f32>; 3], fill: f32| {
+            let (x, m) = simd::load_packet(&c[0], start, fill);
+            let (y, _) = simd::load_packet(&c[1], start, fill);
+            let (z, _) = simd::load_packet(&c[2], start, fill);
+            (Vec3x8::new(x, y, z), m)
+        };
+        let (origin, active) = v3(&self.origin, 0.0);
+        let (dir, _) = v3(&self.dir, 1.0);
+        let (weight, _) = v3(&self.weight, 0.0);
+        let mut pixel = [0u32; LANES];
+        let n = (self.len() - start).min(LANES);
+        pixel[..n].copy_from_slice(&self.pixel[start..start + n]);
+        let packet = RayPacket8 {
+            origin,
+            dir,
+            tmax: simd::splat(f32::INFINITY),
+            active,
+        };
+        (packet, weight, pixel)
+    }
+}
+
+/// Per-worker buffers, allocated once per rayon job and reused for every tile.
+struct Buffers {
+    current: WaveQueue,
+    next: WaveQueue,
+}
+
+impl Buffers {
+    fn new() -> Self {
+        Buffers {
+            current: WaveQueue::with_capacity(TILE * TILE),
+            next: WaveQueue::with_capacity(TILE * TILE),
+        }
+    }
+}
+
+struct Ctx<'a> {
+    accel: &'a Accel,
+    cam: CameraBasis<f32>,
+    width: usize,
+    height: usize,
+}
+
+/// Per-lane surface data gathered from the hit primitives.
+struct Surface {
+    normal: Vec3x8,
+    color: Vec3x8,
+    mirror: Mask8,
+}
+
+impl Ctx<'_> {
+    /// Rebuilds normals and materials from the hits (finding hits is kept apart from shading).
+    #[inline]
+    fn surface(
+        &self,
+        p: &RayPacket8,
+        point: &Vec3x8,
+        hit_bits: u32,
+        prim: &[u32; LANES],
+    ) -> Surface {
+        let scene = &self.accel.scene;
+        let (s, pl) = (&scene.spheres, &scene.planes);
+        // Sphere lanes use (P − C)/r; plane lanes get C = P − N and r = 1, which yields N.
+        let mut c = [[0.0f32; 3]; LANES];
+        let mut r = [1.0f32; LANES];
+        let mut color = [[0.0f32; 3]; LANES];
+        let mut plane_bits = 0u32;
+        let mut mirror_bits = 0u32;
+        let mut plane_n = [[0.0f32; 3]; LANES];
+        simd::for_each_lane(hit_bits, |lane| {
+            let id = prim[lane];
+            let i = (id & prim_id::INDEX_MASK) as usize;
+            let material = if id & !prim_id::INDEX_MASK == prim_id::SPHERE {
+                c[lane] = s.center(i);
+                r[lane] = s.r[i];
+                s.material[i]
+            } else {
+                plane_bits |= 1 << lane;
+                plane_n[lane] = [pl.nx[i], pl.ny[i], pl.nz[i]];
+                pl.material[i]
+            };
+            let m = &scene.materials[material as usize];
+            color[lane] = m.color;
+            if m.kind == MaterialKind::Mirror {
+                mirror_bits |= 1 << lane;
+            }
+        });
+        let mut normal =
+            crate::geometry::sphere::normal8(Vec3x8::from_lanes(c), simd::from_array(r), *point);
+        if plane_bits != 0 {
+            // A plane's normal is flipped to face the ray, as in the reference.
+            let n = Vec3x8::from_lanes(plane_n);
+            let away = simd::gt(n.dot(p.dir), simd::splat(0.0));
+            let n = Vec3x8::select(away, -n, n);
+            normal = Vec3x8::select(simd::mask_from_bits(plane_bits), n, normal);
+        }
+        Surface {
+            normal,
+            color: Vec3x8::from_lanes(color),
+            mirror: simd::mask_from_bits(mirror_bits),
+        }
+    }
+
+    /// Shades one traced packet of wave `depth`: writes finished radiance into `band` and pushes
+    /// the mirror lanes' reflection rays onto `next`.
+    #[allow(clippy::too_many_arguments)]
+    fn shade8(
+        &self,
+        p: &RayPacket8,
+        hit: &Hit8,
+        weight: &Vec3x8,
+        pixel: &[u32; LANES],
+        depth: usize,
+        band: &mut [[f32; 3]],
+        next: &mut WaveQueue,
+        stats: &mut Stats,
+    ) {
+        let scene = &self.accel.scene;
+        let settings = &scene.settings;
+        let zero = simd::splat(0.0);
+        let prim = simd::u_to_array(hit.prim);
+        let active_bits = simd::mask_bits(p.active);
+        let mut hit_bits = 0u32;
+        simd::for_each_lane(active_bits, |lane| {
+            if prim[lane] != prim_id::MISS {
+                hit_bits |= 1 << lane;
+            }
+        });
+        let miss_bits = active_bits & !hit_bits;
+        if miss_bits != 0 {
+            let bg = Vec3x8::splat(settings.background).mul_v(*weight);
+            write_lanes(band, miss_bits, pixel, &bg);
+        }
+        if hit_bits == 0 {
+            return;
+        }
+        let point = p.origin + p.dir * hit.t;
+        let surf = self.surface(p, &point, hit_bits, &prim);
+        let hit_mask = simd::mask_from_bits(hit_bits);
+        let diffuse = simd::and_not(hit_mask, surf.mirror);
+        let diffuse_bits = simd::mask_bits(diffuse);
+
+        if diffuse_bits != 0 {
+            let mut sum = Vec3x8::splat([0.0; 3]);
+            for light in &scene.lights {
+                let to_light = Vec3x8::splat(light.position) - point;
+                let d2 = to_light.dot(to_light);
+                let d = simd::sqrt(d2);
+                let l = to_light.div_s(d);
+                let ndl = surf.normal.dot(l);
+                // Only lanes with N·L > 0 cast a shadow ray, as in the lecture.
+                let lit = simd::and(diffuse, simd::gt(ndl, zero));
+                let lit_bits = simd::mask_bits(lit);
+                if lit_bits == 0 {
+                    continue;
+                }
+                stats.shadow_rays[depth] += lit_bits.count_ones() as u64;
+                stats.shadow_packets[depth] += 1;
+                let shadow = RayPacket8 {
+                    origin: offset8(point, surf.normal, settings.offset),
+                    dir: l,
+                    tmax: d * simd::splat(SHADOW_TMAX_SCALE),
+                    active: lit,
+                };
+                let blocked = self.accel.occluded8(&shadow, &mut stats.queries);
+                let visible = simd::and_not(lit, blocked);
+                let e = Vec3x8::splat(light.emission()) * (ndl / d2);
+                sum = sum + Vec3x8::select(visible, e, Vec3x8::splat([0.0; 3]));
+            }
+            let radiance = weight.mul_v(surf.color.mul_v(sum));
+            write_lanes(band, diffuse_bits, pixel, &radiance);
+        } else {
+            // Diffuse lanes without lights stay black; nothing to write over the cleared band.
+        }
+
+        let mirror_bits = simd::mask_bits(surf.mirror) & hit_bits;
+        if mirror_bits == 0 || depth == settings.max_depth as usize {
+            // Past the cap a mirror returns black: the band already holds zero there.
+            return;
+        }
+        let new_weight = weight.mul_v(surf.color);
+        let mut keep = mirror_bits;
+        if settings.weight_cutoff > 0.0 {
+            let wmax = simd::max(simd::max(new_weight.x, new_weight.y), new_weight.z);
+            keep &= !simd::mask_bits(simd::lt(wmax, simd::splat(settings.weight_cutoff)));
+        }
+        if keep == 0 {
+            return;
+        }
+        let dn = p.dir.dot(surf.normal);
+        let facing = Vec3x8::select(simd::gt(dn, zero), -surf.normal, surf.normal);
+        let origin = offset8(point, facing, settings.offset);
+        let dir = p.dir - surf.normal * (simd::splat(2.0) * dn);
+        next.push(keep, &origin, &dir, &new_weight, pixel);
+    }
+
+    /// Renders tile `(tx0, ty0)` of the band whose first row is `y0` into `band`.
+    fn render_tile(
+        &self,
+        tx0: usize,
+        y0: usize,
+        band: &mut [[f32; 3]],
+        buf: &mut Buffers,
+        stats: &mut Stats,
+    ) {
+        let band_rows = band.len() / self.width;
+        buf.next.clear();
+        let origin = Vec3x8::splat([self.cam.origin.x, self.cam.origin.y, self.cam.origin.z]);
+        let one = Vec3x8::splat([1.0; 3]);
+        let lane_dx = simd::from_array(std::array::from_fn(|i| (i % PACKET_W) as f32));
+        let lane_dy = simd::from_array(std::array::from_fn(|i| (i / PACKET_W) as f32));
+        for by in (0..TILE.min(band_rows)).step_by(PACKET_H) {
+            for bx in (0..TILE).step_by(PACKET_W) {
+                let (x0, yb) = (tx0 + bx, by);
+                if x0 >= self.width {
+                    break;
+                }
+                let mut bits = 0u32;
+                let mut pixel = [0u32; LANES];
+                for lane in 0..LANES {
+                    let (x, y) = (x0 + lane % PACKET_W, yb + lane / PACKET_W);
+                    if x < self.width && y < band_rows {
+                        bits |= 1 << lane;
+                        pixel[lane] = (y * self.width + x) as u32;
+                    }
+                }
+                let xs = simd::splat(x0 as f32) + lane_dx;
+                let ys = simd::splat((y0 + yb) as f32) + lane_dy;
+                let packet = RayPacket8 {
+                    origin,
+                    dir: self.cam.dir8(xs, ys),
+                    tmax: simd::splat(f32::INFINITY),
+                    active: simd::mask_from_bits(bits),
+                };
+                stats.rays[0] += bits.count_ones() as u64;
+                stats.packets[0] += 1;
+                let hit = self.accel.closest8(&packet, &mut stats.queries);
+                self.shade8(&packet, &hit, &one, &pixel, 0, band, &mut buf.next, stats);
+            }
+        }
+        let mut depth = 0;
+        while buf.next.len() > 0 && depth < self.accel.scene.settings.max_depth as usize {
+            depth += 1;
+            std::mem::swap(&mut buf.current, &mut buf.next);
+            buf.next.clear();
+            for start in (0..buf.current.len()).step_by(LANES) {
+                let (packet, weight, pixel) = buf.current.load(start);
+                stats.rays[depth] += simd::mask_bits(packet.active).count_ones() as u64;
+                stats.packets[depth] += 1;
+                let hit = self.accel.closest8(&packet, &mut stats.queries);
+                self.shade8(
+                    &packet,
+                    &hit,
+                    &weight,
+                    &pixel,
+                    depth,
+                    band,
+                    &mut buf.next,
+                    stats,
+                );
+            }
+        }
+    }
+}
+
+/// Writes lane `i` of `v` to `band[pixel[i]]` for every bit `i` of `bits`.
+#[inline]
+fn write_lanes(band: &mut [[f32; 3]], bits: u32, pixel: &[u32; LANES], v: &Vec3x8) {
+    let (x, y, z) = (
+        simd::to_array(v.x),
+        simd::to_array(v.y),
+        simd::to_array(v.z),
+    );
+    simd::for_each_lane(bits, |lane| {
+        band[pixel[lane] as usize] = [x[lane], y[lane], z[lane]];
+    });
+}
+
+/// Renders the frame with the packet path; `progress` is called once per finished band.
+pub fn render(accel: &Accel, progress: &(dyn Fn() + Sync)) -> (Framebuffer, Stats) {
+    let cam = &accel.scene.camera;
+    let ctx = Ctx {
+        accel,
+        cam: CameraBasis::<f32>::new(cam),
+        width: cam.width as usize,
+        height: cam.height as usize,
+    };
+    let mut fb = Framebuffer::new(cam.width, cam.height);
+    let stats = fb
+        .pixels
+        .par_chunks_mut(ctx.width * TILE)
+        .enumerate()
+        .map_init(Buffers::new, |buf, (band_index, band)| {
+            let mut stats = Stats::default();
+            for tx0 in (0..ctx.width).step_by(TILE) {
+                ctx.render_tile(tx0, band_index * TILE, band, buf, &mut stats);
+            }
+            progress();
+            stats
+        })
+        .reduce(Stats::default, |a, b| a.merge(&b));
+    debug_assert!(ctx.height > 0);
+    (fb, stats)
+}
+
+/// The primitive id hit by every pixel's primary ray, traced in the same 4×2 packets as a render.
+pub fn primary_ids(accel: &Accel) -> Vec<u32> {
+    let cam = &accel.scene.camera;
+    let (w, h) = (cam.width as usize, cam.height as usize);
+    let basis = CameraBasis::<f32>::new(cam);
+    let mut ids = vec![prim_id::MISS; w * h];
+    let origin = Vec3x8::splat([basis.origin.x, basis.origin.y, basis.origin.z]);
+    ids.par_chunks_mut(w * PACKET_H)
+        .enumerate()
+        .for_each(|(row_pair, rows)| {
+            let rows_here = rows.len() / w;
+            for x0 in (0..w).step_by(PACKET_W) {
+                let mut bits = 0u32;
+                for lane in 0..LANES {
+                    if x0 + lane % PACKET_W < w && lane / PACKET_W < rows_here {
+                        bits |= 1 << lane;
+                    }
+                }
+                let xs = simd::from_array(std::array::from_fn(|i| (x0 + i % PACKET_W) as f32));
+                let ys = simd::from_array(std::array::from_fn(|i| {
+                    (row_pair * PACKET_H + i / PACKET_W) as f32
+                }));
+                let packet = RayPacket8 {
+                    origin,
+                    dir: basis.dir8(xs, ys),
+                    tmax: simd::splat(f32::INFINITY),
+                    active: simd::mask_from_bits(bits),
+                };
+                let hit = accel.closest8(&packet, &mut crate::accel::QueryStats::default());
+                let prim = simd::u_to_array(hit.prim);
+                simd::for_each_lane(bits, |lane| {
+                    rows[(lane / PACKET_W) * w + x0 + lane % PACKET_W] = prim[lane];
+                });
+            }
+        });
+    ids
+}

@@ -1,0 +1,153 @@
+//! The scalar reference renderer (the oracle): one ray per pixel, the Whitted model of DESIGN.md,
+//! generic over precision. The f64 form is the ground truth of every accuracy report; the f32
+//! form uses the packet path's formulas in the same order, so the two can be compared bit for bit.
+//!
+//! A diffuse/mirror Whitted path never branches (a mirror has no direct light), so `Trace` is a
+//! loop that carries the product of mirror colours as a weight: `c1·(c2·L)` becomes `(c1·c2)·L`,
+//! which is also the order in which the packet path's reflection wave multiplies.
+
+use super::camera::CameraBasis;
+use super::stats::Stats;
+use super::{Framebuffer, SHADOW_TMAX_SCALE, TILE};
+use crate::accel::Accel;
+use crate::geometry::offset::offset1;
+use crate::geometry::{Ray1, plane, sphere};
+use crate::real::{Real, Vec3R};
+use crate::scene::{MaterialKind, prim_id};
+use rayon::prelude::*;
+
+/// The radiance along the primary ray of pixel `(x, y)`, at precision `R`.
+pub fn trace_pixel<R: Real>(
+    accel: &Accel,
+    cam: &CameraBasis<R>,
+    x: u32,
+    y: u32,
+    stats: &mut Stats,
+) -> R::V {
+    let ray = Ray1 {
+        origin: cam.origin,
+        dir: cam.dir1(x, y),
+        tmax: R::INFINITY,
+    };
+    trace1(accel, ray, stats)
+}
+
+/// `Trace(ray)` of the lecture, for a primary ray (depth 0).
+pub fn trace1<R: Real>(accel: &Accel, mut ray: Ray1<R>, stats: &mut Stats) -> R::V {
+    let scene = &accel.scene;
+    let settings = &scene.settings;
+    let zero = R::v(R::ZERO, R::ZERO, R::ZERO);
+    let mut weight = R::v(R::ONE, R::ONE, R::ONE);
+    let cutoff = R::from_f32(settings.weight_cutoff);
+    for depth in 0..=settings.max_depth as usize {
+        stats.rays[depth] += 1;
+        let hit = accel.closest1(&ray, &mut stats.queries);
+        if !hit.is_hit() {
+            return weight * R::v_f32(settings.background);
+        }
+        let p = ray.origin + ray.dir * hit.t;
+        let index = (hit.prim & prim_id::INDEX_MASK) as usize;
+        let (normal, material) = if hit.prim & !prim_id::INDEX_MASK == prim_id::SPHERE {
+            (
+                sphere::normal1::<R>(&scene.spheres, index, p),
+                scene.spheres.material[index],
+            )
+        } else {
+            // A plane's normal is flipped to face the ray.
+            let n = plane::normal1::<R>(&scene.planes, index);
+            let n = if R::dot(n, ray.dir) > R::ZERO { -n } else { n };
+            (n, scene.planes.material[index])
+        };
+        let material = &scene.materials[material as usize];
+        let color = R::v_f32(material.color);
+        match material.kind {
+            MaterialKind::Diffuse => {
+                let mut sum = zero;
+                for light in &scene.lights {
+                    let to_light = R::v_f32(light.position) - p;
+                    let d2 = R::dot(to_light, to_light);
+                    let d = d2.sqrt();
+                    let l = R::v(to_light.x() / d, to_light.y() / d, to_light.z() / d);
+                    let ndl = R::dot(normal, l);
+                    // The lecture casts no shadow ray towards a light behind the surface.
+                    if !(ndl > R::ZERO) {
+                        continue;
+                    }
+                    stats.shadow_rays[depth] += 1;
+                    let shadow = Ray1 {
+                        origin: offset1::<R>(p, normal, settings.offset),
+                        dir: l,
+                        tmax: d * R::from_f32(SHADOW_TMAX_SCALE),
+                    };
+                    if !accel.occluded1(&shadow, &mut stats.queries) {
+                        sum = sum + R::v_f32(light.emission()) * (ndl / d2);
+                    }
+                }
+                return weight * (color * sum);
+            }
+            MaterialKind::Mirror => {
+                if depth == settings.max_depth as usize {
+                    return zero;
+                }
+                weight = weight * color;
+                if weight.x().max(weight.y()).max(weight.z()) < cutoff {
+                    return zero;
+                }
+                // R = D − 2(D·N)N, not renormalized; it leaves on the side the ray came from.
+                let dn = R::dot(ray.dir, normal);
+                let facing = if dn > R::ZERO { -normal } else { normal };
+                ray = Ray1 {
+                    origin: offset1::<R>(p, facing, settings.offset),
+                    dir: ray.dir - normal * (R::from_f32(2.0) * dn),
+                    tmax: R::INFINITY,
+                };
+            }
+        }
+    }
+    zero
+}
+
+/// Renders the whole frame with the scalar reference at precision `R`, bands of `TILE` rows in
+/// parallel. `progress` is called once per finished band.
+pub fn render<R: Real>(accel: &Accel, progress: &(dyn Fn() + Sync)) -> (Framebuffer, Stats) {
+    let cam = CameraBasis::<R>::new(&accel.scene.camera);
+    let (w, h) = (accel.scene.camera.width, accel.scene.camera.height);
+    let mut fb = Framebuffer::new(w, h);
+    let stats = fb
+        .pixels
+        .par_chunks_mut(w as usize * TILE)
+        .enumerate()
+        .map(|(band, rows)| {
+            let mut stats = Stats::default();
+            for (k, px) in rows.iter_mut().enumerate() {
+                let x = (k % w as usize) as u32;
+                let y = (band * TILE + k / w as usize) as u32;
+                let c = trace_pixel(accel, &cam, x, y, &mut stats);
+                *px = [c.x().to_f32(), c.y().to_f32(), c.z().to_f32()];
+            }
+            progress();
+            stats
+        })
+        .reduce(Stats::default, |a, b| a.merge(&b));
+    (fb, stats)
+}
+
+/// The primitive id hit by every pixel's primary ray (`prim_id::MISS` where it misses).
+pub fn primary_ids<R: Real>(accel: &Accel) -> Vec<u32> {
+    let cam = CameraBasis::<R>::new(&accel.scene.camera);
+    let w = accel.scene.camera.width as usize;
+    let n = w * accel.scene.camera.height as usize;
+    (0..n)
+        .into_par_iter()
+        .map(|k| {
+            let ray = Ray1 {
+                origin: cam.origin,
+                dir: cam.dir1((k % w) as u32, (k / w) as u32),
+                tmax: R::INFINITY,
+            };
+            accel
+                .closest1(&ray, &mut crate::accel::QueryStats::default())
+                .prim
+        })
+        .collect()
+}

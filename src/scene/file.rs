@@ -1,0 +1,1297 @@
+//! The TOML scene format: deserialization into plain definitions, then validation and assembly of
+//! a [`Scene`]. Every error is `Error::Input` and starts `FILE:LINE:COL:`; semantic errors then
+//! name the item (`spheres[3]: radius must be positive, got -1`).
+
+use std::collections::HashMap;
+use std::ops::Range;
+use std::path::{Path, PathBuf};
+
+use serde::Deserialize;
+use serde::de::{self, Deserializer, Visitor};
+use toml::Spanned;
+
+use super::generate::{self, FieldParams, GridParams};
+use super::sphere_list;
+use super::{
+    ApproxMath, Camera, Light, MAX_RESOLUTION, Material, MaterialKind, OffsetMode, Planes, Scene,
+    Settings, SphereFormula, Spheres, prim_id,
+};
+use crate::error::{Error, Result};
+
+/// The deepest `max_depth` accepted. A mirror chain this deep already weighs colours to nothing,
+/// and a cap keeps an absurd value from turning into an unbounded render.
+pub const MAX_DEPTH_LIMIT: u32 = 64;
+
+/// The fixed offset used by `offset = "epsilon"` when `epsilon` is not given, in world units.
+pub const DEFAULT_EPSILON: f32 = 1e-4;
+
+/// `up` is rejected when the sine of its angle to the view direction is below this. The camera's
+/// right vector is `normalize(cross(dir, up))`; at sin θ = 1e-3 the f32 cross product still keeps
+/// ~13 good bits, below it the basis degenerates into rounding noise.
+const PARALLEL_SINE: f64 = 1e-3;
+
+/// Reads and loads the scene at `path`; sphere-list paths resolve against its directory.
+pub fn load(path: &Path) -> Result<Scene> {
+    let text = std::fs::read_to_string(path)
+        .map_err(|e| Error::input(format!("cannot read scene file {}: {e}", path.display())))?;
+    let base_dir = match path.parent() {
+        Some(p) if !p.as_os_str().is_empty() => p,
+        _ => Path::new("."),
+    };
+    load_str(&text, &path.display().to_string(), base_dir)
+}
+
+/// Loads a scene from TOML text. `file_name` is used in messages; sphere-list paths resolve
+/// against `base_dir`.
+pub fn load_str(text: &str, file_name: &str, base_dir: &Path) -> Result<Scene> {
+    let def: SceneDef = toml::from_str(text).map_err(|e| syntax_error(text, file_name, &e))?;
+    Builder::new(text, file_name, base_dir).build(def)
+}
+
+// ---------------------------------------------------------------------------------------------
+// The file as written. Floats are read as f64 so that overflow of f32 can be reported.
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct SceneDef {
+    camera: Spanned<CameraDef>,
+    render: Option<Spanned<RenderDef>>,
+    #[serde(default)]
+    materials: Vec<Spanned<MaterialDef>>,
+    #[serde(default)]
+    lights: Vec<Spanned<LightDef>>,
+    #[serde(default)]
+    spheres: Vec<Spanned<SphereDef>>,
+    #[serde(default)]
+    planes: Vec<Spanned<PlaneDef>>,
+    #[serde(default)]
+    sphere_lists: Vec<Spanned<SphereListDef>>,
+    #[serde(default)]
+    generators: Vec<Spanned<GeneratorDef>>,
+}
+
+fn default_up() -> [f64; 3] {
+    [0.0, 1.0, 0.0]
+}
+
+fn white() -> [f64; 3] {
+    [1.0, 1.0, 1.0]
+}
+
+fn one() -> f64 {
+    1.0
+}
+
+fn one_u64() -> u64 {
+    1
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct CameraDef {
+    position: [f64; 3],
+    look_at: [f64; 3],
+    #[serde(default = "default_up")]
+    up: [f64; 3],
+    vfov: f64,
+    width: u32,
+    height: u32,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RenderDef {
+    max_depth: Option<u32>,
+    background: Option<[f64; 3]>,
+    sphere_formula: Option<SphereFormulaDef>,
+    offset: Option<OffsetDef>,
+    epsilon: Option<f64>,
+    approx_math: Option<ApproxMathDef>,
+    weight_cutoff: Option<f64>,
+}
+
+#[derive(Deserialize, Clone, Copy)]
+#[serde(rename_all = "lowercase")]
+enum SphereFormulaDef {
+    Robust,
+    Naive,
+}
+
+#[derive(Deserialize, Clone, Copy)]
+#[serde(rename_all = "lowercase")]
+enum OffsetDef {
+    Scaled,
+    Epsilon,
+}
+
+#[derive(Deserialize, Clone, Copy)]
+#[serde(rename_all = "kebab-case")]
+enum ApproxMathDef {
+    Exact,
+    Estimate,
+    EstimateNewton,
+}
+
+#[derive(Deserialize, Clone, Copy)]
+#[serde(rename_all = "lowercase")]
+enum KindDef {
+    Diffuse,
+    Mirror,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct MaterialDef {
+    name: Option<String>,
+    kind: KindDef,
+    color: [f64; 3],
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct LightDef {
+    position: [f64; 3],
+    #[serde(default = "white")]
+    color: [f64; 3],
+    intensity: f64,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct SphereDef {
+    center: [f64; 3],
+    radius: f64,
+    material: MaterialRef,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct PlaneDef {
+    normal: [f64; 3],
+    #[serde(default)]
+    offset: f64,
+    material: MaterialRef,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct SphereListDef {
+    path: PathBuf,
+}
+
+#[derive(Deserialize)]
+#[serde(tag = "kind", rename_all = "lowercase")]
+enum GeneratorDef {
+    Field(FieldDef),
+    Grid(GridDef),
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct FieldDef {
+    count: u64,
+    #[serde(default = "one_u64")]
+    seed: u64,
+    #[serde(default = "one")]
+    spacing: f64,
+    radius_min: Option<f64>,
+    radius_max: Option<f64>,
+    mirror_fraction: f64,
+    #[serde(default)]
+    diffuse_materials: Vec<MaterialRef>,
+    #[serde(default)]
+    mirror_materials: Vec<MaterialRef>,
+    ground_material: Option<MaterialRef>,
+    #[serde(default)]
+    center: [f64; 2],
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct GridDef {
+    counts: [u32; 3],
+    #[serde(default = "one")]
+    spacing: f64,
+    radius: f64,
+    #[serde(default)]
+    origin: [f64; 3],
+    materials: Vec<MaterialRef>,
+}
+
+/// A material named by index (`material = 0`) or by name (`material = "red"`).
+#[derive(Debug, Clone, PartialEq)]
+enum MaterialRef {
+    Index(i64),
+    Name(String),
+}
+
+impl<'de> Deserialize<'de> for MaterialRef {
+    fn deserialize<D: Deserializer<'de>>(d: D) -> std::result::Result<Self, D::Error> {
+        struct V;
+        impl Visitor<'_> for V {
+            type Value = MaterialRef;
+            fn expecting(&self, f: &mut std::fmt::Formatter) -> std::fmt::Result {
+                f.write_str("a material index (0, 1, ...) or a material name string")
+            }
+            fn visit_i64<E: de::Error>(self, v: i64) -> std::result::Result<MaterialRef, E> {
+                Ok(MaterialRef::Index(v))
+            }
+            fn visit_u64<E: de::Error>(self, v: u64) -> std::result::Result<MaterialRef, E> {
+                Ok(MaterialRef::Index(i64::try_from(v).unwrap_or(i64::MAX)))
+            }
+            fn visit_str<E: de::Error>(self, v: &str) -> std::result::Result<MaterialRef, E> {
+                Ok(MaterialRef::Name(v.to_owned()))
+            }
+        }
+        d.deserialize_any(V)
+    }
+}
+
+// ---------------------------------------------------------------------------------------------
+// Locations.
+
+/// 1-based line and column (in characters) of byte `offset` in `text`.
+fn line_col(text: &str, offset: usize) -> (usize, usize) {
+    let offset = offset.min(text.len());
+    let before = &text[..text.floor_char_boundary(offset)];
+    let line = before.bytes().filter(|&b| b == b'\n').count() + 1;
+    let line_start = before.rfind('\n').map_or(0, |p| p + 1);
+    (line, before[line_start..].chars().count() + 1)
+}
+
+/// The offending line with carets under the span, rustc style.
+fn snippet(text: &str, span: &Range<usize>) -> String {
+    let start = text.floor_char_boundary(span.start.min(text.len()));
+    let (line, col) = line_col(text, start);
+    let line_start = text[..start].rfind('\n').map_or(0, |p| p + 1);
+    let line_end = text[start..].find('\n').map_or(text.len(), |p| start + p);
+    let source = text[line_start..line_end].trim_end_matches('\r');
+    let end = text.floor_char_boundary(span.end.clamp(start, line_end));
+    let width = text[start..end].chars().count().max(1);
+    let gutter = " ".repeat(line.to_string().len());
+    format!(
+        "{gutter} |\n{line} | {source}\n{gutter} | {}{}",
+        " ".repeat(col - 1),
+        "^".repeat(width)
+    )
+}
+
+fn syntax_error(text: &str, file: &str, e: &toml::de::Error) -> Error {
+    let message = e.message().trim_end();
+    match e.span() {
+        Some(span) => {
+            let (line, col) = line_col(text, span.start);
+            Error::input(format!(
+                "{file}:{line}:{col}: {message}\n{}",
+                snippet(text, &span)
+            ))
+        }
+        None => Error::input(format!("{file}: {message}")),
+    }
+}
+
+// ---------------------------------------------------------------------------------------------
+// Field checks. They return a message without a location; the builder adds file and item.
+
+type Check<T> = std::result::Result<T, String>;
+
+fn finite(field: &str, v: f64) -> Check<f32> {
+    if !v.is_finite() {
+        return Err(format!("{field} must be finite, got {v}"));
+    }
+    let f = v as f32;
+    if !f.is_finite() {
+        return Err(format!("{field} = {v} is too large for f32"));
+    }
+    Ok(f)
+}
+
+fn finite3(field: &str, v: [f64; 3]) -> Check<[f32; 3]> {
+    let mut out = [0.0; 3];
+    for i in 0..3 {
+        out[i] = finite(&format!("{field}[{i}]"), v[i])?;
+    }
+    Ok(out)
+}
+
+fn non_negative(field: &str, v: f64) -> Check<f32> {
+    let f = finite(field, v)?;
+    if f < 0.0 {
+        return Err(format!("{field} must be >= 0, got {v}"));
+    }
+    Ok(f)
+}
+
+fn color3(field: &str, v: [f64; 3]) -> Check<[f32; 3]> {
+    let mut out = [0.0; 3];
+    for i in 0..3 {
+        out[i] = non_negative(&format!("{field}[{i}]"), v[i])?;
+    }
+    Ok(out)
+}
+
+fn positive(field: &str, v: f64) -> Check<f32> {
+    let f = finite(field, v)?;
+    if f <= 0.0 {
+        return Err(format!("{field} must be positive, got {v}"));
+    }
+    Ok(f)
+}
+
+fn sub(a: [f32; 3], b: [f32; 3]) -> [f64; 3] {
+    [
+        a[0] as f64 - b[0] as f64,
+        a[1] as f64 - b[1] as f64,
+        a[2] as f64 - b[2] as f64,
+    ]
+}
+
+fn length(v: [f64; 3]) -> f64 {
+    (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sqrt()
+}
+
+fn cross(a: [f64; 3], b: [f64; 3]) -> [f64; 3] {
+    [
+        a[1] * b[2] - a[2] * b[1],
+        a[2] * b[0] - a[0] * b[2],
+        a[0] * b[1] - a[1] * b[0],
+    ]
+}
+
+// ---------------------------------------------------------------------------------------------
+// Assembly.
+
+struct Builder<'a> {
+    text: &'a str,
+    file: &'a str,
+    base_dir: &'a Path,
+    material_count: usize,
+    names: HashMap<String, u32>,
+}
+
+/// A generator after validation, ready to run.
+enum Planned {
+    Field(FieldParams, Option<u32>),
+    Grid(GridParams),
+}
+
+impl Planned {
+    fn count(&self) -> u64 {
+        match self {
+            Planned::Field(p, _) => p.count,
+            Planned::Grid(p) => p.count(),
+        }
+    }
+}
+
+impl<'a> Builder<'a> {
+    fn new(text: &'a str, file: &'a str, base_dir: &'a Path) -> Self {
+        Builder {
+            text,
+            file,
+            base_dir,
+            material_count: 0,
+            names: HashMap::new(),
+        }
+    }
+
+    fn err(&self, span: &Range<usize>, item: &str, msg: impl std::fmt::Display) -> Error {
+        let (line, col) = line_col(self.text, span.start);
+        Error::input(format!("{}:{line}:{col}: {item}: {msg}", self.file))
+    }
+
+    fn resolve(&self, field: &str, r: &MaterialRef) -> Check<u32> {
+        let n = self.material_count;
+        let have = match n {
+            0 => "the scene has no [[materials]]".to_string(),
+            1 => "the scene has 1 material (index 0)".to_string(),
+            _ => format!("the scene has {n} materials (indices 0 to {})", n - 1),
+        };
+        match r {
+            MaterialRef::Index(i) if *i >= 0 && (*i as u64) < n as u64 => Ok(*i as u32),
+            MaterialRef::Index(i) => Err(format!("{field}: material {i} does not exist: {have}")),
+            MaterialRef::Name(name) => self.names.get(name).copied().ok_or_else(|| {
+                let mut known: Vec<&str> = self.names.keys().map(|s| s.as_str()).collect();
+                known.sort_unstable();
+                let known = if known.is_empty() {
+                    "no material has a name".to_string()
+                } else {
+                    let quoted: Vec<String> = known.iter().map(|k| format!("\"{k}\"")).collect();
+                    format!("named materials are {}", quoted.join(", "))
+                };
+                format!("{field}: no material is named \"{name}\": {known}")
+            }),
+        }
+    }
+
+    fn resolve_list(&self, field: &str, refs: &[MaterialRef]) -> Check<Vec<u32>> {
+        refs.iter()
+            .enumerate()
+            .map(|(i, r)| self.resolve(&format!("{field}[{i}]"), r))
+            .collect()
+    }
+
+    fn build(mut self, def: SceneDef) -> Result<Scene> {
+        let camera = self.camera(&def.camera)?;
+        let settings = self.settings(def.render.as_ref())?;
+
+        let mut materials = Vec::with_capacity(def.materials.len());
+        for (i, m) in def.materials.iter().enumerate() {
+            let item = format!("materials[{i}]");
+            let span = m.span();
+            let m = m.get_ref();
+            let color = color3("color", m.color).map_err(|e| self.err(&span, &item, e))?;
+            let kind = match m.kind {
+                KindDef::Diffuse => MaterialKind::Diffuse,
+                KindDef::Mirror => MaterialKind::Mirror,
+            };
+            if let Some(name) = &m.name {
+                if let Some(&first) = self.names.get(name) {
+                    let msg = format!("name \"{name}\" is already used by materials[{first}]");
+                    return Err(self.err(&span, &item, msg));
+                }
+                self.names.insert(name.clone(), i as u32);
+            }
+            materials.push(Material { kind, color });
+        }
+        self.material_count = materials.len();
+
+        let mut lights = Vec::with_capacity(def.lights.len());
+        for (i, l) in def.lights.iter().enumerate() {
+            let span = l.span();
+            let l = l.get_ref();
+            let light = (|| {
+                Ok(Light {
+                    position: finite3("position", l.position)?,
+                    color: color3("color", l.color)?,
+                    intensity: non_negative("intensity", l.intensity)?,
+                })
+            })()
+            .map_err(|e: String| self.err(&span, &format!("lights[{i}]"), e))?;
+            lights.push(light);
+        }
+
+        let mut spheres = Spheres::with_capacity(def.spheres.len());
+        for (i, s) in def.spheres.iter().enumerate() {
+            let span = s.span();
+            let s = s.get_ref();
+            let (center, radius, material) = (|| {
+                Ok((
+                    finite3("center", s.center)?,
+                    positive("radius", s.radius)?,
+                    self.resolve("material", &s.material)?,
+                ))
+            })()
+            .map_err(|e: String| self.err(&span, &format!("spheres[{i}]"), e))?;
+            spheres.push(center, radius, material);
+        }
+
+        let mut planes = Planes::default();
+        for (i, p) in def.planes.iter().enumerate() {
+            let span = p.span();
+            let p = p.get_ref();
+            let (normal, d, material) = (|| {
+                let n = finite3("normal", p.normal)?;
+                let offset = finite("offset", p.offset)?;
+                let len = length([n[0] as f64, n[1] as f64, n[2] as f64]);
+                if len == 0.0 {
+                    return Err("normal must not be zero-length".to_string());
+                }
+                // P·N + D = 0 is unchanged when N and D are divided by the same |N|.
+                let unit = [n[0] as f64 / len, n[1] as f64 / len, n[2] as f64 / len];
+                let d = finite("offset / |normal|", offset as f64 / len)?;
+                Ok((
+                    [unit[0] as f32, unit[1] as f32, unit[2] as f32],
+                    d,
+                    self.resolve("material", &p.material)?,
+                ))
+            })()
+            .map_err(|e: String| self.err(&span, &format!("planes[{i}]"), e))?;
+            planes.push(normal, d, material);
+        }
+
+        // Validate every generator and check its memory budget before reading any sphere list,
+        // so that an absurd count fails at once.
+        let mut plan = Vec::with_capacity(def.generators.len());
+        let mut planned_spheres = spheres.len();
+        for (i, g) in def.generators.iter().enumerate() {
+            let span = g.span();
+            let (generator, item) = match g.get_ref() {
+                GeneratorDef::Field(f) => {
+                    let item = format!("generators[{i}] (field)");
+                    (self.field(f).map_err(|e| self.err(&span, &item, e))?, item)
+                }
+                GeneratorDef::Grid(f) => {
+                    let item = format!("generators[{i}] (grid)");
+                    (self.grid(f).map_err(|e| self.err(&span, &item, e))?, item)
+                }
+            };
+            generate::check_sphere_budget(generator.count(), planned_spheres)
+                .map_err(|e| self.err(&span, &item, e))?;
+            planned_spheres += generator.count() as usize;
+            plan.push((span, item, generator));
+        }
+
+        for (i, l) in def.sphere_lists.iter().enumerate() {
+            let item = format!("sphere_lists[{i}]");
+            let path = self.base_dir.join(&l.get_ref().path);
+            sphere_list::load_sphere_list(&path, self.material_count, &mut spheres)
+                .map_err(|e| self.err(&l.span(), &item, e))?;
+            if spheres.len() > prim_id::MAX_INDEX {
+                return Err(self.err(&l.span(), &item, too_many(spheres.len())));
+            }
+        }
+
+        for (span, item, generator) in &plan {
+            match generator {
+                Planned::Field(p, ground) => {
+                    generate::field(p, &mut spheres).map_err(|e| self.err(span, item, e))?;
+                    if let Some(m) = ground {
+                        planes.push([0.0, 1.0, 0.0], 0.0, *m);
+                    }
+                }
+                Planned::Grid(p) => {
+                    generate::grid(p, &mut spheres).map_err(|e| self.err(span, item, e))?
+                }
+            }
+        }
+        if spheres.len() > prim_id::MAX_INDEX {
+            return Err(Error::input(format!(
+                "{}: {}",
+                self.file,
+                too_many(spheres.len())
+            )));
+        }
+
+        Ok(Scene {
+            spheres,
+            planes,
+            materials,
+            lights,
+            camera,
+            settings,
+        })
+    }
+
+    fn camera(&self, c: &Spanned<CameraDef>) -> Result<Camera> {
+        let span = c.span();
+        let c = c.get_ref();
+        let check = || -> Check<Camera> {
+            let position = finite3("position", c.position)?;
+            let look_at = finite3("look_at", c.look_at)?;
+            let up = finite3("up", c.up)?;
+            let dir = sub(look_at, position);
+            let dir_len = length(dir);
+            if dir_len == 0.0 {
+                return Err(format!(
+                    "look_at equals position {position:?}: the view direction is undefined"
+                ));
+            }
+            let up64 = [up[0] as f64, up[1] as f64, up[2] as f64];
+            let up_len = length(up64);
+            if up_len == 0.0 {
+                return Err("up must not be zero-length".into());
+            }
+            if length(cross(dir, up64)) < PARALLEL_SINE * dir_len * up_len {
+                return Err(format!(
+                    "up {up:?} is parallel to the view direction (look_at - position)"
+                ));
+            }
+            let vfov = finite("vfov", c.vfov)?;
+            if !(vfov > 0.0 && vfov < 180.0) {
+                return Err(format!("vfov must be in (0, 180) degrees, got {}", c.vfov));
+            }
+            for (name, v) in [("width", c.width), ("height", c.height)] {
+                if v == 0 || v > MAX_RESOLUTION {
+                    return Err(format!("{name} must be in 1..={MAX_RESOLUTION}, got {v}"));
+                }
+            }
+            Ok(Camera {
+                position,
+                look_at,
+                up,
+                vfov_deg: vfov,
+                width: c.width,
+                height: c.height,
+            })
+        };
+        check().map_err(|e| self.err(&span, "camera", e))
+    }
+
+    fn settings(&self, r: Option<&Spanned<RenderDef>>) -> Result<Settings> {
+        let mut s = Settings::default();
+        let Some(r) = r else { return Ok(s) };
+        let span = r.span();
+        let r = r.get_ref();
+        let mut check = || -> Check<()> {
+            if let Some(d) = r.max_depth {
+                if d > MAX_DEPTH_LIMIT {
+                    return Err(format!(
+                        "max_depth must be at most {MAX_DEPTH_LIMIT}, got {d}"
+                    ));
+                }
+                s.max_depth = d;
+            }
+            if let Some(b) = r.background {
+                s.background = color3("background", b)?;
+            }
+            if let Some(f) = r.sphere_formula {
+                s.sphere_formula = match f {
+                    SphereFormulaDef::Robust => SphereFormula::Robust,
+                    SphereFormulaDef::Naive => SphereFormula::Naive,
+                };
+            }
+            let epsilon = r.epsilon.map(|e| positive("epsilon", e)).transpose()?;
+            s.offset = match r.offset.unwrap_or(OffsetDef::Scaled) {
+                OffsetDef::Scaled => OffsetMode::Scaled,
+                OffsetDef::Epsilon => OffsetMode::Epsilon(epsilon.unwrap_or(DEFAULT_EPSILON)),
+            };
+            if let Some(a) = r.approx_math {
+                s.approx_math = match a {
+                    ApproxMathDef::Exact => ApproxMath::Exact,
+                    ApproxMathDef::Estimate => ApproxMath::Estimate,
+                    ApproxMathDef::EstimateNewton => ApproxMath::EstimateNewton,
+                };
+            }
+            if let Some(w) = r.weight_cutoff {
+                s.weight_cutoff = non_negative("weight_cutoff", w)?;
+            }
+            Ok(())
+        };
+        check().map_err(|e| self.err(&span, "render", e))?;
+        Ok(s)
+    }
+
+    fn field(&self, f: &FieldDef) -> Check<Planned> {
+        let radius_min = f.radius_min.unwrap_or(0.2 * f.spacing);
+        let radius_max = f.radius_max.unwrap_or(0.4 * f.spacing);
+        for (name, v) in [
+            ("spacing", f.spacing),
+            ("radius_min", radius_min),
+            ("radius_max", radius_max),
+            ("mirror_fraction", f.mirror_fraction),
+            ("center[0]", f.center[0]),
+            ("center[1]", f.center[1]),
+        ] {
+            finite(name, v)?;
+        }
+        let p = FieldParams {
+            count: f.count,
+            seed: f.seed,
+            spacing: f.spacing,
+            radius_min,
+            radius_max,
+            mirror_fraction: f.mirror_fraction,
+            diffuse_materials: self.resolve_list("diffuse_materials", &f.diffuse_materials)?,
+            mirror_materials: self.resolve_list("mirror_materials", &f.mirror_materials)?,
+            center: f.center,
+        };
+        p.validate()?;
+        let ground = f
+            .ground_material
+            .as_ref()
+            .map(|m| self.resolve("ground_material", m))
+            .transpose()?;
+        Ok(Planned::Field(p, ground))
+    }
+
+    fn grid(&self, g: &GridDef) -> Check<Planned> {
+        finite("spacing", g.spacing)?;
+        finite("radius", g.radius)?;
+        finite3("origin", g.origin)?;
+        let p = GridParams {
+            counts: g.counts,
+            spacing: g.spacing,
+            radius: g.radius,
+            origin: g.origin,
+            materials: self.resolve_list("materials", &g.materials)?,
+        };
+        p.validate()?;
+        Ok(Planned::Grid(p))
+    }
+}
+
+fn too_many(n: usize) -> String {
+    format!(
+        "the scene has {n} spheres, more than the {} a primitive id can name",
+        prim_id::MAX_INDEX
+    )
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Lines 1-6.
+    const CAMERA: &str = "[camera]\nposition = [0.0, 2.0, -10.0]\nlook_at = [0.0, 1.0, 0.0]\nvfov = 40\nwidth = 64\nheight = 36\n";
+
+    /// A valid scene with every kind of item; tests break one field at a time.
+    fn base() -> String {
+        format!(
+            r#"{CAMERA}
+[render]
+max_depth = 7
+background = [0.1, 0.2, 0.3]
+sphere_formula = "naive"
+offset = "epsilon"
+epsilon = 1e-3
+approx_math = "estimate-newton"
+weight_cutoff = 0.01
+
+[[materials]]
+name = "red"
+kind = "diffuse"
+color = [0.8, 0.1, 0.1]
+
+[[materials]]
+name = "chrome"
+kind = "mirror"
+color = [0.9, 0.9, 0.9]
+
+[[lights]]
+position = [5.0, 10.0, -5.0]
+intensity = 100.0
+
+[[spheres]]
+center = [0.0, 1.0, 0.0]
+radius = 1.0
+material = 0
+
+[[spheres]]
+center = [2.0, 1.0, 0.0]
+radius = 0.5
+material = "chrome"
+
+[[planes]]
+normal = [0.0, 2.0, 0.0]
+offset = 3.0
+material = "red"
+"#
+        )
+    }
+
+    fn load_text(text: &str) -> Result<Scene> {
+        load_str(text, "t.toml", Path::new("/nonexistent"))
+    }
+
+    /// Loads `text`, expects an error, and checks that it contains every needle.
+    #[track_caller]
+    fn expect_err(text: &str, needles: &[&str]) -> String {
+        let e = load_text(text)
+            .expect_err("scene should have been rejected")
+            .to_string();
+        for n in needles {
+            assert!(e.contains(n), "{n:?} not in:\n{e}");
+        }
+        e
+    }
+
+    #[track_caller]
+    fn replace(from: &str, to: &str) -> String {
+        let b = base();
+        assert!(b.contains(from), "{from:?} not in base scene");
+        b.replacen(from, to, 1)
+    }
+
+    #[test]
+    fn base_scene_loads_with_every_setting() {
+        let s = load_text(&base()).unwrap();
+        assert_eq!(s.camera.position, [0.0, 2.0, -10.0]);
+        assert_eq!(s.camera.up, [0.0, 1.0, 0.0]);
+        assert_eq!(
+            (s.camera.vfov_deg, s.camera.width, s.camera.height),
+            (40.0, 64, 36)
+        );
+        assert_eq!(s.settings.max_depth, 7);
+        assert_eq!(s.settings.background, [0.1, 0.2, 0.3]);
+        assert_eq!(s.settings.sphere_formula, SphereFormula::Naive);
+        assert_eq!(s.settings.offset, OffsetMode::Epsilon(1e-3));
+        assert_eq!(s.settings.approx_math, ApproxMath::EstimateNewton);
+        assert_eq!(s.settings.weight_cutoff, 0.01);
+        assert_eq!(s.materials.len(), 2);
+        assert_eq!(s.materials[1].kind, MaterialKind::Mirror);
+        assert_eq!(s.lights[0].color, [1.0, 1.0, 1.0]);
+        assert_eq!(s.lights[0].intensity, 100.0);
+        assert_eq!(s.spheres.len(), 2);
+        assert_eq!(s.spheres.material, vec![0, 1]);
+        // The plane normal is normalized and D scaled by the same factor: 2y + 3 = 0 -> y + 1.5 = 0.
+        assert_eq!(
+            (
+                s.planes.nx[0],
+                s.planes.ny[0],
+                s.planes.nz[0],
+                s.planes.d[0]
+            ),
+            (0.0, 1.0, 0.0, 1.5)
+        );
+        assert_eq!(s.planes.material[0], 0);
+    }
+
+    #[test]
+    fn render_table_is_optional_and_defaults_are_accurate() {
+        let text = format!("{CAMERA}\n[[materials]]\nkind = \"diffuse\"\ncolor = [1, 1, 1]\n");
+        let s = load_text(&text).unwrap();
+        assert_eq!(s.settings, Settings::default());
+        assert!(s.spheres.is_empty() && s.planes.is_empty() && s.lights.is_empty());
+        let eps = format!("{CAMERA}[render]\noffset = \"epsilon\"\n");
+        assert_eq!(
+            load_text(&eps).unwrap().settings.offset,
+            OffsetMode::Epsilon(DEFAULT_EPSILON)
+        );
+    }
+
+    #[test]
+    fn syntax_error_reports_line_and_column() {
+        // Line 33 of the base scene is `radius = 1.0` of spheres[0].
+        let text = replace("radius = 1.0\n", "radius = 1.0.0\n");
+        assert_eq!(text.lines().nth(32), Some("radius = 1.0.0"));
+        let e = expect_err(&text, &["radius = 1.0.0", "^"]);
+        assert!(e.starts_with("t.toml:33:13: "), "{e}");
+        let e = expect_err(&replace("[[planes]]", "[[planes]"), &[]);
+        assert!(e.starts_with("t.toml:41:"), "{e}");
+    }
+
+    #[test]
+    fn column_counts_characters_not_bytes() {
+        let text = format!("{CAMERA}[[materials]]\nname = \"rød\" x\n");
+        let e = expect_err(&text, &[]);
+        assert!(e.starts_with("t.toml:8:14: "), "{e}");
+    }
+
+    #[test]
+    fn unknown_field_is_an_error_with_location() {
+        let e = expect_err(
+            &replace("radius = 0.5", "radus = 0.5"),
+            &["unknown field `radus`", "expected one of"],
+        );
+        assert!(e.starts_with("t.toml:38:1: "), "{e}");
+        expect_err(
+            &replace("[render]\n", "[render]\nmax_dpeth = 3\n"),
+            &["unknown field `max_dpeth`"],
+        );
+        expect_err(
+            &replace("[camera]\n", "[camera]\nfov = 3\n"),
+            &["unknown field `fov`"],
+        );
+        expect_err(
+            &format!("{}\n[extra]\n", base()),
+            &["unknown field `extra`"],
+        );
+    }
+
+    #[test]
+    fn missing_and_mistyped_fields_say_what_was_expected() {
+        expect_err(&replace("vfov = 40\n", ""), &["missing field `vfov`"]);
+        expect_err(
+            &replace("width = 64", "width = -64"),
+            &["t.toml:5:9:", "expected u32"],
+        );
+        expect_err(
+            &replace("kind = \"mirror\"", "kind = \"glass\""),
+            &["unknown variant `glass`", "`diffuse`"],
+        );
+        expect_err(
+            &replace("\"naive\"", "\"fast\""),
+            &["unknown variant `fast`"],
+        );
+        expect_err(
+            &replace("material = 0", "material = 1.5"),
+            &["material index"],
+        );
+        expect_err(
+            &format!("{}[[generators]]\nkind = \"blob\"\n", base()),
+            &["unknown variant `blob`"],
+        );
+    }
+
+    #[test]
+    fn sphere_item_errors_name_the_sphere() {
+        let e = expect_err(
+            &replace("radius = 0.5", "radius = -1"),
+            &["spheres[1]: radius must be positive, got -1"],
+        );
+        assert!(e.starts_with("t.toml:36:1: spheres[1]"), "{e}");
+        expect_err(
+            &replace("radius = 0.5", "radius = 0"),
+            &["spheres[1]: radius must be positive"],
+        );
+        expect_err(
+            &replace("radius = 0.5", "radius = nan"),
+            &["spheres[1]: radius must be finite, got NaN"],
+        );
+        let c = "center = [2.0, 1.0, 0.0]";
+        expect_err(
+            &replace(c, "center = [2.0, inf, 0.0]"),
+            &["spheres[1]: center[1] must be finite, got inf"],
+        );
+        expect_err(
+            &replace(c, "center = [2.0, 1e300, 0.0]"),
+            &["spheres[1]: center[1]", "too large for f32"],
+        );
+    }
+
+    #[test]
+    fn unknown_material_index_or_name_is_an_error() {
+        expect_err(
+            &replace("material = 0", "material = 2"),
+            &[
+                "spheres[0]: material: material 2 does not exist",
+                "2 materials",
+            ],
+        );
+        expect_err(
+            &replace("material = 0", "material = -1"),
+            &["spheres[0]: material: material -1 does not exist"],
+        );
+        expect_err(
+            &replace("material = \"chrome\"", "material = \"crome\""),
+            &[
+                "spheres[1]",
+                "no material is named \"crome\"",
+                "\"chrome\", \"red\"",
+            ],
+        );
+        expect_err(
+            &replace("material = \"red\"", "material = 9"),
+            &["planes[0]: material"],
+        );
+        let no_materials =
+            format!("{CAMERA}[[spheres]]\ncenter = [0, 0, 0]\nradius = 1\nmaterial = 0\n");
+        expect_err(&no_materials, &["spheres[0]", "no [[materials]]"]);
+    }
+
+    #[test]
+    fn duplicate_material_name_is_an_error() {
+        expect_err(
+            &replace("name = \"chrome\"", "name = \"red\""),
+            &["materials[1]: name \"red\" is already used by materials[0]"],
+        );
+    }
+
+    #[test]
+    fn material_and_light_values_are_checked() {
+        expect_err(
+            &replace("color = [0.8, 0.1, 0.1]", "color = [0.8, -0.1, 0.1]"),
+            &["materials[0]: color[1] must be >= 0"],
+        );
+        expect_err(
+            &replace("color = [0.9, 0.9, 0.9]", "color = [0.9, nan, 0.9]"),
+            &["materials[1]: color[1] must be finite"],
+        );
+        expect_err(
+            &replace("intensity = 100.0", "intensity = -1"),
+            &["lights[0]: intensity must be >= 0"],
+        );
+        expect_err(
+            &replace("intensity = 100.0", "intensity = inf"),
+            &["lights[0]: intensity must be finite"],
+        );
+        let p = "position = [5.0, 10.0, -5.0]";
+        expect_err(
+            &replace(p, "position = [5.0, -nan, -5.0]"),
+            &["lights[0]: position[1] must be finite"],
+        );
+    }
+
+    #[test]
+    fn camera_errors_name_the_camera() {
+        expect_err(
+            &replace("look_at = [0.0, 1.0, 0.0]", "look_at = [0.0, 2.0, -10.0]"),
+            &["camera: look_at equals position"],
+        );
+        expect_err(
+            &replace("vfov = 40", "vfov = 40\nup = [0, 0, 0]"),
+            &["camera: up must not be zero-length"],
+        );
+        expect_err(
+            &replace("vfov = 40", "vfov = 40\nup = [0, nan, 0]"),
+            &["camera: up[1] must be finite"],
+        );
+        expect_err(
+            &replace("vfov = 40", "vfov = 40\nup = [0.0, 1.0, -10.0]"),
+            &["camera: up", "parallel to the view direction"],
+        );
+        expect_err(
+            &replace("vfov = 40", "vfov = 180"),
+            &["camera: vfov must be in (0, 180)"],
+        );
+        expect_err(
+            &replace("vfov = 40", "vfov = 0"),
+            &["camera: vfov must be in (0, 180)"],
+        );
+        expect_err(
+            &replace("vfov = 40", "vfov = -nan"),
+            &["camera: vfov must be finite"],
+        );
+        expect_err(
+            &replace("width = 64", "width = 0"),
+            &["camera: width must be in 1..=16384, got 0"],
+        );
+        expect_err(
+            &replace("height = 36", "height = 16385"),
+            &["camera: height must be in 1..=16384, got 16385"],
+        );
+        let p = "position = [0.0, 2.0, -10.0]";
+        expect_err(
+            &replace(p, "position = [0.0, inf, -10.0]"),
+            &["camera: position[1] must be finite"],
+        );
+        // A slightly tilted up is fine.
+        assert!(load_text(&replace("vfov = 40", "vfov = 40\nup = [0.1, 1.0, 0.0]")).is_ok());
+    }
+
+    #[test]
+    fn render_errors_name_render() {
+        expect_err(
+            &replace("max_depth = 7", "max_depth = 65"),
+            &["render: max_depth must be at most 64, got 65"],
+        );
+        assert_eq!(
+            load_text(&replace("max_depth = 7", "max_depth = 64"))
+                .unwrap()
+                .settings
+                .max_depth,
+            64
+        );
+        expect_err(
+            &replace("epsilon = 1e-3", "epsilon = 0"),
+            &["render: epsilon must be positive"],
+        );
+        expect_err(
+            &replace("epsilon = 1e-3", "epsilon = inf"),
+            &["render: epsilon must be finite"],
+        );
+        expect_err(
+            &replace("weight_cutoff = 0.01", "weight_cutoff = -0.5"),
+            &["render: weight_cutoff must be >= 0"],
+        );
+        expect_err(
+            &replace("weight_cutoff = 0.01", "weight_cutoff = nan"),
+            &["render: weight_cutoff must be finite"],
+        );
+        let b = "background = [0.1, 0.2, 0.3]";
+        expect_err(
+            &replace(b, "background = [0.1, inf, 0.3]"),
+            &["render: background[1]"],
+        );
+    }
+
+    #[test]
+    fn plane_errors_name_the_plane() {
+        let n = "normal = [0.0, 2.0, 0.0]";
+        expect_err(
+            &replace(n, "normal = [0.0, 0.0, 0.0]"),
+            &["planes[0]: normal must not be zero-length"],
+        );
+        expect_err(
+            &replace(n, "normal = [0.0, nan, 0.0]"),
+            &["planes[0]: normal[1] must be finite"],
+        );
+        expect_err(
+            &replace("offset = 3.0", "offset = inf"),
+            &["planes[0]: offset must be finite"],
+        );
+        // A normal of 1e-40 is valid (an f32 subnormal), but D / |N| overflows f32.
+        expect_err(
+            &replace(n, "normal = [0.0, 1e-40, 0.0]"),
+            &["planes[0]: offset / |normal|"],
+        );
+    }
+
+    const FIELD: &str = "[[generators]]\nkind = \"field\"\ncount = 400\nseed = 3\nmirror_fraction = 0.5\n\
+        diffuse_materials = [\"red\"]\nmirror_materials = [1]\nground_material = \"red\"\n";
+
+    #[test]
+    fn field_generator_appends_after_inline_spheres_and_adds_ground() {
+        let s = load_text(&format!("{}{FIELD}", base())).unwrap();
+        assert_eq!(s.spheres.len(), 402);
+        assert_eq!(s.spheres.center(0), [0.0, 1.0, 0.0]);
+        assert_eq!(s.planes.len(), 2);
+        assert_eq!(
+            (s.planes.ny[1], s.planes.d[1], s.planes.material[1]),
+            (1.0, 0.0, 0)
+        );
+        assert!(s.spheres.material[2..].iter().all(|&m| m < 2));
+        assert!(s.spheres.material[2..].contains(&1));
+        // Same file, same spheres.
+        assert_eq!(s, load_text(&format!("{}{FIELD}", base())).unwrap());
+    }
+
+    #[test]
+    fn field_generator_errors_name_the_generator() {
+        let with = |from: &str, to: &str| format!("{}{}", base(), FIELD.replacen(from, to, 1));
+        let g = "generators[0] (field): ";
+        expect_err(
+            &with("count = 400", "count = 0"),
+            &[&format!("{g}count must be at least 1")],
+        );
+        let e = expect_err(
+            &with("count = 400", "count = 5000000000"),
+            &[&format!("{g}count 5000000000")],
+        );
+        assert!(
+            e.contains("would need about") || e.contains("primitive id"),
+            "{e}"
+        );
+        let mf = "mirror_fraction = 0.5";
+        expect_err(
+            &with(mf, "mirror_fraction = 1.5"),
+            &[&format!("{g}mirror_fraction must be in [0, 1]")],
+        );
+        expect_err(
+            &with(mf, "mirror_fraction = nan"),
+            &[&format!("{g}mirror_fraction must be finite")],
+        );
+        let mm = "mirror_materials = [1]";
+        expect_err(
+            &with(mm, "mirror_materials = []"),
+            &[&format!("{g}mirror_materials must not be empty")],
+        );
+        expect_err(
+            &with(mm, "mirror_materials = [7]"),
+            &[&format!(
+                "{g}mirror_materials[0]: material 7 does not exist"
+            )],
+        );
+        let gm = "ground_material = \"red\"";
+        expect_err(
+            &with(gm, "ground_material = \"floor\""),
+            &[&format!("{g}ground_material"), "\"floor\""],
+        );
+        let seed = "seed = 3";
+        expect_err(
+            &with(seed, "seed = 3\nradius_max = 0.6"),
+            &[&format!("{g}radius_max must be below spacing/2")],
+        );
+        expect_err(
+            &with(seed, "seed = 3\nradius_min = 0.3\nradius_max = 0.25"),
+            &[&format!("{g}radius_max must be at least radius_min")],
+        );
+        expect_err(
+            &with(seed, "seed = 3\nspacing = -1"),
+            &[&format!("{g}spacing must be finite and positive")],
+        );
+        expect_err(
+            &with(seed, "seed = 3\ncenter = [inf, 0]"),
+            &[&format!("{g}center[0] must be finite")],
+        );
+        expect_err(&with(seed, "seed = 3\nsize = 3"), &["unknown field `size`"]);
+        // The radius defaults scale with spacing.
+        let s = load_text(&with(seed, "seed = 3\nspacing = 10.0")).unwrap();
+        assert!(s.spheres.r[2..].iter().all(|&r| (2.0..=4.0).contains(&r)));
+    }
+
+    #[test]
+    fn too_many_spheres_in_total_is_an_error() {
+        // Two generators each under the id limit, together over it.
+        let half = prim_id::MAX_INDEX as u64 / 2 + 1;
+        let big = FIELD.replace("count = 400", &format!("count = {half}"));
+        let text = format!("{}{big}{big}", base());
+        // Either the memory budget or the id limit stops it before anything is allocated.
+        let e = expect_err(&text, &["generators["]);
+        assert!(
+            e.contains("would need about") || e.contains("primitive id can name"),
+            "{e}"
+        );
+    }
+
+    #[test]
+    fn grid_generator_builds_lattice() {
+        let grid = "[[generators]]\nkind = \"grid\"\ncounts = [4, 1, 3]\nspacing = 2.0\nradius = 0.5\n\
+            origin = [1, 0.5, 0]\nmaterials = [\"red\", \"chrome\"]\n";
+        let s = load_text(&format!("{}{grid}", base())).unwrap();
+        assert_eq!(s.spheres.len(), 14);
+        assert_eq!(s.spheres.center(2), [1.0, 0.5, 0.0]);
+        assert_eq!(s.spheres.center(13), [7.0, 0.5, 4.0]);
+        let bad_radius = format!(
+            "{}{}",
+            base(),
+            grid.replace("radius = 0.5", "radius = -0.5")
+        );
+        expect_err(
+            &bad_radius,
+            &["generators[0] (grid): radius must be finite and positive"],
+        );
+        expect_err(
+            &format!("{}{}", base(), grid.replace("[4, 1, 3]", "[4, 0, 3]")),
+            &["generators[0] (grid): counts"],
+        );
+    }
+
+    #[test]
+    fn sphere_lists_resolve_against_base_dir_in_order() {
+        let dir = std::env::temp_dir().join(format!("wavetrace-scene-test-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        std::fs::write(
+            dir.join("a.txt"),
+            "# two spheres\n1 2 3 0.5 1\n\n4 5 6 0.25 0 # trailing\n",
+        )
+        .unwrap();
+        std::fs::write(dir.join("bad.txt"), "1 2 3 0.5 1\n1 2 3 0.5 2\n").unwrap();
+        let list = "[[sphere_lists]]\npath = \"a.txt\"\n";
+        let text = format!("{}{FIELD}{list}", base());
+        let s = load_str(&text, "t.toml", &dir).unwrap();
+        // Inline spheres, then lists, then generators.
+        assert_eq!(s.spheres.len(), 2 + 2 + 400);
+        assert_eq!(s.spheres.center(2), [1.0, 2.0, 3.0]);
+        assert_eq!(s.spheres.center(3), [4.0, 5.0, 6.0]);
+        assert_eq!(s.spheres.material[2..4], [1, 0]);
+
+        let bad = format!("{}[[sphere_lists]]\npath = \"bad.txt\"\n", base());
+        let e = load_str(&bad, "t.toml", &dir).unwrap_err().to_string();
+        assert!(
+            e.contains("sphere_lists[0]")
+                && e.contains("bad.txt:2: material index 2 is out of range"),
+            "{e}"
+        );
+        let missing = format!("{}[[sphere_lists]]\npath = \"nope.txt\"\n", base());
+        let e = load_str(&missing, "t.toml", &dir).unwrap_err().to_string();
+        assert!(
+            e.contains("sphere_lists[0]")
+                && e.contains(&dir.join("nope.txt").display().to_string()),
+            "{e}"
+        );
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    #[test]
+    fn load_reads_file_and_names_missing_path() {
+        let dir = std::env::temp_dir().join(format!("wavetrace-load-test-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        std::fs::write(dir.join("list.txt"), "0 0 0 1 0\n").unwrap();
+        let path = dir.join("s.toml");
+        std::fs::write(
+            &path,
+            format!("{}[[sphere_lists]]\npath = \"list.txt\"\n", base()),
+        )
+        .unwrap();
+        assert_eq!(load(&path).unwrap().spheres.len(), 3);
+        std::fs::write(&path, replace("radius = 0.5", "radius = -2")).unwrap();
+        let e = load(&path).unwrap_err().to_string();
+        assert!(
+            e.starts_with(&format!("{}:36:1: spheres[1]", path.display())),
+            "{e}"
+        );
+        let e = load(&dir.join("absent.toml")).unwrap_err();
+        assert_eq!(e.exit_code(), 2);
+        assert!(
+            e.to_string().contains("cannot read scene file")
+                && e.to_string().contains("absent.toml"),
+            "{e}"
+        );
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    #[test]
+    fn shipped_scenes_load() {
+        let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("scenes");
+        for name in [
+            "whitted.toml",
+            "hundred_spheres.toml",
+            "examples/particles.toml",
+        ] {
+            let s = load(&dir.join(name)).unwrap_or_else(|e| panic!("{name}: {e}"));
+            assert!(!s.spheres.is_empty(), "{name}");
+        }
+    }
+}

@@ -1,0 +1,767 @@
+//! Procedural sphere sets: the `field` of non-overlapping spheres resting on y = 0, and a regular
+//! `grid`. Also the memory budget every large sphere source is checked against before it allocates.
+//!
+//! Generation is counter-based: every random number is splitmix64 evaluated at counter
+//! `8k + stream` for sphere `k`, so a sphere is a pure function of `(seed, k)`. Chunks therefore run
+//! in parallel on rayon and the result is bit-identical whatever the thread count.
+
+use rayon::prelude::*;
+
+use super::{Spheres, prim_id};
+
+/// Peak bytes one sphere costs a render, conservatively:
+/// - 20 B of SoA scene data: `cx, cy, cz, r` as 4 × f32 plus a u32 material;
+/// - 32 B of BVH: one 32-byte node per sphere bounds a binary BVH with leaves of two or more
+///   spheres (2N/leaf − 1 nodes);
+/// - 40 B of build temporaries: a centroid/bounds key and index per primitive plus the gather
+///   buffer of the leaf-order permutation.
+pub const BYTES_PER_SPHERE: u64 = 20 + 32 + 40; // 92 bytes per sphere
+
+/// Bytes one render of `count` spheres needs at peak (see [`BYTES_PER_SPHERE`]).
+pub fn estimate_sphere_bytes(count: u64) -> u64 {
+    count.saturating_mul(BYTES_PER_SPHERE)
+}
+
+/// `MemAvailable` from `/proc/meminfo`, in bytes; `None` where it cannot be read (not Linux).
+pub fn available_memory_bytes() -> Option<u64> {
+    let text = std::fs::read_to_string("/proc/meminfo").ok()?;
+    parse_mem_available(&text)
+}
+
+fn parse_mem_available(meminfo: &str) -> Option<u64> {
+    let line = meminfo.lines().find(|l| l.starts_with("MemAvailable:"))?;
+    let mut fields = line["MemAvailable:".len()..].split_ascii_whitespace();
+    let value: u64 = fields.next()?.parse().ok()?;
+    let scale = match fields.next() {
+        Some("kB") | Some("KB") => 1024,
+        None => 1,
+        Some(_) => return None,
+    };
+    value.checked_mul(scale)
+}
+
+fn gigabytes(bytes: u64) -> String {
+    format!("{:.1} GB", bytes as f64 / 1e9)
+}
+
+/// Checks that `count` more spheres on top of `existing` ones fit a primitive id and the memory
+/// available now. The message names no location: the caller prefixes the item.
+pub fn check_sphere_budget(count: u64, existing: usize) -> Result<(), String> {
+    let total = count.saturating_add(existing as u64);
+    let with = if existing > 0 {
+        format!(" (with the {existing} spheres before it)")
+    } else {
+        String::new()
+    };
+    let need = estimate_sphere_bytes(total);
+    if let Some(avail) = available_memory_bytes()
+        && need > avail
+    {
+        return Err(format!(
+            "count {count} would need about {}{with}, but only {} is available",
+            gigabytes(need),
+            gigabytes(avail)
+        ));
+    }
+    if total > prim_id::MAX_INDEX as u64 {
+        return Err(format!(
+            "count {count}{with} is more than the {} spheres a primitive id can name",
+            prim_id::MAX_INDEX
+        ));
+    }
+    Ok(())
+}
+
+// ---------------------------------------------------------------------------------------------
+// Counter-based random numbers.
+
+const GOLDEN: u64 = 0x9E37_79B9_7F4A_7C15;
+
+/// The splitmix64 output function (Steele, Lea & Flood 2014).
+#[inline]
+fn mix64(mut z: u64) -> u64 {
+    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+    z ^ (z >> 31)
+}
+
+/// Random streams per sphere: counter `8k + stream`.
+const STREAMS: u64 = 8;
+const STREAM_RADIUS: u64 = 0;
+const STREAM_JITTER_X: u64 = 1;
+const STREAM_JITTER_Z: u64 = 2;
+const STREAM_MIRROR: u64 = 3;
+const STREAM_PICK: u64 = 4;
+
+/// splitmix64 at position `STREAMS·k + stream` of the sequence seeded by `key`.
+#[inline]
+fn rand_u64(key: u64, k: u64, stream: u64) -> u64 {
+    mix64(
+        key.wrapping_add(
+            k.wrapping_mul(STREAMS)
+                .wrapping_add(stream)
+                .wrapping_add(1)
+                .wrapping_mul(GOLDEN),
+        ),
+    )
+}
+
+/// Uniform in [0, 1), 53 bits.
+#[inline]
+fn unit(x: u64) -> f64 {
+    (x >> 11) as f64 * (1.0 / (1u64 << 53) as f64)
+}
+
+/// Uniform index in `0..len` (Lemire's multiply-shift; the bias is below 2⁻³²).
+#[inline]
+fn pick(x: u64, len: usize) -> usize {
+    ((x as u128 * len as u128) >> 64) as usize
+}
+
+// ---------------------------------------------------------------------------------------------
+// Field.
+
+/// A field of `count` spheres on a square grid of cells, each jittered inside its own cell so
+/// that no two overlap, all resting on the plane y = 0.
+#[derive(Debug, Clone, PartialEq)]
+pub struct FieldParams {
+    pub count: u64,
+    pub seed: u64,
+    /// Cell size in world units.
+    pub spacing: f64,
+    pub radius_min: f64,
+    pub radius_max: f64,
+    /// Probability that a sphere takes a mirror material.
+    pub mirror_fraction: f64,
+    pub diffuse_materials: Vec<u32>,
+    pub mirror_materials: Vec<u32>,
+    /// xz centre of the field.
+    pub center: [f64; 2],
+}
+
+impl Default for FieldParams {
+    fn default() -> Self {
+        FieldParams {
+            count: 100,
+            seed: 1,
+            spacing: 1.0,
+            radius_min: 0.2,
+            radius_max: 0.4,
+            mirror_fraction: 0.5,
+            diffuse_materials: vec![0],
+            mirror_materials: vec![1],
+            center: [0.0, 0.0],
+        }
+    }
+}
+
+/// Cells per side: the smallest `n` with `n² >= count`.
+fn cells_per_side(count: u64) -> u64 {
+    let mut n = (count as f64).sqrt().ceil() as u64;
+    while n.saturating_mul(n) < count {
+        n += 1;
+    }
+    while n > 0 && (n - 1) * (n - 1) >= count {
+        n -= 1;
+    }
+    n
+}
+
+/// Precomputed layout of a field; `sphere(k)` is the whole generator.
+struct FieldLayout<'a> {
+    p: &'a FieldParams,
+    key: u64,
+    n: u64,
+    x0: f64,
+    z0: f64,
+    half: f64,
+    margin: f64,
+}
+
+impl<'a> FieldLayout<'a> {
+    fn new(p: &'a FieldParams) -> Self {
+        let n = cells_per_side(p.count);
+        let half_extent = n as f64 * p.spacing * 0.5;
+        FieldLayout {
+            p,
+            key: mix64(p.seed),
+            n,
+            x0: p.center[0] - half_extent,
+            z0: p.center[1] - half_extent,
+            half: p.spacing * 0.5,
+            margin: rounding_margin(p, half_extent),
+        }
+    }
+
+    /// Sphere `k` sits in cell `(k % n, k / n)`. Its radius is `r`, and its centre is jittered in x
+    /// and z by at most `spacing/2 − r − margin`, so the sphere stays inside its cell shrunk by
+    /// `margin` on every side. Spheres in different cells are then at least `2·margin` apart in x
+    /// or z before rounding, and rounding to f32 moves each centre and radius by far less than
+    /// `margin` (see [`rounding_margin`]): the stored spheres never overlap.
+    #[inline]
+    fn sphere(&self, k: u64) -> ([f32; 3], f32, u32) {
+        let p = self.p;
+        let (i, j) = (k % self.n, k / self.n);
+        let r = p.radius_min
+            + (p.radius_max - p.radius_min) * unit(rand_u64(self.key, k, STREAM_RADIUS));
+        // validate() guarantees radius_max <= half - margin, so this is never negative.
+        let jitter = (self.half - r - self.margin).max(0.0);
+        let jx = 2.0 * unit(rand_u64(self.key, k, STREAM_JITTER_X)) - 1.0;
+        let jz = 2.0 * unit(rand_u64(self.key, k, STREAM_JITTER_Z)) - 1.0;
+        let x = self.x0 + (i as f64 + 0.5) * p.spacing + jitter * jx;
+        let z = self.z0 + (j as f64 + 0.5) * p.spacing + jitter * jz;
+        let mirror = unit(rand_u64(self.key, k, STREAM_MIRROR)) < p.mirror_fraction;
+        let list = if mirror {
+            &p.mirror_materials
+        } else {
+            &p.diffuse_materials
+        };
+        let material = list[pick(rand_u64(self.key, k, STREAM_PICK), list.len())];
+        let rf = r as f32;
+        // y = r exactly (the same f32), so every sphere touches y = 0 from above.
+        ([x as f32, rf, z as f32], rf, material)
+    }
+}
+
+/// The gap kept between a sphere and its cell wall so that f32 rounding cannot make neighbours
+/// overlap. Rounding moves a centre by at most |x|·2⁻²⁴ and a radius by r·2⁻²⁴; for two
+/// neighbours that is below E·2⁻²² with E the largest coordinate, so E·2⁻²⁰ leaves a factor 4.
+fn rounding_margin(p: &FieldParams, half_extent: f64) -> f64 {
+    let extent = p.center[0].abs().max(p.center[1].abs()) + half_extent;
+    extent * (1.0 / (1u64 << 20) as f64)
+}
+
+impl FieldParams {
+    /// Checks ranges; messages name the field but no location.
+    pub fn validate(&self) -> Result<(), String> {
+        if self.count == 0 {
+            return Err("count must be at least 1".into());
+        }
+        if self.count > prim_id::MAX_INDEX as u64 {
+            // Also caught by the budget check; here so that cells_per_side stays small.
+            return Err(format!(
+                "count {} is more than the {} spheres a primitive id can name",
+                self.count,
+                prim_id::MAX_INDEX
+            ));
+        }
+        if !(self.spacing.is_finite() && self.spacing > 0.0) {
+            return Err(format!(
+                "spacing must be finite and positive, got {}",
+                self.spacing
+            ));
+        }
+        if !(self.radius_min.is_finite() && self.radius_min > 0.0) {
+            return Err(format!(
+                "radius_min must be finite and positive, got {}",
+                self.radius_min
+            ));
+        }
+        if !(self.radius_max.is_finite() && self.radius_max >= self.radius_min) {
+            return Err(format!(
+                "radius_max must be at least radius_min = {}, got {}",
+                self.radius_min, self.radius_max
+            ));
+        }
+        let half = self.spacing * 0.5;
+        if self.radius_max >= half {
+            return Err(format!(
+                "radius_max must be below spacing/2 = {half} so that spheres cannot overlap, got {}",
+                self.radius_max
+            ));
+        }
+        if !(self.center[0].is_finite() && self.center[1].is_finite()) {
+            return Err(format!("center must be finite, got {:?}", self.center));
+        }
+        let n = cells_per_side(self.count);
+        let margin = rounding_margin(self, n as f64 * half);
+        if self.radius_max > half - margin {
+            return Err(format!(
+                "radius_max {} leaves no room for f32 rounding in a field this large: keep it at or below {}",
+                self.radius_max,
+                half - margin
+            ));
+        }
+        if !(0.0..=1.0).contains(&self.mirror_fraction) {
+            return Err(format!(
+                "mirror_fraction must be in [0, 1], got {}",
+                self.mirror_fraction
+            ));
+        }
+        if self.mirror_fraction > 0.0 && self.mirror_materials.is_empty() {
+            return Err(format!(
+                "mirror_materials must not be empty when mirror_fraction = {} > 0",
+                self.mirror_fraction
+            ));
+        }
+        if self.mirror_fraction < 1.0 && self.diffuse_materials.is_empty() {
+            return Err(format!(
+                "diffuse_materials must not be empty when mirror_fraction = {} < 1",
+                self.mirror_fraction
+            ));
+        }
+        Ok(())
+    }
+}
+
+/// Appends `n` zeroed slots to each array of `out`, failing cleanly instead of aborting when the
+/// allocation cannot be made.
+fn grow(out: &mut Spheres, n: usize) -> Result<(), String> {
+    let fail = |_| format!("could not allocate memory for {n} more spheres");
+    out.cx.try_reserve_exact(n).map_err(fail)?;
+    out.cy.try_reserve_exact(n).map_err(fail)?;
+    out.cz.try_reserve_exact(n).map_err(fail)?;
+    out.r.try_reserve_exact(n).map_err(fail)?;
+    out.material.try_reserve_exact(n).map_err(fail)?;
+    let len = out.len() + n;
+    out.cx.resize(len, 0.0);
+    out.cy.resize(len, 0.0);
+    out.cz.resize(len, 0.0);
+    out.r.resize(len, 0.0);
+    out.material.resize(len, 0);
+    Ok(())
+}
+
+/// Spheres per rayon task; large enough that scheduling is noise next to the work.
+const CHUNK: usize = 1 << 14;
+
+/// Appends the field's spheres to `out`. Checks the parameters and the memory budget first.
+pub fn field(p: &FieldParams, out: &mut Spheres) -> Result<(), String> {
+    p.validate()?;
+    check_sphere_budget(p.count, out.len())?;
+    let start = out.len();
+    grow(out, p.count as usize)?;
+    let layout = FieldLayout::new(p);
+    let Spheres {
+        cx,
+        cy,
+        cz,
+        r,
+        material,
+    } = out;
+    cx[start..]
+        .par_chunks_mut(CHUNK)
+        .zip(cy[start..].par_chunks_mut(CHUNK))
+        .zip(cz[start..].par_chunks_mut(CHUNK))
+        .zip(r[start..].par_chunks_mut(CHUNK))
+        .zip(material[start..].par_chunks_mut(CHUNK))
+        .enumerate()
+        .for_each(|(c, ((((cx, cy), cz), r), m))| {
+            let k0 = (c * CHUNK) as u64;
+            for i in 0..cx.len() {
+                let (center, radius, mat) = layout.sphere(k0 + i as u64);
+                cx[i] = center[0];
+                cy[i] = center[1];
+                cz[i] = center[2];
+                r[i] = radius;
+                m[i] = mat;
+            }
+        });
+    Ok(())
+}
+
+// ---------------------------------------------------------------------------------------------
+// Grid.
+
+/// A regular `counts[0] × counts[1] × counts[2]` lattice of equal spheres, the first centred at
+/// `origin`, with materials cycling as `(i + j + l) % materials.len()` (a checkerboard for two).
+#[derive(Debug, Clone, PartialEq)]
+pub struct GridParams {
+    pub counts: [u32; 3],
+    pub spacing: f64,
+    pub radius: f64,
+    pub origin: [f64; 3],
+    pub materials: Vec<u32>,
+}
+
+impl GridParams {
+    pub fn count(&self) -> u64 {
+        self.counts.iter().map(|&c| c as u64).product()
+    }
+
+    pub fn validate(&self) -> Result<(), String> {
+        if self.count() == 0 {
+            return Err(format!(
+                "counts must all be at least 1, got {:?}",
+                self.counts
+            ));
+        }
+        if !(self.spacing.is_finite() && self.spacing > 0.0) {
+            return Err(format!(
+                "spacing must be finite and positive, got {}",
+                self.spacing
+            ));
+        }
+        if !(self.radius.is_finite() && self.radius > 0.0) {
+            return Err(format!(
+                "radius must be finite and positive, got {}",
+                self.radius
+            ));
+        }
+        if !self.origin.iter().all(|v| v.is_finite()) {
+            return Err(format!("origin must be finite, got {:?}", self.origin));
+        }
+        if self.materials.is_empty() {
+            return Err("materials must not be empty".into());
+        }
+        Ok(())
+    }
+}
+
+/// Appends the grid's spheres to `out`, x fastest, then y, then z.
+pub fn grid(p: &GridParams, out: &mut Spheres) -> Result<(), String> {
+    p.validate()?;
+    check_sphere_budget(p.count(), out.len())?;
+    let fail = |_| format!("could not allocate memory for {} more spheres", p.count());
+    let n = p.count() as usize;
+    out.cx.try_reserve_exact(n).map_err(fail)?;
+    out.cy.try_reserve_exact(n).map_err(fail)?;
+    out.cz.try_reserve_exact(n).map_err(fail)?;
+    out.r.try_reserve_exact(n).map_err(fail)?;
+    out.material.try_reserve_exact(n).map_err(fail)?;
+    let [nx, ny, nz] = p.counts;
+    let radius = p.radius as f32;
+    for l in 0..nz {
+        for j in 0..ny {
+            for i in 0..nx {
+                let c = [
+                    (p.origin[0] + i as f64 * p.spacing) as f32,
+                    (p.origin[1] + j as f64 * p.spacing) as f32,
+                    (p.origin[2] + l as f64 * p.spacing) as f32,
+                ];
+                let m = p.materials[(i as usize + j as usize + l as usize) % p.materials.len()];
+                out.push(c, radius, m);
+            }
+        }
+    }
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn params(count: u64) -> FieldParams {
+        FieldParams {
+            count,
+            seed: 7,
+            diffuse_materials: vec![0, 1],
+            mirror_materials: vec![2],
+            ..FieldParams::default()
+        }
+    }
+
+    fn generate(p: &FieldParams) -> Spheres {
+        let mut s = Spheres::default();
+        field(p, &mut s).unwrap();
+        s
+    }
+
+    fn overlap(s: &Spheres, a: usize, b: usize) -> bool {
+        let (ca, cb) = (s.center(a), s.center(b));
+        let d2: f64 = (0..3).map(|i| (ca[i] as f64 - cb[i] as f64).powi(2)).sum();
+        let rr = s.r[a] as f64 + s.r[b] as f64;
+        d2 < rr * rr
+    }
+
+    #[test]
+    fn field_is_deterministic_across_runs_and_thread_counts() {
+        let p = params(100_000);
+        let a = generate(&p);
+        let b = generate(&p);
+        assert_eq!(a, b);
+        let one = rayon::ThreadPoolBuilder::new()
+            .num_threads(1)
+            .build()
+            .unwrap()
+            .install(|| generate(&p));
+        assert_eq!(a, one);
+        let three = rayon::ThreadPoolBuilder::new()
+            .num_threads(3)
+            .build()
+            .unwrap()
+            .install(|| generate(&p));
+        assert_eq!(a, three);
+        // A different seed gives a different field.
+        let c = generate(&FieldParams { seed: 8, ..p });
+        assert_ne!(a.cx, c.cx);
+    }
+
+    #[test]
+    fn field_spheres_do_not_overlap_brute_force() {
+        let s = generate(&params(3000));
+        assert_eq!(s.len(), 3000);
+        for a in 0..s.len() {
+            for b in a + 1..s.len() {
+                assert!(!overlap(&s, a, b), "spheres {a} and {b} overlap");
+            }
+        }
+    }
+
+    #[test]
+    fn field_spheres_do_not_overlap_neighbours_far_from_origin() {
+        // Far from the origin f32 rounding is coarsest; the margin must still keep cells apart.
+        let p = FieldParams {
+            center: [20000.0, -35000.0],
+            // margin here is 35100·2⁻²⁰ ≈ 0.033, so 0.46 leaves the jitter ~0.007 at most.
+            radius_min: 0.3,
+            radius_max: 0.46,
+            ..params(40_000)
+        };
+        let s = generate(&p);
+        let n = cells_per_side(p.count) as usize;
+        let mut checked = 0;
+        for k in 0..s.len() {
+            let (i, j) = (k % n, k / n);
+            for (di, dj) in [(1i64, 0i64), (0, 1), (1, 1), (-1, 1)] {
+                let (ni, nj) = (i as i64 + di, j as i64 + dj);
+                if ni < 0 || ni >= n as i64 {
+                    continue;
+                }
+                let other = nj as usize * n + ni as usize;
+                if other < s.len() {
+                    assert!(!overlap(&s, k, other), "spheres {k} and {other} overlap");
+                    checked += 1;
+                }
+            }
+        }
+        assert!(checked > 100_000);
+    }
+
+    #[test]
+    fn field_spheres_rest_on_ground_within_radius_range() {
+        let p = params(5000);
+        let s = generate(&p);
+        for k in 0..s.len() {
+            assert_eq!(s.cy[k], s.r[k], "sphere {k} does not touch y = 0");
+            assert!(s.r[k] >= p.radius_min as f32 && s.r[k] <= p.radius_max as f32);
+        }
+    }
+
+    #[test]
+    fn field_is_centred_and_spans_n_cells() {
+        let p = FieldParams {
+            center: [10.0, -4.0],
+            ..params(10_000)
+        };
+        let s = generate(&p);
+        let (min_x, max_x) =
+            s.cx.iter()
+                .fold((f32::MAX, f32::MIN), |(a, b), &x| (a.min(x), b.max(x)));
+        let (min_z, max_z) =
+            s.cz.iter()
+                .fold((f32::MAX, f32::MIN), |(a, b), &x| (a.min(x), b.max(x)));
+        // 100 cells of 1.0 centred at (10, -4): centres within [-40, 60] x [-54, 46], near the edges.
+        assert!(
+            min_x >= -40.0 && max_x <= 60.0 && min_x < -39.0 && max_x > 59.0,
+            "{min_x} {max_x}"
+        );
+        assert!(
+            min_z >= -54.0 && max_z <= 46.0 && min_z < -53.0 && max_z > 45.0,
+            "{min_z} {max_z}"
+        );
+    }
+
+    #[test]
+    fn field_mirror_fraction_is_close_to_requested() {
+        for fraction in [0.5, 0.2] {
+            let p = FieldParams {
+                mirror_fraction: fraction,
+                ..params(100_000)
+            };
+            let s = generate(&p);
+            let mirrors = s.material.iter().filter(|&&m| m == 2).count() as f64;
+            let expected = fraction * 100_000.0;
+            // 5 sigma of a binomial with n = 1e5 is at most ~790.
+            assert!(
+                (mirrors - expected).abs() < 800.0,
+                "fraction {fraction}: {mirrors} mirrors"
+            );
+            // The diffuse pick is uniform between the two diffuse materials.
+            let zeros = s.material.iter().filter(|&&m| m == 0).count() as f64;
+            let ones = s.material.iter().filter(|&&m| m == 1).count() as f64;
+            assert!((zeros - ones).abs() < 1600.0, "{zeros} vs {ones}");
+        }
+    }
+
+    #[test]
+    fn field_with_no_mirrors_uses_only_diffuse() {
+        let p = FieldParams {
+            mirror_fraction: 0.0,
+            mirror_materials: vec![],
+            ..params(1000)
+        };
+        assert!(generate(&p).material.iter().all(|&m| m < 2));
+    }
+
+    #[test]
+    fn field_appends_after_existing_spheres() {
+        let mut s = Spheres::default();
+        s.push([1.0, 2.0, 3.0], 0.5, 9);
+        field(&params(100), &mut s).unwrap();
+        assert_eq!(s.len(), 101);
+        assert_eq!(s.center(0), [1.0, 2.0, 3.0]);
+        assert_eq!(s.cx[1..], generate(&params(100)).cx[..]);
+    }
+
+    #[test]
+    fn field_rejects_bad_parameters() {
+        let cases: Vec<(FieldParams, &str)> = vec![
+            (params(0), "count"),
+            (
+                FieldParams {
+                    spacing: 0.0,
+                    ..params(10)
+                },
+                "spacing",
+            ),
+            (
+                FieldParams {
+                    radius_min: -0.1,
+                    ..params(10)
+                },
+                "radius_min",
+            ),
+            (
+                FieldParams {
+                    radius_max: 0.1,
+                    ..params(10)
+                },
+                "radius_max",
+            ),
+            (
+                FieldParams {
+                    radius_max: 0.5,
+                    ..params(10)
+                },
+                "spacing/2",
+            ),
+            (
+                FieldParams {
+                    mirror_fraction: 1.5,
+                    ..params(10)
+                },
+                "mirror_fraction",
+            ),
+            (
+                FieldParams {
+                    mirror_fraction: f64::NAN,
+                    ..params(10)
+                },
+                "mirror_fraction",
+            ),
+            (
+                FieldParams {
+                    mirror_materials: vec![],
+                    ..params(10)
+                },
+                "mirror_materials",
+            ),
+            (
+                FieldParams {
+                    diffuse_materials: vec![],
+                    ..params(10)
+                },
+                "diffuse_materials",
+            ),
+            (
+                FieldParams {
+                    count: 5_000_000_000,
+                    ..params(10)
+                },
+                "count 5000000000",
+            ),
+            (
+                FieldParams {
+                    center: [1e9, 0.0],
+                    ..params(10)
+                },
+                "rounding",
+            ),
+        ];
+        for (p, needle) in cases {
+            let err = field(&p, &mut Spheres::default()).unwrap_err();
+            assert!(err.contains(needle), "{needle:?} not in {err:?}");
+        }
+    }
+
+    #[test]
+    fn budget_names_both_numbers() {
+        // More than any machine has: 1e9 spheres is 92 GB by the estimate above, but the index
+        // limit catches it on small machines too. Either way the count is named.
+        let err = check_sphere_budget(prim_id::MAX_INDEX as u64 + 1, 0).unwrap_err();
+        assert!(err.contains("count 1073741824"), "{err}");
+        if let Some(avail) = available_memory_bytes() {
+            let too_many = avail / BYTES_PER_SPHERE + 1;
+            let err = check_sphere_budget(too_many, 0).unwrap_err();
+            assert!(
+                err.contains("would need about") && err.contains("is available"),
+                "{err}"
+            );
+        }
+        assert!(check_sphere_budget(1000, 10).is_ok());
+    }
+
+    #[test]
+    fn meminfo_is_parsed_in_kilobytes() {
+        let text = "MemTotal:       32000000 kB\nMemFree:  1 kB\nMemAvailable:   24418512 kB\n";
+        assert_eq!(parse_mem_available(text), Some(24418512 * 1024));
+        assert_eq!(parse_mem_available("MemTotal: 5 kB\n"), None);
+    }
+
+    #[test]
+    fn cells_per_side_is_the_ceiling_square_root() {
+        for (count, n) in [
+            (1, 1),
+            (2, 2),
+            (4, 2),
+            (5, 3),
+            (100, 10),
+            (101, 11),
+            (1_000_000, 1000),
+        ] {
+            assert_eq!(cells_per_side(count), n, "count {count}");
+        }
+    }
+
+    #[test]
+    fn grid_lays_out_lattice_with_cycling_materials() {
+        let p = GridParams {
+            counts: [3, 2, 2],
+            spacing: 2.0,
+            radius: 0.5,
+            origin: [1.0, 0.0, 0.0],
+            materials: vec![4, 5],
+        };
+        let mut s = Spheres::default();
+        grid(&p, &mut s).unwrap();
+        assert_eq!(s.len(), 12);
+        assert_eq!(s.center(0), [1.0, 0.0, 0.0]);
+        assert_eq!(s.center(1), [3.0, 0.0, 0.0]);
+        assert_eq!(s.center(3), [1.0, 2.0, 0.0]);
+        assert_eq!(s.center(11), [5.0, 2.0, 2.0]);
+        assert_eq!(&s.material[..4], &[4, 5, 4, 5]);
+        assert!(
+            grid(
+                &GridParams {
+                    counts: [0, 1, 1],
+                    ..p.clone()
+                },
+                &mut s
+            )
+            .unwrap_err()
+            .contains("counts")
+        );
+        assert!(
+            grid(
+                &GridParams {
+                    materials: vec![],
+                    ..p
+                },
+                &mut s
+            )
+            .unwrap_err()
+            .contains("materials")
+        );
+    }
+}

@@ -1,0 +1,257 @@
+//! The in-memory scene: SoA geometry, materials, lights, camera and render settings.
+//!
+//! Loading and validation live in `file` (TOML), `generate` (procedural sets) and `sphere_list`
+//! (plain-text particle files). Everything here is already validated: finite, positive radii,
+//! material indices in range, unit plane normals.
+
+pub mod file;
+pub mod generate;
+pub mod sphere_list;
+
+pub use file::{load, load_str};
+
+/// The largest accepted image side, in pixels.
+pub const MAX_RESOLUTION: u32 = 16384;
+
+/// Primitive ids carry their kind in the top two bits, so one `u32` names any primitive.
+pub mod prim_id {
+    pub const KIND_SHIFT: u32 = 30;
+    pub const INDEX_MASK: u32 = (1 << KIND_SHIFT) - 1;
+    pub const SPHERE: u32 = 0;
+    pub const PLANE: u32 = 1 << KIND_SHIFT;
+    pub const TRIANGLE: u32 = 2 << KIND_SHIFT;
+    /// No primitive: the ray missed.
+    pub const MISS: u32 = u32::MAX;
+    /// The most primitives of one kind an id can name.
+    pub const MAX_INDEX: usize = INDEX_MASK as usize;
+}
+
+/// Spheres as structure-of-arrays. After the BVH build they are in leaf order.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct Spheres {
+    pub cx: Vec<f32>,
+    pub cy: Vec<f32>,
+    pub cz: Vec<f32>,
+    pub r: Vec<f32>,
+    pub material: Vec<u32>,
+}
+
+impl Spheres {
+    pub fn len(&self) -> usize {
+        self.r.len()
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.r.is_empty()
+    }
+
+    pub fn with_capacity(n: usize) -> Self {
+        Spheres {
+            cx: Vec::with_capacity(n),
+            cy: Vec::with_capacity(n),
+            cz: Vec::with_capacity(n),
+            r: Vec::with_capacity(n),
+            material: Vec::with_capacity(n),
+        }
+    }
+
+    pub fn push(&mut self, center: [f32; 3], radius: f32, material: u32) {
+        self.cx.push(center[0]);
+        self.cy.push(center[1]);
+        self.cz.push(center[2]);
+        self.r.push(radius);
+        self.material.push(material);
+    }
+
+    pub fn center(&self, i: usize) -> [f32; 3] {
+        [self.cx[i], self.cy[i], self.cz[i]]
+    }
+
+    pub fn append(&mut self, other: &mut Spheres) {
+        self.cx.append(&mut other.cx);
+        self.cy.append(&mut other.cy);
+        self.cz.append(&mut other.cz);
+        self.r.append(&mut other.r);
+        self.material.append(&mut other.material);
+    }
+
+    /// Reorders every array so that new index `k` holds old index `order[k]`.
+    pub fn permute(&mut self, order: &[u32]) {
+        debug_assert_eq!(order.len(), self.len());
+        fn gather<T: Copy>(v: &[T], order: &[u32]) -> Vec<T> {
+            order.iter().map(|&i| v[i as usize]).collect()
+        }
+        self.cx = gather(&self.cx, order);
+        self.cy = gather(&self.cy, order);
+        self.cz = gather(&self.cz, order);
+        self.r = gather(&self.r, order);
+        self.material = gather(&self.material, order);
+    }
+
+    /// Bytes held by the SoA arrays (not counting spare capacity).
+    pub fn bytes(&self) -> usize {
+        self.len() * (4 * 4 + 4)
+    }
+}
+
+/// Infinite planes `P·N + D = 0` as structure-of-arrays; `N` is unit length.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct Planes {
+    pub nx: Vec<f32>,
+    pub ny: Vec<f32>,
+    pub nz: Vec<f32>,
+    pub d: Vec<f32>,
+    pub material: Vec<u32>,
+}
+
+impl Planes {
+    pub fn len(&self) -> usize {
+        self.d.len()
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.d.is_empty()
+    }
+
+    pub fn push(&mut self, normal: [f32; 3], d: f32, material: u32) {
+        self.nx.push(normal[0]);
+        self.ny.push(normal[1]);
+        self.nz.push(normal[2]);
+        self.d.push(d);
+        self.material.push(material);
+    }
+
+    pub fn bytes(&self) -> usize {
+        self.len() * (4 * 4 + 4)
+    }
+}
+
+/// What a surface does with light.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum MaterialKind {
+    /// Lambertian: albedo times the sum of unshadowed point-light contributions.
+    Diffuse,
+    /// Perfect mirror: colour (the absorption) times the reflected radiance; no direct light.
+    Mirror,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Material {
+    pub kind: MaterialKind,
+    pub color: [f32; 3],
+}
+
+/// A point light. Its irradiance at distance `d` is `color * intensity / d²`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Light {
+    pub position: [f32; 3],
+    pub color: [f32; 3],
+    pub intensity: f32,
+}
+
+impl Light {
+    /// `E` of the lecture: the light's colour scaled by its intensity.
+    pub fn emission(&self) -> [f32; 3] {
+        [
+            self.color[0] * self.intensity,
+            self.color[1] * self.intensity,
+            self.color[2] * self.intensity,
+        ]
+    }
+}
+
+/// A pinhole camera.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Camera {
+    pub position: [f32; 3],
+    pub look_at: [f32; 3],
+    pub up: [f32; 3],
+    pub vfov_deg: f32,
+    pub width: u32,
+    pub height: u32,
+}
+
+/// Ray/sphere formula: a speed-against-error knob.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum SphereFormula {
+    /// `b² − c` and `(−b ± √disc)`: cancels for small spheres far away and near huge spheres.
+    Naive,
+    /// Hearn & Baker discriminant and the `q`, `c/q` roots (Ray Tracing Gems, ch. 7).
+    #[default]
+    Robust,
+}
+
+/// How secondary-ray origins are pushed off the surface.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub enum OffsetMode {
+    /// A fixed distance along the normal, in world units.
+    Epsilon(f32),
+    /// Proportional to coordinate magnitude (Wächter & Binder, Ray Tracing Gems, ch. 6).
+    #[default]
+    Scaled,
+}
+
+/// Exact or estimated reciprocal and square root in the packet kernels.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum ApproxMath {
+    #[default]
+    Exact,
+    /// The hardware estimate (about 12 bits) as it comes.
+    Estimate,
+    /// The estimate refined by one Newton–Raphson step (about 22 bits).
+    EstimateNewton,
+}
+
+/// Render settings, including the speed-against-error knobs. The defaults are the accurate ones.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Settings {
+    /// The deepest reflection ray traced; primary rays are depth 0.
+    pub max_depth: u32,
+    /// Radiance of a ray that hits nothing.
+    pub background: [f32; 3],
+    pub sphere_formula: SphereFormula,
+    pub offset: OffsetMode,
+    pub approx_math: ApproxMath,
+    /// Reflection rays whose largest colour-weight component is below this are dropped (0 = keep all).
+    pub weight_cutoff: f32,
+}
+
+impl Default for Settings {
+    fn default() -> Self {
+        Settings {
+            max_depth: 5,
+            background: [0.0; 3],
+            sphere_formula: SphereFormula::Robust,
+            offset: OffsetMode::Scaled,
+            approx_math: ApproxMath::Exact,
+            weight_cutoff: 0.0,
+        }
+    }
+}
+
+/// A validated scene, ready to render.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Scene {
+    pub spheres: Spheres,
+    pub planes: Planes,
+    pub materials: Vec<Material>,
+    pub lights: Vec<Light>,
+    pub camera: Camera,
+    pub settings: Settings,
+}
+
+impl Scene {
+    /// Bytes of geometry, materials and lights (not counting an acceleration structure).
+    pub fn bytes(&self) -> usize {
+        self.spheres.bytes()
+            + self.planes.bytes()
+            + self.materials.len() * std::mem::size_of::<Material>()
+            + self.lights.len() * std::mem::size_of::<Light>()
+    }
+
+    pub fn has_mirrors(&self) -> bool {
+        self.materials
+            .iter()
+            .any(|m| m.kind == MaterialKind::Mirror)
+    }
+}

@@ -1,0 +1,446 @@
+//! The SIMD layer: the only module that names `wide`.
+//!
+//! It holds the 8-lane float and mask aliases, `Vec3x8`, the safe reciprocal, approximate
+//! reciprocal/square-root variants, and the lane-compaction helpers the reflection wave uses.
+//! A mask is an `F8` whose lanes are all-ones (true) or all-zeros (false), as `wide` produces.
+
+use wide::{f32x8, u32x8};
+
+/// Lanes per packet.
+pub const LANES: usize = 8;
+
+/// Eight `f32` lanes.
+pub type F8 = f32x8;
+/// Eight lane masks, stored as floats whose bits are all ones or all zeros.
+pub type Mask8 = f32x8;
+/// Eight `u32` lanes (primitive ids).
+pub type U8 = u32x8;
+
+/// Below this magnitude a divisor is replaced by `±SAFE_RCP_MIN` before taking `1/x`, so that a
+/// zero direction component yields a huge finite reciprocal instead of ±inf; the slab test then
+/// never forms `0 · inf = NaN`. The value is the smallest normal f32, so every nonzero normal
+/// divisor is left exactly as it is.
+pub const SAFE_RCP_MIN: f32 = f32::MIN_POSITIVE;
+
+#[inline]
+pub fn splat(x: f32) -> F8 {
+    F8::splat(x)
+}
+
+#[inline]
+pub fn from_array(a: [f32; LANES]) -> F8 {
+    F8::new(a)
+}
+
+#[inline]
+pub fn to_array(v: F8) -> [f32; LANES] {
+    v.to_array()
+}
+
+// ----- masks -----------------------------------------------------------------------------------
+
+/// The mask with every lane true.
+#[inline]
+pub fn mask_all() -> Mask8 {
+    F8::from_bits(u32x8::splat(u32::MAX))
+}
+
+/// The mask with every lane false.
+#[inline]
+pub fn mask_none() -> Mask8 {
+    F8::splat(0.0)
+}
+
+/// The mask whose lane `i` is set when bit `i` of `bits` is.
+#[inline]
+pub fn mask_from_bits(bits: u32) -> Mask8 {
+    let lane_bit = u32x8::new([1, 2, 4, 8, 16, 32, 64, 128]);
+    let set = (u32x8::splat(bits) & lane_bit).simd_eq(lane_bit);
+    F8::from_bits(set)
+}
+
+/// Bit `i` of the result is lane `i` of the mask.
+#[inline]
+pub fn mask_bits(m: Mask8) -> u32 {
+    m.to_bitmask()
+}
+
+#[inline]
+pub fn any(m: Mask8) -> bool {
+    m.any()
+}
+
+#[inline]
+pub fn none(m: Mask8) -> bool {
+    !m.any()
+}
+
+#[inline]
+pub fn and(a: Mask8, b: Mask8) -> Mask8 {
+    a & b
+}
+
+#[inline]
+pub fn or(a: Mask8, b: Mask8) -> Mask8 {
+    a | b
+}
+
+/// `a & !b`.
+#[inline]
+pub fn and_not(a: Mask8, b: Mask8) -> Mask8 {
+    a & !b
+}
+
+#[inline]
+pub fn lt(a: F8, b: F8) -> Mask8 {
+    a.simd_lt(b)
+}
+
+#[inline]
+pub fn le(a: F8, b: F8) -> Mask8 {
+    a.simd_le(b)
+}
+
+#[inline]
+pub fn gt(a: F8, b: F8) -> Mask8 {
+    a.simd_gt(b)
+}
+
+#[inline]
+pub fn ge(a: F8, b: F8) -> Mask8 {
+    a.simd_ge(b)
+}
+
+/// Lane-wise `m ? a : b`. Lanes of `b` where `m` is false come back bit for bit.
+#[inline]
+pub fn select(m: Mask8, a: F8, b: F8) -> F8 {
+    m.select(a, b)
+}
+
+/// Lane-wise `m ? a : b` on `u32` lanes.
+#[inline]
+pub fn select_u(m: Mask8, a: U8, b: U8) -> U8 {
+    let mu = m.to_bits();
+    (mu & a) | (!mu & b)
+}
+
+#[inline]
+pub fn u_splat(x: u32) -> U8 {
+    U8::splat(x)
+}
+
+#[inline]
+pub fn u_to_array(v: U8) -> [u32; LANES] {
+    v.to_array()
+}
+
+#[inline]
+pub fn u_from_array(a: [u32; LANES]) -> U8 {
+    U8::new(a)
+}
+
+// ----- arithmetic --------------------------------------------------------------------------------
+
+/// IEEE square root, correctly rounded: bit-identical to `f32::sqrt`.
+#[inline]
+pub fn sqrt(x: F8) -> F8 {
+    x.sqrt()
+}
+
+/// `min` and `max` with a known NaN rule: when either operand is NaN the result is the other one
+/// (like `f32::min`). The slab test relies on this to drop NaN slabs.
+#[inline]
+pub fn min(a: F8, b: F8) -> F8 {
+    a.min(b)
+}
+
+#[inline]
+pub fn max(a: F8, b: F8) -> F8 {
+    a.max(b)
+}
+
+/// `min`/`max` as one instruction; with a NaN operand they return `b`. Only for operands that are
+/// known not to be NaN (slab distances built from `safe_rcp`).
+#[inline]
+pub fn fast_min(a: F8, b: F8) -> F8 {
+    a.fast_min(b)
+}
+
+#[inline]
+pub fn fast_max(a: F8, b: F8) -> F8 {
+    a.fast_max(b)
+}
+
+/// `|x| < SAFE_RCP_MIN ? ±SAFE_RCP_MIN : x`, keeping the sign of `x` (so -0 maps to -MIN).
+#[inline]
+pub fn safe_divisor1(x: f32) -> f32 {
+    if x.abs() < SAFE_RCP_MIN {
+        SAFE_RCP_MIN.copysign(x)
+    } else {
+        x
+    }
+}
+
+/// The scalar form of `safe_rcp`: `1 / safe_divisor1(x)`, finite for every finite or zero `x`.
+#[inline]
+pub fn safe_rcp1(x: f32) -> f32 {
+    1.0 / safe_divisor1(x)
+}
+
+/// The 8-wide safe reciprocal; lane for lane identical to `safe_rcp1`.
+#[inline]
+pub fn safe_rcp(x: F8) -> F8 {
+    let tiny = x.abs().simd_lt(F8::splat(SAFE_RCP_MIN));
+    let d = select(tiny, F8::splat(SAFE_RCP_MIN).copysign(x), x);
+    F8::splat(1.0) / d
+}
+
+/// The hardware reciprocal estimate (`vrcpps`, relative error below 1.5·2⁻¹²) of the safe divisor.
+/// It has no scalar twin: it exists to measure what the estimate costs in error.
+#[inline]
+pub fn safe_rcp_estimate(x: F8) -> F8 {
+    let tiny = x.abs().simd_lt(F8::splat(SAFE_RCP_MIN));
+    select(tiny, F8::splat(SAFE_RCP_MIN).copysign(x), x).recip()
+}
+
+/// The estimate refined by one Newton–Raphson step, `r' = r·(2 − x·r)`: about 22 good bits.
+#[inline]
+pub fn safe_rcp_newton(x: F8) -> F8 {
+    let tiny = x.abs().simd_lt(F8::splat(SAFE_RCP_MIN));
+    let d = select(tiny, F8::splat(SAFE_RCP_MIN).copysign(x), x);
+    let r = d.recip();
+    r * (F8::splat(2.0) - d * r)
+}
+
+/// The hardware reciprocal square root estimate (`vrsqrtps`, relative error below 1.5·2⁻¹²).
+#[inline]
+pub fn rsqrt_estimate(x: F8) -> F8 {
+    x.recip_sqrt()
+}
+
+/// `rsqrt_estimate` refined by one Newton step, `r' = r·(1.5 − 0.5·x·r²)`.
+#[inline]
+pub fn rsqrt_newton(x: F8) -> F8 {
+    let r = x.recip_sqrt();
+    r * (F8::splat(1.5) - F8::splat(0.5) * x * r * r)
+}
+
+/// Scalar twin of a lane's `gather`: used by tests.
+#[inline]
+pub fn gather(values: &[f32], idx: [u32; LANES], mask: u32) -> F8 {
+    let mut out = [0.0f32; LANES];
+    for lane in 0..LANES {
+        if mask & (1 << lane) != 0 {
+            out[lane] = values[idx[lane] as usize];
+        }
+    }
+    F8::new(out)
+}
+
+// ----- Vec3x8 ------------------------------------------------------------------------------------
+
+/// Eight 3-vectors in SoA form: one `F8` per component.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct Vec3x8 {
+    pub x: F8,
+    pub y: F8,
+    pub z: F8,
+}
+
+impl Vec3x8 {
+    #[inline]
+    pub fn new(x: F8, y: F8, z: F8) -> Self {
+        Vec3x8 { x, y, z }
+    }
+
+    /// Every lane holds `v`.
+    #[inline]
+    pub fn splat(v: [f32; 3]) -> Self {
+        Vec3x8 {
+            x: F8::splat(v[0]),
+            y: F8::splat(v[1]),
+            z: F8::splat(v[2]),
+        }
+    }
+
+    /// Builds a packet from eight scalar vectors.
+    #[inline]
+    pub fn from_lanes(v: [[f32; 3]; LANES]) -> Self {
+        let mut x = [0.0; LANES];
+        let mut y = [0.0; LANES];
+        let mut z = [0.0; LANES];
+        for i in 0..LANES {
+            x[i] = v[i][0];
+            y[i] = v[i][1];
+            z[i] = v[i][2];
+        }
+        Vec3x8::new(F8::new(x), F8::new(y), F8::new(z))
+    }
+
+    /// Lane `i` as a scalar vector.
+    #[inline]
+    pub fn lane(&self, i: usize) -> [f32; 3] {
+        [
+            self.x.as_array()[i],
+            self.y.as_array()[i],
+            self.z.as_array()[i],
+        ]
+    }
+
+    #[inline]
+    pub fn set_lane(&mut self, i: usize, v: [f32; 3]) {
+        self.x.as_mut_array()[i] = v[0];
+        self.y.as_mut_array()[i] = v[1];
+        self.z.as_mut_array()[i] = v[2];
+    }
+
+    /// `(x·x' + y·y') + z·z'`, the order `Real::dot` uses.
+    #[inline]
+    pub fn dot(self, o: Self) -> F8 {
+        self.x * o.x + self.y * o.y + self.z * o.z
+    }
+
+    #[inline]
+    pub fn cross(self, o: Self) -> Self {
+        Vec3x8::new(
+            self.y * o.z - self.z * o.y,
+            self.z * o.x - self.x * o.z,
+            self.x * o.y - self.y * o.x,
+        )
+    }
+
+    /// `v / |v|`, dividing each component by the length: bit-identical to `Real::normalize`.
+    #[inline]
+    pub fn normalize(self) -> Self {
+        let len = self.dot(self).sqrt();
+        Vec3x8::new(self.x / len, self.y / len, self.z / len)
+    }
+
+    /// `v · rsqrt(v·v)` with the hardware estimate, optionally Newton-refined.
+    #[inline]
+    pub fn normalize_approx(self, newton: bool) -> Self {
+        let d = self.dot(self);
+        let inv = if newton {
+            rsqrt_newton(d)
+        } else {
+            rsqrt_estimate(d)
+        };
+        self * inv
+    }
+
+    /// Lane-wise `m ? a : b`.
+    #[inline]
+    pub fn select(m: Mask8, a: Self, b: Self) -> Self {
+        Vec3x8::new(
+            select(m, a.x, b.x),
+            select(m, a.y, b.y),
+            select(m, a.z, b.z),
+        )
+    }
+
+    /// Component-wise product.
+    #[inline]
+    pub fn mul_v(self, o: Self) -> Self {
+        Vec3x8::new(self.x * o.x, self.y * o.y, self.z * o.z)
+    }
+
+    /// Component-wise division by one scalar per lane.
+    #[inline]
+    pub fn div_s(self, s: F8) -> Self {
+        Vec3x8::new(self.x / s, self.y / s, self.z / s)
+    }
+}
+
+impl std::ops::Add for Vec3x8 {
+    type Output = Self;
+    #[inline]
+    fn add(self, o: Self) -> Self {
+        Vec3x8::new(self.x + o.x, self.y + o.y, self.z + o.z)
+    }
+}
+
+impl std::ops::Sub for Vec3x8 {
+    type Output = Self;
+    #[inline]
+    fn sub(self, o: Self) -> Self {
+        Vec3x8::new(self.x - o.x, self.y - o.y, self.z - o.z)
+    }
+}
+
+impl std::ops::Neg for Vec3x8 {
+    type Output = Self;
+    #[inline]
+    fn neg(self) -> Self {
+        Vec3x8::new(-self.x, -self.y, -self.z)
+    }
+}
+
+impl std::ops::Mul<F8> for Vec3x8 {
+    type Output = Self;
+    #[inline]
+    fn mul(self, s: F8) -> Self {
+        Vec3x8::new(self.x * s, self.y * s, self.z * s)
+    }
+}
+
+// ----- lane compaction ---------------------------------------------------------------------------
+
+/// Calls `f(lane)` for every set bit of `bits`, lowest lane first: the stable order in which the
+/// reflection wave appends its rays, so that neighbouring pixels stay neighbours.
+#[inline]
+pub fn for_each_lane(mut bits: u32, mut f: impl FnMut(usize)) {
+    while bits != 0 {
+        let lane = bits.trailing_zeros() as usize;
+        f(lane);
+        bits &= bits - 1;
+    }
+}
+
+/// Appends the lanes of `v` selected by `bits` to `out`, in lane order; returns how many.
+#[inline]
+pub fn compact_into(v: F8, bits: u32, out: &mut Vec<f32>) -> usize {
+    let a = v.to_array();
+    let before = out.len();
+    for_each_lane(bits, |lane| out.push(a[lane]));
+    out.len() - before
+}
+
+/// Loads lanes `start..start + LANES` of `src` (padding past the end with `fill`) and returns the
+/// packet with the mask of lanes that hold real entries: the full packets and the masked tail of a
+/// compacted queue.
+#[inline]
+pub fn load_packet(src: &[f32], start: usize, fill: f32) -> (F8, Mask8) {
+    let n = src.len().saturating_sub(start).min(LANES);
+    let mut a = [fill; LANES];
+    a[..n].copy_from_slice(&src[start..start + n]);
+    (F8::new(a), mask_from_bits((1u32 << n) - 1))
+}
+
+// ----- integer-ULP offsets -------------------------------------------------------------------------
+
+/// Wächter & Binder's integer step (Ray Tracing Gems, ch. 6) for one coordinate: `p` moved by
+/// `trunc(int_scale · n)` units in the last place, away from zero when the step points away from
+/// zero. Scalar twin: `offset_ulps1`.
+#[inline]
+pub fn offset_ulps(p: F8, n: F8, int_scale: f32) -> F8 {
+    let of = (F8::splat(int_scale) * n).trunc_int();
+    let neg = p.simd_lt(F8::splat(0.0));
+    let step = neg.select(
+        wide::bytemuck::cast::<wide::i32x8, F8>(-of),
+        wide::bytemuck::cast::<wide::i32x8, F8>(of),
+    );
+    let bits =
+        wide::bytemuck::cast::<F8, wide::i32x8>(p) + wide::bytemuck::cast::<F8, wide::i32x8>(step);
+    wide::bytemuck::cast::<wide::i32x8, F8>(bits)
+}
+
+/// The scalar form of `offset_ulps`.
+#[inline]
+pub fn offset_ulps1(p: f32, n: f32, int_scale: f32) -> f32 {
+    let of = (int_scale * n) as i32;
+    let step = if p < 0.0 { of.wrapping_neg() } else { of };
+    f32::from_bits((p.to_bits() as i32).wrapping_add(step) as u32)
+}
+
+#[cfg(test)]
+mod tests;
