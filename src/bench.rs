@@ -1,16 +1,317 @@
-//! `wavetrace bench`: frame timing of a scene, and the field-generator scaling study.
+//! `wavetrace bench`: frame timing of one scene, and the field-generator scaling study.
+//!
+//! Figures are medians over repeated runs on this (shared, noisy) machine. Per-class throughput
+//! comes from one extra instrumented frame (timers around each wave and each shadow query), so
+//! the timed frames themselves carry no timer overhead.
+
+use std::path::{Path, PathBuf};
+use std::time::{Duration, Instant};
 
 use clap::Args;
-use std::path::PathBuf;
+use serde::Serialize;
 
-use crate::error::Result;
+use crate::accel::{Accel, SphereSearch};
+use crate::bvh::BuildParams;
+use crate::cli::{SceneOverrides, load_scene, ms, with_threads};
+use crate::error::{Error, Result};
+use crate::render::{self, Mode, Stats};
+use crate::scene::Scene;
 
 #[derive(Args, Debug)]
 pub struct BenchArgs {
-    /// The scene file (TOML); not needed with --scaling.
+    /// The scene file (TOML). With --scaling, the field scene whose generator is resized
+    /// (default scenes/million_spheres.toml).
     pub scene: Option<PathBuf>,
+    /// Timed frames after one warm-up frame.
+    #[arg(long, default_value_t = 10)]
+    pub frames: usize,
+    /// BVH builds to time (the median is reported).
+    #[arg(long, default_value_t = 3)]
+    pub builds: usize,
+    /// Worker threads (default: all cores).
+    #[arg(long)]
+    pub threads: Option<usize>,
+    /// Renderer to time.
+    #[arg(long, value_enum, default_value_t = Mode::Packet)]
+    pub mode: Mode,
+    /// Print one JSON object instead of text.
+    #[arg(long)]
+    pub json: bool,
+    /// Time build and frame over N = 1e3, 1e4, 1e5, 1e6 field spheres at 1 and 2 threads.
+    #[arg(long)]
+    pub scaling: bool,
+    /// Where --scaling writes its table (.md) and plot (.png).
+    #[arg(long, default_value = "bench-out")]
+    pub out: PathBuf,
+    #[command(flatten)]
+    pub overrides: SceneOverrides,
 }
 
-pub fn run(_a: &BenchArgs) -> Result<()> {
-    Err(crate::error::Error::input("bench: not yet implemented"))
+/// Throughput of one ray class.
+#[derive(Serialize, Debug, Clone)]
+pub struct ClassFigure {
+    pub class: String,
+    pub rays: u64,
+    /// Lane occupancy of this class's packets, 0..1 (packet mode only).
+    pub occupancy: Option<f64>,
+    pub packets: u64,
+    /// From the instrumented frame (packet mode only).
+    pub mrays_per_s: Option<f64>,
+}
+
+#[derive(Serialize, Debug, Clone)]
+pub struct BenchReport {
+    pub scene: String,
+    pub mode: String,
+    pub threads: usize,
+    pub width: u32,
+    pub height: u32,
+    pub max_depth: u32,
+    pub spheres: usize,
+    pub build_ms_median: f64,
+    pub build_ms_all: Vec<f64>,
+    pub frame_ms_median: f64,
+    pub frame_ms_min: f64,
+    pub frame_ms_max: f64,
+    pub frames: usize,
+    pub rays_total: u64,
+    pub mrays_per_s_total: f64,
+    pub classes: Vec<ClassFigure>,
+    pub nodes_per_closest_ray: f64,
+    pub nodes_per_shadow_ray: f64,
+    pub bvh_nodes: usize,
+    pub bvh_depth: u32,
+    pub memory_bytes: usize,
+    pub bytes_per_sphere: f64,
+}
+
+pub fn median(v: &[f64]) -> f64 {
+    let mut s = v.to_vec();
+    s.sort_by(f64::total_cmp);
+    if s.is_empty() {
+        return f64::NAN;
+    }
+    let m = s.len() / 2;
+    if s.len() % 2 == 1 {
+        s[m]
+    } else {
+        0.5 * (s[m - 1] + s[m])
+    }
+}
+
+/// Builds the accelerator `builds` times; returns the last one and every build time.
+fn timed_builds(
+    scene: &Scene,
+    builds: usize,
+    search: SphereSearch,
+    params: BuildParams,
+) -> (Accel, Vec<f64>) {
+    let mut times = Vec::new();
+    let mut accel = None;
+    for _ in 0..builds.max(1) {
+        let a = Accel::new(scene.clone(), search, params);
+        times.push(ms(a.build_time));
+        accel = Some(a);
+    }
+    (accel.expect("at least one build"), times)
+}
+
+/// Times `frames` frames after a warm-up; returns per-frame times and the stats of one frame.
+pub fn time_frames(accel: &Accel, mode: Mode, frames: usize) -> (Vec<f64>, Stats) {
+    let (_, stats) = render::render(accel, mode, &|| {});
+    let mut times = Vec::new();
+    for _ in 0..frames.max(1) {
+        let start = Instant::now();
+        let _ = render::render(accel, mode, &|| {});
+        times.push(ms(start.elapsed()));
+    }
+    (times, stats)
+}
+
+fn report(name: &str, scene: Scene, a: &BenchArgs) -> BenchReport {
+    let spheres = scene.spheres.len();
+    let (w, h, depth) = (
+        scene.camera.width,
+        scene.camera.height,
+        scene.settings.max_depth,
+    );
+    let (accel, build_times) = timed_builds(
+        &scene,
+        a.builds,
+        a.overrides.search(),
+        a.overrides.build_params(),
+    );
+    drop(scene);
+    let (frame_times, stats) = time_frames(&accel, a.mode, a.frames);
+    let timed =
+        (a.mode == Mode::Packet).then(|| render::packet::render_with(&accel, &|| {}, true).1);
+    let threads = rayon::current_num_threads() as f64;
+    // Instrumented times are summed over threads; divide by the thread count for wall time.
+    let mrays =
+        |rays: u64, nanos: u64| (nanos > 0).then(|| rays as f64 / (nanos as f64 / threads) * 1e3);
+    let mut classes = Vec::new();
+    for k in 0..=stats.deepest_wave() {
+        let t = timed.as_ref();
+        classes.push(ClassFigure {
+            class: if k == 0 {
+                "primary".into()
+            } else {
+                format!("bounce{k}")
+            },
+            rays: stats.rays[k],
+            occupancy: stats.occupancy(k),
+            packets: stats.packets[k],
+            mrays_per_s: t.and_then(|t| {
+                mrays(
+                    stats.rays[k],
+                    t.wave_nanos[k].saturating_sub(t.shadow_nanos[k]),
+                )
+            }),
+        });
+    }
+    let shadow_rays = stats.total_shadow_rays();
+    let shadow_packets: u64 = stats.shadow_packets.iter().sum();
+    classes.push(ClassFigure {
+        class: "shadow".into(),
+        rays: shadow_rays,
+        occupancy: (shadow_packets > 0).then(|| shadow_rays as f64 / (shadow_packets as f64 * 8.0)),
+        packets: shadow_packets,
+        mrays_per_s: timed
+            .as_ref()
+            .and_then(|t| mrays(shadow_rays, t.shadow_nanos.iter().sum())),
+    });
+    let closest_rays = stats.rays.iter().sum::<u64>().max(1);
+    let frame_median = median(&frame_times);
+    BenchReport {
+        scene: name.to_string(),
+        mode: a.mode.name().into(),
+        threads: rayon::current_num_threads(),
+        width: w,
+        height: h,
+        max_depth: depth,
+        spheres,
+        build_ms_median: median(&build_times),
+        build_ms_all: build_times,
+        frame_ms_median: frame_median,
+        frame_ms_min: frame_times.iter().copied().fold(f64::INFINITY, f64::min),
+        frame_ms_max: frame_times.iter().copied().fold(0.0, f64::max),
+        frames: frame_times.len(),
+        rays_total: stats.total_rays(),
+        mrays_per_s_total: stats.total_rays() as f64 / frame_median / 1e3,
+        classes,
+        nodes_per_closest_ray: stats.queries.closest.nodes as f64 / closest_rays as f64,
+        nodes_per_shadow_ray: stats.queries.occluded.nodes as f64 / shadow_rays.max(1) as f64,
+        bvh_nodes: accel.sphere_bvh.as_ref().map_or(0, |b| b.nodes.len()),
+        bvh_depth: accel.sphere_bvh.as_ref().map_or(0, |b| b.depth),
+        memory_bytes: accel.bytes(),
+        bytes_per_sphere: accel.bytes() as f64 / spheres.max(1) as f64,
+    }
+}
+
+fn print_report(r: &BenchReport) {
+    println!(
+        "scene: {} ({} spheres) at {}x{}, depth {}, mode {}, {} threads",
+        r.scene, r.spheres, r.width, r.height, r.max_depth, r.mode, r.threads
+    );
+    println!(
+        "BVH build: median {:.1} ms over {} builds ({} nodes, depth {})",
+        r.build_ms_median,
+        r.build_ms_all.len(),
+        r.bvh_nodes,
+        r.bvh_depth
+    );
+    println!(
+        "frame: median {:.2} ms, min {:.2} ms, max {:.2} ms over {} frames ({:.1} fps)",
+        r.frame_ms_median,
+        r.frame_ms_min,
+        r.frame_ms_max,
+        r.frames,
+        1e3 / r.frame_ms_median
+    );
+    println!(
+        "rays: {} per frame, {:.1} Mrays/s in total",
+        r.rays_total, r.mrays_per_s_total
+    );
+    for c in &r.classes {
+        let mut line = format!("{:>9}: {:>9} rays", c.class, c.rays);
+        if let Some(m) = c.mrays_per_s {
+            line += &format!(", {m:7.1} Mrays/s");
+        }
+        if let Some(o) = c.occupancy {
+            line += &format!(", {:>8} packets, occupancy {:5.1}%", c.packets, 100.0 * o);
+        }
+        println!("{line}");
+    }
+    println!(
+        "nodes visited: {:.1} per closest-hit ray, {:.1} per shadow ray (packet mode: per packet lane traced)",
+        r.nodes_per_closest_ray, r.nodes_per_shadow_ray
+    );
+    println!(
+        "memory: {} bytes scene + BVH, {:.1} bytes per sphere",
+        r.memory_bytes, r.bytes_per_sphere
+    );
+}
+
+pub fn run(a: &BenchArgs) -> Result<()> {
+    if a.scaling {
+        return crate::bench_scaling::run(a);
+    }
+    let path = a
+        .scene
+        .as_ref()
+        .ok_or_else(|| Error::input("bench: give a scene file (or --scaling)"))?;
+    if a.frames == 0 || a.frames > 10_000 {
+        return Err(Error::input(format!(
+            "--frames {}: must be between 1 and 10000",
+            a.frames
+        )));
+    }
+    let (scene, _) = load_scene(path, &a.overrides)?;
+    let r = with_threads(a.threads, || {
+        Ok(report(&path.display().to_string(), scene, a))
+    })?;
+    if a.json {
+        println!(
+            "{}",
+            serde_json::to_string_pretty(&r).expect("report serializes")
+        );
+    } else {
+        print_report(&r);
+    }
+    Ok(())
+}
+
+/// Loads `path`, sets its first generator's count to `count` and moves the field so that its
+/// near edge stays where the camera looks (z = −500 for spacing 1).
+pub fn field_scene_with_count(path: &Path, count: u64) -> Result<Scene> {
+    let text = std::fs::read_to_string(path)
+        .map_err(|e| Error::input(format!("{}: {e}", path.display())))?;
+    let mut table: toml::Table = text
+        .parse()
+        .map_err(|e| Error::input(format!("{}: {e}", path.display())))?;
+    let generator = table
+        .get_mut("generators")
+        .and_then(|g| g.as_array_mut())
+        .and_then(|g| g.first_mut())
+        .and_then(|g| g.as_table_mut())
+        .ok_or_else(|| Error::input(format!("{}: has no [[generators]]", path.display())))?;
+    let spacing = generator
+        .get("spacing")
+        .and_then(|s| s.as_float())
+        .unwrap_or(1.0);
+    let side = (count as f64).sqrt().ceil() * spacing;
+    generator.insert("count".into(), toml::Value::Integer(count as i64));
+    generator.insert(
+        "center".into(),
+        toml::Value::Array(vec![
+            toml::Value::Float(0.0),
+            toml::Value::Float(-500.0 * spacing + side / 2.0),
+        ]),
+    );
+    let base = path.parent().unwrap_or(Path::new("."));
+    crate::scene::load_str(&table.to_string(), &path.display().to_string(), base)
+}
+
+pub fn duration_ms(d: Duration) -> f64 {
+    ms(d)
 }

@@ -70,6 +70,12 @@ pub struct SceneOverrides {
     /// Search spheres by brute force instead of the BVH (for testing the BVH).
     #[arg(long, hide = true)]
     pub brute_force: bool,
+    /// SAH cost of a node visit relative to one primitive test (BVH tuning).
+    #[arg(long, hide = true)]
+    pub bvh_traversal_cost: Option<f32>,
+    /// Most primitives per BVH leaf (BVH tuning).
+    #[arg(long, hide = true)]
+    pub bvh_max_leaf: Option<usize>,
 }
 
 #[derive(clap::ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
@@ -165,6 +171,18 @@ impl SceneOverrides {
             s.weight_cutoff = c;
         }
         Ok(())
+    }
+
+    /// The BVH build parameters, with any tuning overrides.
+    pub fn build_params(&self) -> BuildParams {
+        let mut p = BuildParams::default();
+        if let Some(c) = self.bvh_traversal_cost {
+            p.traversal_cost = c;
+        }
+        if let Some(m) = self.bvh_max_leaf {
+            p.max_leaf = m.max(1);
+        }
+        p
     }
 
     pub fn search(&self) -> SphereSearch {
@@ -332,7 +350,7 @@ fn cmd_render(a: &RenderArgs) -> Result<()> {
         a.mode.name(),
         threads_in_use()
     ));
-    let accel = Accel::new(scene, a.overrides.search(), BuildParams::default());
+    let accel = Accel::new(scene, a.overrides.search(), a.overrides.build_params());
     let bar = progress_bar(h, a.quiet);
     let start = Instant::now();
     let (fb, stats) = render::render(&accel, a.mode, &|| bar.inc(1));
@@ -416,7 +434,7 @@ fn cmd_info(a: &InfoArgs) -> Result<()> {
     );
     let scene_bytes = scene.bytes();
     let n = scene.spheres.len();
-    let accel = Accel::new(scene, a.overrides.search(), BuildParams::default());
+    let accel = Accel::new(scene, a.overrides.search(), a.overrides.build_params());
     let bvh_bytes = accel.sphere_bvh.as_ref().map_or(0, |b| b.bytes());
     println!(
         "memory: scene {} bytes, BVH {} bytes ({} nodes, depth {}), total {} bytes{}",
@@ -456,7 +474,7 @@ fn cmd_compare(a: &CompareArgs) -> Result<()> {
         return Err(Error::input(format!("--max-error {m}: must be >= 0")));
     }
     let (scene, _) = load_scene(&a.scene, &a.overrides)?;
-    let accel = Accel::new(scene, a.overrides.search(), BuildParams::default());
+    let accel = Accel::new(scene, a.overrides.search(), a.overrides.build_params());
     let reference_mode = match a.against {
         Against::Reference => Mode::Reference,
         Against::Reference64 => Mode::Reference64,

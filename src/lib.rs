@@ -8,6 +8,7 @@
 pub mod accel;
 pub mod accuracy;
 pub mod bench;
+pub mod bench_scaling;
 pub mod bvh;
 pub mod cli;
 pub mod error;

@@ -101,69 +101,74 @@ impl Box4 {
     }
 }
 
+/// Per-bin boxes and counts along the one axis being binned.
 #[derive(Clone, Copy)]
 struct Bins {
-    boxes: [[Box4; BINS]; 3],
-    counts: [[u32; BINS]; 3],
+    boxes: [Box4; BINS],
+    counts: [u32; BINS],
 }
 
 impl Bins {
     fn empty() -> Self {
         Bins {
-            boxes: [[Box4::EMPTY; BINS]; 3],
-            counts: [[0; BINS]; 3],
+            boxes: [Box4::EMPTY; BINS],
+            counts: [0; BINS],
         }
     }
 
-    fn merge(mut self, o: &Bins) -> Self {
-        for a in 0..3 {
-            for b in 0..BINS {
-                self.boxes[a][b] = self.boxes[a][b].union(o.boxes[a][b]);
-                self.counts[a][b] += o.counts[a][b];
-            }
+    fn merge(mut self, o: Bins) -> Self {
+        for b in 0..BINS {
+            self.boxes[b] = self.boxes[b].union(o.boxes[b]);
+            self.counts[b] += o.counts[b];
         }
         self
     }
 }
 
-/// Maps a primitive's doubled centroid to its bin on each axis.
+/// Maps a primitive's doubled centroid to its bin along `axis`.
+///
+/// Only the node's longest axis is binned (Wald 2007 bins the largest centroid extent too).
+/// Binning all three axes found a 1.5% cheaper SAH tree on million_spheres but made the build
+/// 2.4× slower, and the frame time did not move.
 #[derive(Clone, Copy)]
 struct BinMap {
-    origin2: Vec4,
-    scale: Vec4,
+    axis: usize,
+    origin2: f32,
+    scale: f32,
 }
 
 impl BinMap {
-    fn new(bounds: &Box4) -> Self {
-        let extent2 = (bounds.max - bounds.min) * 2.0;
-        let s = |e: f32| if e > 0.0 { BINS as f32 / e } else { 0.0 };
-        BinMap {
-            origin2: bounds.min * 2.0,
-            scale: Vec4::new(s(extent2.x), s(extent2.y), s(extent2.z), 0.0),
-        }
+    /// `None` when the node has no extent to bin along (coincident primitives).
+    fn new(bounds: &Box4) -> Option<Self> {
+        let e = bounds.max - bounds.min;
+        let axis = if e.x >= e.y && e.x >= e.z {
+            0
+        } else if e.y >= e.z {
+            1
+        } else {
+            2
+        };
+        let extent2 = 2.0 * e[axis];
+        (extent2 > 0.0).then(|| BinMap {
+            axis,
+            origin2: 2.0 * bounds.min[axis],
+            scale: BINS as f32 / extent2,
+        })
     }
 
     #[inline]
-    fn bins(&self, p: &PrimRef) -> [usize; 3] {
-        let f = ((p.min + p.max - self.origin2) * self.scale)
-            .clamp(Vec4::ZERO, Vec4::splat((BINS - 1) as f32));
-        [f.x as usize, f.y as usize, f.z as usize]
-    }
-
-    #[inline]
-    fn bin(&self, p: &PrimRef, axis: usize) -> usize {
-        self.bins(p)[axis]
+    fn bin(&self, p: &PrimRef) -> usize {
+        let c2 = p.min[self.axis] + p.max[self.axis];
+        (((c2 - self.origin2) * self.scale) as usize).min(BINS - 1)
     }
 }
 
 fn bin_serial(prims: &[PrimRef], map: &BinMap) -> Bins {
     let mut bins = Bins::empty();
     for p in prims {
-        let b = map.bins(p);
-        for a in 0..3 {
-            bins.boxes[a][b[a]].grow(p);
-            bins.counts[a][b[a]] += 1;
-        }
+        let b = map.bin(p);
+        bins.boxes[b].grow(p);
+        bins.counts[b] += 1;
     }
     bins
 }
@@ -173,14 +178,13 @@ fn bin_prims(prims: &[PrimRef], map: &BinMap) -> Bins {
         prims
             .par_chunks(PARALLEL_BINNING / 4)
             .map(|c| bin_serial(c, map))
-            .reduce(Bins::empty, |a, b| a.merge(&b))
+            .reduce(Bins::empty, Bins::merge)
     } else {
         bin_serial(prims, map)
     }
 }
 
 struct Split {
-    axis: usize,
     /// Primitives in bins `< bin` go left.
     bin: usize,
     cost: f32,
@@ -190,35 +194,32 @@ struct Split {
 
 fn best_split(bins: &Bins) -> Option<Split> {
     let mut best: Option<Split> = None;
-    for axis in 0..3 {
-        let mut right_area = [0.0f32; BINS];
-        let mut right_count = [0u32; BINS];
-        let mut right_box = [Box4::EMPTY; BINS];
-        let (mut acc, mut n) = (Box4::EMPTY, 0u32);
-        for b in (1..BINS).rev() {
-            acc = acc.union(bins.boxes[axis][b]);
-            n += bins.counts[axis][b];
-            right_area[b] = acc.half_area();
-            right_count[b] = n;
-            right_box[b] = acc;
+    let mut right_area = [0.0f32; BINS];
+    let mut right_count = [0u32; BINS];
+    let mut right_box = [Box4::EMPTY; BINS];
+    let (mut acc, mut n) = (Box4::EMPTY, 0u32);
+    for b in (1..BINS).rev() {
+        acc = acc.union(bins.boxes[b]);
+        n += bins.counts[b];
+        right_area[b] = acc.half_area();
+        right_count[b] = n;
+        right_box[b] = acc;
+    }
+    let (mut acc, mut n) = (Box4::EMPTY, 0u32);
+    for b in 1..BINS {
+        acc = acc.union(bins.boxes[b - 1]);
+        n += bins.counts[b - 1];
+        if n == 0 || right_count[b] == 0 {
+            continue;
         }
-        let (mut acc, mut n) = (Box4::EMPTY, 0u32);
-        for b in 1..BINS {
-            acc = acc.union(bins.boxes[axis][b - 1]);
-            n += bins.counts[axis][b - 1];
-            if n == 0 || right_count[b] == 0 {
-                continue;
-            }
-            let cost = acc.half_area() * n as f32 + right_area[b] * right_count[b] as f32;
-            if best.as_ref().is_none_or(|s| cost < s.cost) {
-                best = Some(Split {
-                    axis,
-                    bin: b,
-                    cost,
-                    left: acc,
-                    right: right_box[b],
-                });
-            }
+        let cost = acc.half_area() * n as f32 + right_area[b] * right_count[b] as f32;
+        if best.as_ref().is_none_or(|s| cost < s.cost) {
+            best = Some(Split {
+                bin: b,
+                cost,
+                left: acc,
+                right: right_box[b],
+            });
         }
     }
     best
@@ -287,14 +288,14 @@ fn build_rec(
     let mut split_at = None;
     if depth < FORCE_MEDIAN_DEPTH {
         let map = BinMap::new(&bounds);
-        let bins = bin_prims(prims, &map);
-        if let Some(s) = best_split(&bins) {
+        let split = map.and_then(|m| best_split(&bin_prims(prims, &m)).map(|s| (m, s)));
+        if let Some((map, s)) = split {
             let leaf_cost = n as f32;
             let split_cost = ctx.params.traversal_cost + s.cost / bounds.half_area().max(1e-30);
             if split_cost >= leaf_cost && n <= ctx.params.max_leaf {
                 return make_leaf(node);
             }
-            let nl = partition(prims, |p| map.bin(p, s.axis) < s.bin);
+            let nl = partition(prims, |p| map.bin(p) < s.bin);
             debug_assert!(nl > 0 && nl < n);
             split_at = Some((nl, s.left, s.right));
         } else if n <= ctx.params.max_leaf {

@@ -167,17 +167,21 @@ pub fn slab8(ray: &SlabRay8, b: &Aabb, tmax: F8) -> (F8, Mask8) {
     let t2y = (simd::splat(b.max[1]) - ray.origin.y) * ray.inv_dir.y;
     let t1z = (simd::splat(b.min[2]) - ray.origin.z) * ray.inv_dir.z;
     let t2z = (simd::splat(b.max[2]) - ray.origin.z) * ray.inv_dir.z;
-    let tnear = simd::max(
-        simd::max(
-            simd::max(simd::min(t1x, t2x), simd::min(t1y, t2y)),
-            simd::min(t1z, t2z),
+    // `fast_min`/`fast_max` are single instructions that return the second operand on NaN. No
+    // slab distance is NaN here: `safe_rcp` keeps `inv_dir` finite, so `(b − o) · inv_dir` is
+    // finite or ±inf for any finite origin; and for those inputs they equal `f32::min`/`max`,
+    // which `slab1` uses. (The NaN-aware `simd::min`/`max` cost about 20% of traversal time.)
+    let tnear = simd::fast_max(
+        simd::fast_max(
+            simd::fast_max(simd::fast_min(t1x, t2x), simd::fast_min(t1y, t2y)),
+            simd::fast_min(t1z, t2z),
         ),
         simd::splat(0.0),
     );
-    let tfar = simd::min(
-        simd::min(
-            simd::min(simd::max(t1x, t2x), simd::max(t1y, t2y)),
-            simd::max(t1z, t2z),
+    let tfar = simd::fast_min(
+        simd::fast_min(
+            simd::fast_min(simd::fast_max(t1x, t2x), simd::fast_max(t1y, t2y)),
+            simd::fast_max(t1z, t2z),
         ),
         tmax,
     );

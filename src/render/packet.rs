@@ -128,6 +128,8 @@ struct Ctx<'a> {
     cam: CameraBasis<f32>,
     width: usize,
     height: usize,
+    /// Time each wave and the shadow queries (for `bench`; off in a plain render).
+    timing: bool,
 }
 
 /// Per-lane surface data gathered from the hit primitives.
@@ -251,7 +253,11 @@ impl Ctx<'_> {
                     tmax: d * simd::splat(SHADOW_TMAX_SCALE),
                     active: lit,
                 };
+                let timer = self.timing.then(std::time::Instant::now);
                 let blocked = self.accel.occluded8(&shadow, &mut stats.queries);
+                if let Some(t) = timer {
+                    stats.shadow_nanos[depth] += t.elapsed().as_nanos() as u64;
+                }
                 let visible = simd::and_not(lit, blocked);
                 let e = Vec3x8::splat(light.emission()) * (ndl / d2);
                 sum = sum + Vec3x8::select(visible, e, Vec3x8::splat([0.0; 3]));
@@ -298,6 +304,7 @@ impl Ctx<'_> {
         let one = Vec3x8::splat([1.0; 3]);
         let lane_dx = simd::from_array(std::array::from_fn(|i| (i % PACKET_W) as f32));
         let lane_dy = simd::from_array(std::array::from_fn(|i| (i / PACKET_W) as f32));
+        let mut timer = self.timing.then(std::time::Instant::now);
         for by in (0..TILE.min(band_rows)).step_by(PACKET_H) {
             for bx in (0..TILE).step_by(PACKET_W) {
                 let (x0, yb) = (tx0 + bx, by);
@@ -328,6 +335,10 @@ impl Ctx<'_> {
             }
         }
         let mut depth = 0;
+        if let Some(t) = &mut timer {
+            stats.wave_nanos[0] += t.elapsed().as_nanos() as u64;
+            *t = std::time::Instant::now();
+        }
         while buf.next.len() > 0 && depth < self.accel.scene.settings.max_depth as usize {
             depth += 1;
             std::mem::swap(&mut buf.current, &mut buf.next);
@@ -348,6 +359,10 @@ impl Ctx<'_> {
                     stats,
                 );
             }
+            if let Some(t) = &mut timer {
+                stats.wave_nanos[depth] += t.elapsed().as_nanos() as u64;
+                *t = std::time::Instant::now();
+            }
         }
     }
 }
@@ -367,12 +382,23 @@ fn write_lanes(band: &mut [[f32; 3]], bits: u32, pixel: &[u32; LANES], v: &Vec3x
 
 /// Renders the frame with the packet path; `progress` is called once per finished band.
 pub fn render(accel: &Accel, progress: &(dyn Fn() + Sync)) -> (Framebuffer, Stats) {
+    render_with(accel, progress, false)
+}
+
+/// `render`, optionally timing each wave and the shadow queries into `Stats` (which costs two
+/// clock reads per shadow packet).
+pub fn render_with(
+    accel: &Accel,
+    progress: &(dyn Fn() + Sync),
+    timing: bool,
+) -> (Framebuffer, Stats) {
     let cam = &accel.scene.camera;
     let ctx = Ctx {
         accel,
         cam: CameraBasis::<f32>::new(cam),
         width: cam.width as usize,
         height: cam.height as usize,
+        timing,
     };
     let mut fb = Framebuffer::new(cam.width, cam.height);
     let stats = fb

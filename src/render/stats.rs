@@ -17,6 +17,11 @@ pub struct Stats {
     /// Shadow packets cast from wave `k` (packet path only).
     pub shadow_packets: [u64; MAX_WAVES],
     pub queries: QueryStats,
+    /// Packet path with timing on (`bench`): nanoseconds spent in wave `k` (tracing and shading,
+    /// shadow packets included), summed over threads.
+    pub wave_nanos: [u64; MAX_WAVES],
+    /// Of that, the nanoseconds spent in shadow queries cast from wave `k`.
+    pub shadow_nanos: [u64; MAX_WAVES],
 }
 
 impl Default for Stats {
@@ -27,6 +32,8 @@ impl Default for Stats {
             packets: [0; MAX_WAVES],
             shadow_packets: [0; MAX_WAVES],
             queries: QueryStats::default(),
+            wave_nanos: [0; MAX_WAVES],
+            shadow_nanos: [0; MAX_WAVES],
         }
     }
 }
@@ -38,6 +45,8 @@ impl Stats {
             self.shadow_rays[k] += o.shadow_rays[k];
             self.packets[k] += o.packets[k];
             self.shadow_packets[k] += o.shadow_packets[k];
+            self.wave_nanos[k] += o.wave_nanos[k];
+            self.shadow_nanos[k] += o.shadow_nanos[k];
         }
         self.queries.merge(&o.queries);
         self

@@ -34,10 +34,8 @@ const PARALLEL_SINE: f64 = 1e-3;
 pub fn load(path: &Path) -> Result<Scene> {
     let text = std::fs::read_to_string(path)
         .map_err(|e| Error::input(format!("cannot read scene file {}: {e}", path.display())))?;
-    let base_dir = match path.parent() {
-        Some(p) if !p.as_os_str().is_empty() => p,
-        _ => Path::new("."),
-    };
+    // `parent` of a bare file name is the empty path, which joins to the bare list name.
+    let base_dir = path.parent().unwrap_or(Path::new(""));
     load_str(&text, &path.display().to_string(), base_dir)
 }
 

@@ -237,14 +237,6 @@ impl FieldParams {
         if self.count == 0 {
             return Err("count must be at least 1".into());
         }
-        if self.count > prim_id::MAX_INDEX as u64 {
-            // Also caught by the budget check; here so that cells_per_side stays small.
-            return Err(format!(
-                "count {} is more than the {} spheres a primitive id can name",
-                self.count,
-                prim_id::MAX_INDEX
-            ));
-        }
         if !(self.spacing.is_finite() && self.spacing > 0.0) {
             return Err(format!(
                 "spacing must be finite and positive, got {}",

@@ -412,7 +412,7 @@ pub fn compact_into(v: F8, bits: u32, out: &mut Vec<f32>) -> usize {
 pub fn load_packet(src: &[f32], start: usize, fill: f32) -> (F8, Mask8) {
     let n = src.len().saturating_sub(start).min(LANES);
     let mut a = [fill; LANES];
-    a[..n].copy_from_slice(&src[start..start + n]);
+    a[..n].copy_from_slice(&src[start.min(src.len())..][..n]);
     (F8::new(a), mask_from_bits((1u32 << n) - 1))
 }
 
