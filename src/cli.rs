@@ -76,6 +76,10 @@ pub struct SceneOverrides {
     /// Most primitives per BVH leaf (BVH tuning).
     #[arg(long, hide = true)]
     pub bvh_max_leaf: Option<usize>,
+    /// Refuse a scene whose estimated memory exceeds this: bytes, or with a binary suffix
+    /// (512M, 2G). The memory the machine has available is always a limit.
+    #[arg(long, value_name = "SIZE", value_parser = crate::limits::parse_size)]
+    pub max_memory: Option<u64>,
 }
 
 #[derive(clap::ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
@@ -294,9 +298,10 @@ pub fn threads_in_use() -> usize {
 /// Loads a scene and applies the command-line overrides, timing the load.
 pub fn load_scene(path: &Path, overrides: &SceneOverrides) -> Result<(Scene, Duration)> {
     let start = Instant::now();
+    crate::limits::preflight_scene_file(path, overrides.max_memory)?;
     let mut scene = scene::load(path)?;
     overrides.apply(&mut scene)?;
-    crate::limits::check_render_memory(&scene)?;
+    crate::limits::check_loaded_scene(path, &scene, overrides.max_memory)?;
     Ok((scene, start.elapsed()))
 }
 
@@ -332,6 +337,7 @@ fn counts_line(scene: &Scene) -> String {
 
 fn cmd_render(a: &RenderArgs) -> Result<()> {
     crate::image_io::check_writable(&a.out)?;
+    crate::interrupt::install(Some(&a.out));
     let (scene, load_time) = load_scene(&a.scene, &a.overrides)?;
     let (w, h) = (scene.camera.width, scene.camera.height);
     let say = |s: String| {
@@ -357,7 +363,7 @@ fn cmd_render(a: &RenderArgs) -> Result<()> {
     let render_time = start.elapsed();
     bar.finish_and_clear();
     let start = Instant::now();
-    crate::image_io::write_framebuffer(&a.out, &fb)?;
+    crate::interrupt::write_guarded(|| crate::image_io::write_framebuffer(&a.out, &fb))?;
     let write_time = start.elapsed();
     say(format!(
         "time: load {:.1} ms, build {:.1} ms, render {:.1} ms, write {:.1} ms",
@@ -468,6 +474,7 @@ fn cmd_compare(a: &CompareArgs) -> Result<()> {
     if let Some(out) = &a.out {
         crate::image_io::check_writable(out)?;
     }
+    crate::interrupt::install(a.out.as_deref());
     if let Some(m) = a.max_error
         && !(m >= 0.0)
     {
@@ -529,7 +536,7 @@ fn cmd_compare(a: &CompareArgs) -> Result<()> {
     if let Some(out) = &a.out {
         let heat = crate::metrics::heatmap(&pfb, &rfb);
         let png = crate::image_io::encode_png(pfb.width, pfb.height, &heat)?;
-        crate::image_io::write_atomic(out, &png)?;
+        crate::interrupt::write_guarded(|| crate::image_io::write_atomic(out, &png))?;
         println!(
             "wrote heatmap {}: per-pixel max channel |difference|, log scale: black <= {:.0e}, blue, magenta, red, yellow, white >= {:.0e}",
             out.display(),

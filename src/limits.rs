@@ -1,43 +1,370 @@
-//! Resource limits checked before anything big is allocated: a render's memory estimate against
-//! the memory the machine has available.
+//! Resource limits checked before anything big is allocated: the memory a scene and its render
+//! need, estimated from the scene text before loading and counted exactly after, against the
+//! memory available and the `--max-memory` cap. The one per-sphere figure lives here.
+
+use std::path::{Component, Path, PathBuf};
 
 use crate::error::{Error, Result};
-use crate::scene::Scene;
 use crate::scene::generate::available_memory_bytes;
+use crate::scene::{Scene, prim_id};
 
-/// Bytes a render of `scene` needs beyond the scene itself: BVH, build temporaries, and two
-/// framebuffers (a `compare` holds both images).
-pub fn render_bytes(scene: &Scene) -> u64 {
-    let pixels = scene.camera.width as u64 * scene.camera.height as u64;
-    let spheres = scene.spheres.len() as u64;
-    // BVH: at most 2n − 1 sparse nodes of 32 bytes during the build, plus 32-byte references
-    // and 24-byte boxes per sphere.
-    let bvh = spheres * (2 * 32 + 32 + 24);
-    pixels * 12 * 2 + bvh
+/// Peak bytes one sphere costs a render, conservatively; the peak is during the BVH build:
+/// - 20 B of SoA scene data: `cx, cy, cz, r` as 4 × f32 plus a u32 material;
+/// - 24 B: the sphere's box (`Aabb`, 6 × f32), alive for the whole build;
+/// - 64 B: the sparse build array of 2n − 1 nodes of 32 B;
+/// - 64 B: the compacted nodes, up to 2n − 1 (leaves average about one sphere: the million-sphere
+///   field has 1.93 M nodes), in a `Vec` grown from capacity n, so up to 2n × 32 B;
+/// - 4 B: the leaf-order permutation.
+///
+/// The 32 B `PrimRef` per sphere is dropped before the compacted nodes exist, so it is not in the
+/// peak. Measured with `/usr/bin/time -v wavetrace info`: peak RSS grows by 163 B per sphere
+/// between a 1 M and a 4 M field, below this figure.
+pub const BYTES_PER_SPHERE: u64 = 20 + 24 + 64 + 64 + 4; // 176 bytes per sphere
+
+/// Bytes per pixel of the heaviest command, `compare`: two linear f32 RGB framebuffers (24 B), the
+/// two primary-hit id buffers of the mismatch count (8 B), the 8-bit heatmap (3 B), and its PNG
+/// encoding (at most about 1 B per pixel beyond the raw 3 B after filtering, rounded up to 1 B).
+pub const BYTES_PER_PIXEL: u64 = 24 + 8 + 3 + 1; // 36 bytes per pixel
+
+/// Bytes one render of `count` spheres needs at peak (see [`BYTES_PER_SPHERE`]).
+pub fn estimate_sphere_bytes(count: u64) -> u64 {
+    count.saturating_mul(BYTES_PER_SPHERE)
 }
 
-pub fn format_bytes(b: u64) -> String {
-    let b = b as f64;
-    if b >= 1e9 {
-        format!("{:.1} GB", b / 1e9)
-    } else if b >= 1e6 {
-        format!("{:.1} MB", b / 1e6)
-    } else {
-        format!("{:.0} kB", b / 1e3)
+/// A sphere list's text is read whole; the parser assumes at least this many bytes per sphere line
+/// (`sphere_list` reserves `len / 24` spheres per piece), so this is the estimate before parsing.
+pub const SPHERE_LIST_BYTES_PER_LINE: u64 = 24;
+
+/// The most spheres a fuzz input may ask to generate. More load legitimately (the headline scene
+/// has a million), but take seconds, which would hide real bugs behind fuzzer timeouts.
+pub const MAX_FUZZ_SPHERES: u64 = 100_000;
+
+/// What a scene will cost, counted or estimated.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct Estimate {
+    /// Spheres: inline, generated, and (before loading) estimated from sphere-list sizes.
+    pub spheres: u64,
+    /// Bytes of sphere-list text, held while it is parsed.
+    pub list_bytes: u64,
+    pub pixels: u64,
+}
+
+impl Estimate {
+    /// Exact, from a loaded scene.
+    pub fn of_scene(scene: &Scene) -> Estimate {
+        Estimate {
+            spheres: scene.spheres.len() as u64,
+            list_bytes: 0,
+            pixels: scene.camera.width as u64 * scene.camera.height as u64,
+        }
+    }
+
+    pub fn bytes(&self) -> u64 {
+        estimate_sphere_bytes(self.spheres)
+            .saturating_add(self.list_bytes)
+            .saturating_add(self.pixels.saturating_mul(BYTES_PER_PIXEL))
+    }
+
+    fn describe(&self) -> String {
+        let mut parts = vec![format!("{} spheres × {BYTES_PER_SPHERE} B", self.spheres)];
+        if self.list_bytes > 0 {
+            parts.push(format!(
+                "{} of sphere-list text",
+                format_bytes(self.list_bytes)
+            ));
+        }
+        parts.push(format!("{} pixels × {BYTES_PER_PIXEL} B", self.pixels));
+        parts.join(" + ")
     }
 }
 
-/// Refuses a render that would not fit in the available memory.
-pub fn check_render_memory(scene: &Scene) -> Result<()> {
-    let need = render_bytes(scene);
-    if let Some(avail) = available_memory_bytes()
-        && need > avail
+/// The scene text as a generic TOML table, or `None` when it does not parse (the loader will then
+/// report the syntax error with its location).
+fn table(text: &str) -> Option<toml::Table> {
+    text.parse::<toml::Table>().ok()
+}
+
+fn array<'a>(t: &'a toml::Table, key: &str) -> &'a [toml::Value] {
+    t.get(key)
+        .and_then(|v| v.as_array())
+        .map_or(&[], |a| a.as_slice())
+}
+
+fn non_negative_int(v: Option<&toml::Value>) -> u64 {
+    v.and_then(|v| v.as_integer())
+        .map_or(0, |i| u64::try_from(i).unwrap_or(0))
+}
+
+/// Spheres the generators and inline spheres of `t` ask for. Values the loader will reject count
+/// as nothing: this only has to be right for scenes that load.
+fn planned_spheres(t: &toml::Table) -> u64 {
+    let mut n = array(t, "spheres").len() as u64;
+    for g in array(t, "generators") {
+        let Some(g) = g.as_table() else { continue };
+        let count = match g.get("kind").and_then(|k| k.as_str()) {
+            Some("field") => non_negative_int(g.get("count")),
+            Some("grid") => {
+                let counts = g.get("counts").and_then(|c| c.as_array());
+                counts.map_or(0, |c| {
+                    c.iter()
+                        .map(|v| non_negative_int(Some(v)))
+                        .fold(1u64, u64::saturating_mul)
+                })
+            }
+            _ => 0,
+        };
+        n = n.saturating_add(count);
+    }
+    n
+}
+
+/// The `path` of every `[[sphere_lists]]` entry, as written.
+fn sphere_list_paths(t: &toml::Table) -> Vec<PathBuf> {
+    array(t, "sphere_lists")
+        .iter()
+        .filter_map(|l| l.as_table()?.get("path")?.as_str().map(PathBuf::from))
+        .collect()
+}
+
+/// Estimates a scene's cost from its text before anything is generated or read: inline and
+/// generated spheres exactly, sphere lists from their file sizes. `None` when the text is not TOML.
+pub fn estimate_scene_text(text: &str, base_dir: &Path) -> Option<Estimate> {
+    let t = table(text)?;
+    let list_bytes = sphere_list_paths(&t)
+        .iter()
+        .filter_map(|p| std::fs::metadata(base_dir.join(p)).ok())
+        .fold(0u64, |sum, m| sum.saturating_add(m.len()));
+    let camera = t.get("camera").and_then(|c| c.as_table());
+    let side = |k: &str| non_negative_int(camera.and_then(|c| c.get(k)));
+    Some(Estimate {
+        spheres: planned_spheres(&t).saturating_add(list_bytes / SPHERE_LIST_BYTES_PER_LINE),
+        list_bytes,
+        pixels: side("width").saturating_mul(side("height")),
+    })
+}
+
+/// Whether a fuzz input is safe to load quickly: it generates at most [`MAX_FUZZ_SPHERES`]
+/// spheres unless it asks for more than a primitive id can name (which the loader must refuse
+/// before allocating), and it names no sphere list outside the base directory (so the fuzzer
+/// cannot read `/dev/zero` or the machine's files). Used by `fuzz/` and its regression test.
+pub fn fuzz_input_is_bounded(text: &str) -> bool {
+    let Some(t) = table(text) else { return true };
+    let n = planned_spheres(&t);
+    if n > MAX_FUZZ_SPHERES && n <= prim_id::MAX_INDEX as u64 {
+        return false;
+    }
+    sphere_list_paths(&t).iter().all(|p| {
+        p.components()
+            .all(|c| matches!(c, Component::Normal(_) | Component::CurDir))
+    })
+}
+
+/// Binary units, as `--max-memory` reads them.
+pub fn format_bytes(b: u64) -> String {
+    const KIB: f64 = 1024.0;
+    let f = b as f64;
+    if f >= KIB * KIB * KIB {
+        format!("{:.1} GiB", f / (KIB * KIB * KIB))
+    } else if f >= KIB * KIB {
+        format!("{:.1} MiB", f / (KIB * KIB))
+    } else if f >= KIB {
+        format!("{:.1} KiB", f / KIB)
+    } else {
+        format!("{b} B")
+    }
+}
+
+/// Parses a size for `--max-memory`: plain bytes (`1000000`), or a number with a binary suffix
+/// `K`, `M`, `G` or `T` (`512M`, `2G`, `1.5G`), optionally followed by `B` or `iB`.
+pub fn parse_size(s: &str) -> std::result::Result<u64, String> {
+    let lower = s.trim().to_ascii_lowercase();
+    let (body, needs_unit) = if let Some(b) = lower.strip_suffix("ib") {
+        (b, true)
+    } else if let Some(b) = lower.strip_suffix('b') {
+        (b, false)
+    } else {
+        (lower.as_str(), false)
+    };
+    let cut = &body[..body.len().saturating_sub(1)];
+    let (number, scale) = match body.as_bytes().last() {
+        Some(b'k') => (cut, 1u64 << 10),
+        Some(b'm') => (cut, 1 << 20),
+        Some(b'g') => (cut, 1 << 30),
+        Some(b't') => (cut, 1 << 40),
+        _ if needs_unit => return Err(bad_size(s)),
+        _ => (body, 1),
+    };
+    let number = number.trim();
+    let bytes = if let Ok(n) = number.parse::<u64>() {
+        n.checked_mul(scale)
+    } else {
+        match number.parse::<f64>() {
+            Ok(x) if x.is_finite() && x >= 0.0 && scale > 1 => {
+                let b = (x * scale as f64).round();
+                (b < u64::MAX as f64).then_some(b as u64)
+            }
+            _ => return Err(bad_size(s)),
+        }
+    };
+    match bytes {
+        Some(0) => Err(format!("{s}: the memory limit must be more than 0 bytes")),
+        Some(b) => Ok(b),
+        None => Err(format!("{s}: too large")),
+    }
+}
+
+fn bad_size(s: &str) -> String {
+    format!("{s}: expected a size in bytes, such as 1000000, 512M or 2G")
+}
+
+/// The memory a render may use: the smaller of what is available and `max_memory`, naming which.
+fn budget(max_memory: Option<u64>) -> Option<(u64, String)> {
+    let avail =
+        available_memory_bytes().map(|a| (a, format!("only {} is available", format_bytes(a))));
+    let cap = max_memory.map(|m| (m, format!("--max-memory is {}", format_bytes(m))));
+    match (avail, cap) {
+        (Some(a), Some(c)) => Some(if c.0 <= a.0 { c } else { a }),
+        (a, c) => a.or(c),
+    }
+}
+
+/// Refuses `estimate` when it exceeds the memory available or `max_memory`; `what` names the
+/// scene in the message.
+pub fn check_memory(what: &str, estimate: &Estimate, max_memory: Option<u64>) -> Result<()> {
+    let need = estimate.bytes();
+    if let Some((limit, which)) = budget(max_memory)
+        && need > limit
     {
         return Err(Error::input(format!(
-            "this render would need about {} but only {} is available",
+            "{what}: this render would need about {} ({}), but {which}",
             format_bytes(need),
-            format_bytes(avail)
+            estimate.describe()
         )));
     }
     Ok(())
+}
+
+/// Before loading: estimates the scene at `path` from its text and refuses it if it cannot fit.
+/// A file that cannot be read or parsed passes, so the loader reports it with a location.
+pub fn preflight_scene_file(path: &Path, max_memory: Option<u64>) -> Result<()> {
+    // A scene file is read whole; refuse one larger than the budget before reading it.
+    // Only regular files: a device such as /dev/zero has no size and never ends (the loader's
+    // own read of such a path is unbounded; that is `scene::load`'s to refuse).
+    let Ok(m) = std::fs::metadata(path) else {
+        return Ok(());
+    };
+    if !m.is_file() {
+        return Ok(());
+    }
+    let file = Estimate {
+        list_bytes: m.len(),
+        ..Estimate::default()
+    };
+    check_memory(&path.display().to_string(), &file, max_memory)?;
+    let Ok(text) = std::fs::read_to_string(path) else {
+        return Ok(());
+    };
+    let base_dir = path.parent().unwrap_or(Path::new(""));
+    match estimate_scene_text(&text, base_dir) {
+        Some(e) => check_memory(&path.display().to_string(), &e, max_memory),
+        None => Ok(()),
+    }
+}
+
+/// After loading, before the BVH and the framebuffers: the exact count against the budget.
+pub fn check_render_memory(scene: &Scene, max_memory: Option<u64>) -> Result<()> {
+    check_memory("scene", &Estimate::of_scene(scene), max_memory)
+}
+
+/// [`check_render_memory`] for the scene loaded from `path`, which the message names.
+pub fn check_loaded_scene(path: &Path, scene: &Scene, max_memory: Option<u64>) -> Result<()> {
+    check_memory(
+        &path.display().to_string(),
+        &Estimate::of_scene(scene),
+        max_memory,
+    )
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn sizes_parse_with_binary_suffixes() {
+        assert_eq!(parse_size("1000000"), Ok(1_000_000));
+        assert_eq!(parse_size("512M"), Ok(512 << 20));
+        assert_eq!(parse_size("2G"), Ok(2 << 30));
+        assert_eq!(parse_size("2g"), Ok(2 << 30));
+        assert_eq!(parse_size("64KiB"), Ok(64 << 10));
+        assert_eq!(parse_size("1.5G"), Ok(3 << 29));
+        assert_eq!(parse_size("100B"), Ok(100));
+        assert_eq!(parse_size("1T"), Ok(1 << 40));
+        for bad in [
+            "",
+            "G",
+            "-1G",
+            "12X",
+            "1e400G",
+            "nanG",
+            "0",
+            "1.5",
+            "99999999999T",
+            "5iB",
+        ] {
+            assert!(parse_size(bad).is_err(), "{bad:?} accepted");
+        }
+    }
+
+    #[test]
+    fn estimate_counts_generators_and_inline_spheres() {
+        let text = r#"
+[camera]
+width = 100
+height = 50
+[[spheres]]
+center = [0, 0, 0]
+[[generators]]
+kind = "field"
+count = 1000
+[[generators]]
+kind = "grid"
+counts = [2, 3, 4]
+[[generators]]
+kind = "field"
+count = -5
+"#;
+        let e = estimate_scene_text(text, Path::new("/nonexistent")).unwrap();
+        assert_eq!(e.spheres, 1 + 1000 + 24);
+        assert_eq!(e.pixels, 5000);
+        assert_eq!(e.bytes(), 1025 * BYTES_PER_SPHERE + 5000 * BYTES_PER_PIXEL);
+        assert!(estimate_scene_text("not = [toml", Path::new("")).is_none());
+    }
+
+    #[test]
+    fn max_memory_refusal_names_both_numbers() {
+        let e = Estimate {
+            spheres: 10_000_000,
+            list_bytes: 0,
+            pixels: 1280 * 720,
+        };
+        let msg = check_memory("s.toml", &e, Some(512 << 20))
+            .unwrap_err()
+            .to_string();
+        assert!(msg.contains("would need about 1.7 GiB"), "{msg}");
+        assert!(msg.contains("--max-memory is 512.0 MiB"), "{msg}");
+        assert!(msg.contains("10000000 spheres × 176 B"), "{msg}");
+    }
+
+    #[test]
+    fn fuzz_bound_rejects_slow_counts_and_outside_paths() {
+        let field = |n: u64| format!("[[generators]]\nkind = \"field\"\ncount = {n}\n");
+        assert!(fuzz_input_is_bounded(&field(1000)));
+        assert!(!fuzz_input_is_bounded(&field(10_000_000)));
+        // Beyond a primitive id: the loader refuses without allocating, so it is worth fuzzing.
+        assert!(fuzz_input_is_bounded(&field(u32::MAX as u64)));
+        let list = |p: &str| format!("[[sphere_lists]]\npath = \"{p}\"\n");
+        assert!(fuzz_input_is_bounded(&list("particles.txt")));
+        assert!(!fuzz_input_is_bounded(&list("/dev/zero")));
+        assert!(!fuzz_input_is_bounded(&list("../../dev/zero")));
+    }
 }

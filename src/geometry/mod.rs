@@ -123,3 +123,6 @@ impl KernelConfig {
         }
     }
 }
+
+#[cfg(test)]
+mod tests;

@@ -9,18 +9,8 @@ use rayon::prelude::*;
 
 use super::{Spheres, prim_id};
 
-/// Peak bytes one sphere costs a render, conservatively:
-/// - 20 B of SoA scene data: `cx, cy, cz, r` as 4 × f32 plus a u32 material;
-/// - 32 B of BVH: one 32-byte node per sphere bounds a binary BVH with leaves of two or more
-///   spheres (2N/leaf − 1 nodes);
-/// - 40 B of build temporaries: a centroid/bounds key and index per primitive plus the gather
-///   buffer of the leaf-order permutation.
-pub const BYTES_PER_SPHERE: u64 = 20 + 32 + 40; // 92 bytes per sphere
-
-/// Bytes one render of `count` spheres needs at peak (see [`BYTES_PER_SPHERE`]).
-pub fn estimate_sphere_bytes(count: u64) -> u64 {
-    count.saturating_mul(BYTES_PER_SPHERE)
-}
+// The per-sphere memory figure has one source, `limits`, which also checks whole renders.
+pub use crate::limits::{BYTES_PER_SPHERE, estimate_sphere_bytes};
 
 /// `MemAvailable` from `/proc/meminfo`, in bytes; `None` where it cannot be read (not Linux).
 pub fn available_memory_bytes() -> Option<u64> {
@@ -679,7 +669,7 @@ mod tests {
 
     #[test]
     fn budget_names_both_numbers() {
-        // More than any machine has: 1e9 spheres is 92 GB by the estimate above, but the index
+        // More than any machine has: 1e9 spheres is 176 GB by the estimate in `limits`, but the index
         // limit catches it on small machines too. Either way the count is named.
         let err = check_sphere_budget(prim_id::MAX_INDEX as u64 + 1, 0).unwrap_err();
         assert!(err.contains("count 1073741824"), "{err}");

@@ -1,0 +1,957 @@
+//! The packet path against the f32 scalar reference, on the same `Accel` (same BVH, same leaf
+//! order) and the same rays: primary ids and `t` bit for bit, images and ray counts on every
+//! shipped scene, random and adversarial query rays, inactive lanes, and the counters that show a
+//! scene pays only for what it has. Every allowed difference is a constant of `wavetrace::tolerance`.
+
+use std::path::{Path, PathBuf};
+use std::sync::OnceLock;
+
+use glam::Vec3A;
+use wavetrace::accel::{Accel, QueryStats};
+use wavetrace::geometry::offset::offset1;
+use wavetrace::geometry::{Hit1, Ray1, RayPacket8};
+use wavetrace::metrics;
+use wavetrace::render::camera::CameraBasis;
+use wavetrace::render::{self, Framebuffer, Mode, SHADOW_TMAX_SCALE, Stats, packet, reference};
+use wavetrace::scene::{
+    self, Camera, Light, Material, MaterialKind, OffsetMode, Planes, Scene, Settings, Spheres,
+    prim_id,
+};
+use wavetrace::simd::{self, LANES};
+use wavetrace::tolerance as tol;
+
+use crate::common::{accel, brute, scenes_dir};
+
+// ----- shared fixtures (also used by `bvh`) ------------------------------------------------------
+
+/// A small deterministic generator (SplitMix64), so the tests need no `rand` dependency.
+pub struct Rng(u64);
+
+impl Rng {
+    pub fn new(seed: u64) -> Self {
+        Rng(seed)
+    }
+
+    pub fn next_u64(&mut self) -> u64 {
+        self.0 = self.0.wrapping_add(0x9e37_79b9_7f4a_7c15);
+        let mut z = self.0;
+        z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
+        z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
+        z ^ (z >> 31)
+    }
+
+    /// Uniform in `[0, 1)`.
+    pub fn unit(&mut self) -> f32 {
+        (self.next_u64() >> 40) as f32 / (1u64 << 24) as f32
+    }
+
+    pub fn range(&mut self, lo: f32, hi: f32) -> f32 {
+        lo + (hi - lo) * self.unit()
+    }
+
+    pub fn below(&mut self, n: usize) -> usize {
+        (self.next_u64() % n as u64) as usize
+    }
+
+    /// A random unit direction (rejection-sampled in the unit ball).
+    pub fn direction(&mut self) -> Vec3A {
+        loop {
+            let v = Vec3A::new(
+                self.range(-1.0, 1.0),
+                self.range(-1.0, 1.0),
+                self.range(-1.0, 1.0),
+            );
+            let l2 = v.length_squared();
+            if l2 > 1e-4 && l2 <= 1.0 {
+                return v.normalize();
+            }
+        }
+    }
+
+    pub fn point_in(&mut self, lo: Vec3A, hi: Vec3A) -> Vec3A {
+        Vec3A::new(
+            self.range(lo.x, hi.x),
+            self.range(lo.y, hi.y),
+            self.range(lo.z, hi.z),
+        )
+    }
+}
+
+/// Every `*.toml` under `scenes/` and its subdirectories (examples, stability cases), sorted.
+pub fn shipped_scene_paths() -> Vec<PathBuf> {
+    fn walk(dir: &Path, out: &mut Vec<PathBuf>) {
+        for entry in std::fs::read_dir(dir).expect("scenes/ must be readable") {
+            let path = entry.expect("directory entry").path();
+            if path.is_dir() {
+                walk(&path, out);
+            } else if path.extension().is_some_and(|e| e == "toml") {
+                out.push(path);
+            }
+        }
+    }
+    let mut out = Vec::new();
+    walk(&scenes_dir(), &mut out);
+    out.sort();
+    out
+}
+
+/// The resolution a shipped scene is tested at: small, so that the million-sphere build (not the
+/// render) dominates.
+fn test_size(path: &Path) -> (u32, u32) {
+    if path
+        .file_name()
+        .is_some_and(|n| n == "million_spheres.toml")
+    {
+        (96, 54)
+    } else {
+        (128, 72)
+    }
+}
+
+/// Every shipped scene at its test size, built once for the whole test binary.
+pub fn shipped_accels() -> &'static [(String, Accel)] {
+    static CELL: OnceLock<Vec<(String, Accel)>> = OnceLock::new();
+    CELL.get_or_init(|| {
+        let paths = shipped_scene_paths();
+        assert!(
+            paths.len() >= 3 && paths.iter().any(|p| p.ends_with("million_spheres.toml")),
+            "expected the shipped scenes under {}, found {paths:?}",
+            scenes_dir().display()
+        );
+        paths
+            .iter()
+            .map(|path| {
+                let mut s = scene::load(path)
+                    .unwrap_or_else(|e| panic!("{} must load: {e}", path.display()));
+                (s.camera.width, s.camera.height) = test_size(path);
+                let name = path.strip_prefix(scenes_dir()).unwrap_or(path);
+                (name.display().to_string(), accel(s))
+            })
+            .collect()
+    })
+}
+
+pub fn shipped(name: &str) -> &'static Accel {
+    &shipped_accels()
+        .iter()
+        .find(|(n, _)| n == name)
+        .unwrap_or_else(|| panic!("no shipped scene {name}"))
+        .1
+}
+
+/// Material indices of `random_sphere_scene` (0 grey and 1 red diffuse, 2 chrome and 3 gold mirror).
+const DIFFUSE_GREY: u32 = 0;
+const MIRROR_GOLD: u32 = 3;
+
+/// `n` random, possibly overlapping spheres in `[-10, 10]³` (radii 0.05 to 1), optionally with a
+/// ground plane through the cloud and a tilted plane below it; half the materials are mirrors.
+pub fn random_sphere_scene(n: usize, seed: u64, with_planes: bool) -> Scene {
+    let mut rng = Rng::new(seed);
+    let mut spheres = Spheres::with_capacity(n);
+    for _ in 0..n {
+        let c = rng.point_in(Vec3A::splat(-10.0), Vec3A::splat(10.0));
+        spheres.push(c.into(), rng.range(0.05, 1.0), rng.below(4) as u32);
+    }
+    let mut planes = Planes::default();
+    if with_planes {
+        planes.push([0.0, 1.0, 0.0], 0.0, DIFFUSE_GREY);
+        let tilted = Vec3A::new(0.3, 1.0, -0.2).normalize();
+        planes.push(tilted.into(), 11.0, MIRROR_GOLD);
+    }
+    let mat = |kind, color| Material { kind, color };
+    Scene {
+        spheres,
+        planes,
+        materials: vec![
+            mat(MaterialKind::Diffuse, [0.7, 0.7, 0.7]),
+            mat(MaterialKind::Diffuse, [0.8, 0.15, 0.1]),
+            mat(MaterialKind::Mirror, [0.92, 0.92, 0.92]),
+            mat(MaterialKind::Mirror, [1.0, 0.78, 0.34]),
+        ],
+        lights: vec![
+            Light {
+                position: [0.0, 30.0, -20.0],
+                color: [1.0, 1.0, 1.0],
+                intensity: 900.0,
+            },
+            Light {
+                position: [15.0, 4.0, -25.0],
+                color: [0.6, 0.7, 1.0],
+                intensity: 300.0,
+            },
+        ],
+        camera: Camera {
+            position: [0.0, 6.0, -35.0],
+            look_at: [0.0, 0.0, 0.0],
+            up: [0.0, 1.0, 0.0],
+            vfov_deg: 40.0,
+            width: 96,
+            height: 54,
+        },
+        settings: Settings::default(),
+    }
+}
+
+/// The random scene of the query tests: 500 spheres and two planes.
+pub fn random_scene_500() -> Scene {
+    random_sphere_scene(500, 0x5eed_0500, true)
+}
+
+/// The box around every sphere of the scene.
+pub fn sphere_extent(scene: &Scene) -> (Vec3A, Vec3A) {
+    let s = &scene.spheres;
+    let (mut lo, mut hi) = (Vec3A::splat(f32::INFINITY), Vec3A::splat(f32::NEG_INFINITY));
+    for i in 0..s.len() {
+        let c = Vec3A::from(s.center(i));
+        lo = lo.min(c - Vec3A::splat(s.r[i]));
+        hi = hi.max(c + Vec3A::splat(s.r[i]));
+    }
+    (lo, hi)
+}
+
+pub fn ray(origin: Vec3A, dir: Vec3A, tmax: f32) -> Ray1<f32> {
+    Ray1 { origin, dir, tmax }
+}
+
+/// A ray whose every component is NaN: what an inactive lane may hold.
+pub fn nan_ray() -> Ray1<f32> {
+    ray(Vec3A::splat(f32::NAN), Vec3A::splat(f32::NAN), f32::NAN)
+}
+
+/// `x <= limit`. A function, so that a tolerance of zero reads the same as any other (clippy
+/// flags `x <= 0` on an unsigned type as an extreme comparison).
+pub fn within<T: PartialOrd>(x: T, limit: T) -> bool {
+    x <= limit
+}
+
+/// Distance in units in the last place; `u32::MAX` across signs or for NaN.
+pub fn ulps(a: f32, b: f32) -> u32 {
+    if a.to_bits() == b.to_bits() {
+        0
+    } else if a.is_nan() || b.is_nan() || a.is_sign_negative() != b.is_sign_negative() {
+        u32::MAX
+    } else {
+        a.to_bits().abs_diff(b.to_bits())
+    }
+}
+
+pub fn describe_prim(id: u32) -> String {
+    if id == prim_id::MISS {
+        return "MISS".into();
+    }
+    let index = id & prim_id::INDEX_MASK;
+    match id & !prim_id::INDEX_MASK {
+        prim_id::SPHERE => format!("sphere {index}"),
+        prim_id::PLANE => format!("plane {index}"),
+        _ => format!("prim {id:#010x}"),
+    }
+}
+
+pub fn describe_ray(r: &Ray1<f32>) -> String {
+    format!(
+        "origin {:?} dir {:?} (bits {:#010x} {:#010x} {:#010x}) tmax {:e}",
+        r.origin,
+        r.dir,
+        r.dir.x.to_bits(),
+        r.dir.y.to_bits(),
+        r.dir.z.to_bits(),
+        r.tmax
+    )
+}
+
+pub fn describe_t(t: f32) -> String {
+    format!("{t:e} ({:#010x})", t.to_bits())
+}
+
+// ----- ray sets ---------------------------------------------------------------------------------
+
+/// Directions along an axis, each zero component both +0.0 and -0.0, and diagonals in a plane
+/// of two axes with the third component ±0: where a safe reciprocal is needed in the slab test.
+fn axis_directions() -> Vec<Vec3A> {
+    let mut dirs = Vec::new();
+    for axis in 0..3 {
+        for sign in [1.0f32, -1.0] {
+            for zeros in [[0.0f32, 0.0], [-0.0, 0.0], [0.0, -0.0], [-0.0, -0.0]] {
+                let mut d = [0.0f32; 3];
+                d[axis] = sign;
+                d[(axis + 1) % 3] = zeros[0];
+                d[(axis + 2) % 3] = zeros[1];
+                dirs.push(Vec3A::from(d));
+            }
+        }
+    }
+    let h = std::f32::consts::FRAC_1_SQRT_2;
+    for zero_axis in 0..3 {
+        for (a, b) in [(h, h), (h, -h), (-h, h), (-h, -h)] {
+            for z in [0.0f32, -0.0] {
+                let mut d = [0.0f32; 3];
+                d[zero_axis] = z;
+                d[(zero_axis + 1) % 3] = a;
+                d[(zero_axis + 2) % 3] = b;
+                dirs.push(Vec3A::from(d));
+            }
+        }
+    }
+    dirs
+}
+
+/// The shading point, its geometric normal facing the incoming ray, and the hit's data.
+fn surface(accel: &Accel, r: &Ray1<f32>, h: &Hit1<f32>) -> (Vec3A, Vec3A, Vec3A) {
+    let p = r.origin + r.dir * h.t;
+    let i = (h.prim & prim_id::INDEX_MASK) as usize;
+    let n = if h.prim & !prim_id::INDEX_MASK == prim_id::SPHERE {
+        let s = &accel.scene.spheres;
+        (p - Vec3A::from(s.center(i))) / s.r[i]
+    } else {
+        let pl = &accel.scene.planes;
+        Vec3A::new(pl.nx[i], pl.ny[i], pl.nz[i])
+    };
+    let dn = r.dir.dot(n);
+    let facing = if dn > 0.0 { -n } else { n };
+    (p, n, facing)
+}
+
+/// Named sets of query rays over `accel`'s scene: random, aimed at spheres, axis-aligned with
+/// ±0 components, grazing BVH box faces, from inside spheres, short and long shadow rays to the
+/// closest hit, and secondary rays from offset hit points.
+pub fn ray_sets(accel: &Accel, seed: u64, n: usize) -> Vec<(&'static str, Vec<Ray1<f32>>)> {
+    let mut rng = Rng::new(seed);
+    let s = &accel.scene.spheres;
+    let (lo, hi) = sphere_extent(&accel.scene);
+    let margin = (hi - lo) * 0.25;
+    let (olo, ohi) = (lo - margin, hi + margin);
+    let inf = f32::INFINITY;
+    let mut sets: Vec<(&'static str, Vec<Ray1<f32>>)> = Vec::new();
+
+    let random = (0..n)
+        .map(|_| ray(rng.point_in(olo, ohi), rng.direction(), inf))
+        .collect();
+    sets.push(("random", random));
+
+    let aimed = (0..n)
+        .map(|_| {
+            let i = rng.below(s.len());
+            let target = Vec3A::from(s.center(i)) + rng.direction() * (s.r[i] * rng.unit());
+            let o = rng.point_in(olo, ohi);
+            ray(o, (target - o).normalize(), inf)
+        })
+        .collect();
+    sets.push(("aimed at spheres", aimed));
+
+    let dirs = axis_directions();
+    let mut axis = Vec::new();
+    while axis.len() < n {
+        let o = rng.point_in(olo, ohi);
+        axis.extend(dirs.iter().map(|&d| ray(o, d, inf)));
+        // Through a sphere centre along an axis: the other two origin coordinates are exact.
+        let c = Vec3A::from(s.center(rng.below(s.len())));
+        for &d in &dirs[..24] {
+            axis.push(ray(c - d * 25.0, d, inf));
+        }
+    }
+    sets.push(("axis-aligned and ±0 components", axis));
+
+    if let Some(bvh) = &accel.sphere_bvh {
+        // Origins exactly on a node's box face, moving parallel to it (tnear == tfar grazing).
+        let mut faces = Vec::new();
+        while faces.len() < n {
+            let node = &bvh.nodes[rng.below(bvh.nodes.len())];
+            let (bmin, bmax) = (Vec3A::from(node.min), Vec3A::from(node.max));
+            let axis_k = rng.below(3);
+            let mut o = rng.point_in(bmin, bmax);
+            o[axis_k] = if rng.below(2) == 0 {
+                bmin[axis_k]
+            } else {
+                bmax[axis_k]
+            };
+            o[(axis_k + 1) % 3] = bmin[(axis_k + 1) % 3] - 1.0;
+            let mut d = [0.0f32; 3];
+            d[axis_k] = if rng.below(2) == 0 { 0.0 } else { -0.0 };
+            d[(axis_k + 1) % 3] = 1.0;
+            faces.push(ray(o, Vec3A::from(d), inf));
+        }
+        sets.push(("on box faces", faces));
+    }
+
+    let inside = (0..n)
+        .map(|k| {
+            let i = rng.below(s.len());
+            let c = Vec3A::from(s.center(i));
+            let o = if k % 8 == 0 {
+                c
+            } else {
+                c + rng.direction() * (0.5 * s.r[i] * rng.unit())
+            };
+            ray(o, rng.direction(), inf)
+        })
+        .collect();
+    sets.push(("from inside spheres", inside));
+
+    // Rays derived from the closest hits of the primary-like sets above.
+    let mut qs = QueryStats::default();
+    let hits: Vec<(Ray1<f32>, Hit1<f32>)> = sets
+        .iter()
+        .take(3)
+        .flat_map(|(_, rays)| rays.iter())
+        .filter_map(|r| {
+            let h = accel.closest1(r, &mut qs);
+            h.is_hit().then_some((*r, h))
+        })
+        .collect();
+    let short = hits
+        .iter()
+        .map(|(r, h)| ray(r.origin, r.dir, 0.99 * h.t))
+        .collect();
+    sets.push(("shadow to 0.99 t of the closest hit", short));
+    let long = hits
+        .iter()
+        .map(|(r, h)| ray(r.origin, r.dir, 1.01 * h.t))
+        .collect();
+    sets.push(("shadow to 1.01 t of the closest hit", long));
+
+    let mut reflected = Vec::new();
+    let mut shadow = Vec::new();
+    for (r, h) in &hits {
+        let (p, n, facing) = surface(accel, r, h);
+        let o = offset1::<f32>(p, facing, OffsetMode::Scaled);
+        reflected.push(ray(o, r.dir - n * (2.0 * r.dir.dot(n)), inf));
+        let light = match accel.scene.lights.first() {
+            Some(l) => Vec3A::from(l.position),
+            None => rng.point_in(olo, ohi),
+        };
+        let to = light - o;
+        let d = to.length();
+        shadow.push(ray(o, to / d, d * SHADOW_TMAX_SCALE));
+    }
+    sets.push(("reflection from an offset hit point", reflected));
+    sets.push(("shadow from an offset hit point", shadow));
+    sets
+}
+
+// ----- comparing the two query forms ------------------------------------------------------------
+
+/// What a set of rays did, to show a test is not vacuous.
+#[derive(Default, Debug)]
+pub struct Tally {
+    pub rays: usize,
+    pub hits: usize,
+    pub occluded: usize,
+}
+
+/// Traces `rays` eight at a time through `closest8`/`occluded8` (the tail padded with inactive
+/// NaN lanes) and one at a time through `closest1::<f32>`/`occluded1`, and returns the first lane
+/// that differs in hit/miss, primitive, `t` bits or occlusion.
+pub fn compare_queries(accel: &Accel, rays: &[Ray1<f32>]) -> Result<Tally, String> {
+    let mut qs = QueryStats::default();
+    let mut tally = Tally::default();
+    for (k, chunk) in rays.chunks(LANES).enumerate() {
+        let mut lanes = [nan_ray(); LANES];
+        lanes[..chunk.len()].copy_from_slice(chunk);
+        let bits = (1u32 << chunk.len()) - 1;
+        let p = RayPacket8::from_rays(&lanes, bits);
+        let h8 = accel.closest8(&p, &mut qs);
+        let o8 = simd::mask_bits(accel.occluded8(&p, &mut qs));
+        for (i, r) in chunk.iter().enumerate() {
+            let h1 = accel.closest1(r, &mut qs);
+            let l = h8.lane(i);
+            let where_ = || {
+                format!(
+                    "ray {} (packet {k}, lane {i}): {}",
+                    k * LANES + i,
+                    describe_ray(r)
+                )
+            };
+            if l.prim != h1.prim || !within(ulps(l.t, h1.t), tol::QUERY_T_ULPS_PACKET_VS_F32) {
+                return Err(format!(
+                    "{}\n  closest8: {} at t = {}\n  closest1: {} at t = {}",
+                    where_(),
+                    describe_prim(l.prim),
+                    describe_t(l.t),
+                    describe_prim(h1.prim),
+                    describe_t(h1.t)
+                ));
+            }
+            let o1 = accel.occluded1(r, &mut qs);
+            if o1 != (o8 >> i & 1 == 1) {
+                return Err(format!(
+                    "{}\n  occluded8: {}, occluded1: {o1} (closest hit {} at t = {})",
+                    where_(),
+                    o8 >> i & 1 == 1,
+                    describe_prim(h1.prim),
+                    describe_t(h1.t)
+                ));
+            }
+            tally.rays += 1;
+            tally.hits += h1.is_hit() as usize;
+            tally.occluded += o1 as usize;
+        }
+        for i in chunk.len()..LANES {
+            let l = h8.lane(i);
+            if l.prim != prim_id::MISS || l.t.to_bits() != f32::NAN.to_bits() || o8 >> i & 1 == 1 {
+                return Err(format!(
+                    "inactive NaN padding lane {i} of packet {k} changed: {} at t = {}, occluded {}",
+                    describe_prim(l.prim),
+                    describe_t(l.t),
+                    o8 >> i & 1 == 1
+                ));
+            }
+        }
+    }
+    Ok(tally)
+}
+
+/// Every ray set of `accel` through both query forms, with the closest/any-hit consistency of
+/// the shadow sets (nothing blocks before 0.99 t of the closest hit; it blocks before 1.01 t).
+fn check_all_ray_sets(label: &str, accel: &Accel, seed: u64, n: usize) {
+    let mut qs = QueryStats::default();
+    for (set, rays) in ray_sets(accel, seed, n) {
+        let tally = compare_queries(accel, &rays)
+            .unwrap_or_else(|e| panic!("{label}, {set}: packet and f32 scalar differ at\n{e}"));
+        assert!(tally.rays > 0, "{label}, {set}: no rays");
+        let expect_blocked = match set {
+            "shadow to 0.99 t of the closest hit" => Some(false),
+            "shadow to 1.01 t of the closest hit" => Some(true),
+            _ => None,
+        };
+        if let Some(blocked) = expect_blocked {
+            if let Some(r) = rays.iter().find(|r| accel.occluded1(r, &mut qs) != blocked) {
+                let full = accel.closest1(&ray(r.origin, r.dir, f32::INFINITY), &mut qs);
+                panic!(
+                    "{label}, {set}: occluded1 is {} for {} (closest hit {} at t = {})",
+                    !blocked,
+                    describe_ray(r),
+                    describe_prim(full.prim),
+                    describe_t(full.t)
+                );
+            }
+        } else if !set.starts_with("shadow") {
+            assert!(
+                tally.hits > 0,
+                "{label}, {set}: {tally:?} has no hits; the set tests little"
+            );
+        }
+        if set == "random" {
+            assert!(
+                tally.hits < tally.rays,
+                "{label}, {set}: {tally:?} has no misses"
+            );
+        }
+    }
+}
+
+#[test]
+fn packet_queries_match_scalar_on_adversarial_rays_hundred_spheres() {
+    check_all_ray_sets(
+        "hundred_spheres",
+        shipped("hundred_spheres.toml"),
+        0x100,
+        2048,
+    );
+}
+
+#[test]
+fn packet_queries_match_scalar_on_adversarial_rays_random_spheres() {
+    let scene = random_scene_500();
+    check_all_ray_sets("random 500 (BVH)", &accel(scene.clone()), 0x500, 2048);
+    check_all_ray_sets("random 500 (brute force)", &brute(scene), 0x501, 1024);
+}
+
+// ----- inactive lanes ---------------------------------------------------------------------------
+
+/// Packs `rays` with the lanes outside `bits` replaced by `fill`.
+fn packet_with(rays: &[Ray1<f32>; LANES], bits: u32, fill: Ray1<f32>) -> RayPacket8 {
+    let lanes = std::array::from_fn(|i| if bits >> i & 1 == 1 { rays[i] } else { fill });
+    RayPacket8::from_rays(&lanes, bits)
+}
+
+#[test]
+fn inactive_lanes_are_untouched() {
+    let random = accel(random_scene_500());
+    let cases: [(&str, &Accel); 3] = [
+        ("hundred_spheres", shipped("hundred_spheres.toml")),
+        ("whitted", shipped("whitted.toml")),
+        ("random 500", &random),
+    ];
+    let mut checked_hits = 0;
+    for (label, accel) in cases {
+        let rays = ray_sets(accel, 0x1a, 256)
+            .into_iter()
+            .flat_map(|(_, r)| r)
+            .collect::<Vec<_>>();
+        let mut rng = Rng::new(0x1a);
+        let mut qs = QueryStats::default();
+        for (k, chunk) in rays.chunks_exact(LANES).enumerate() {
+            let chunk: &[Ray1<f32>; LANES] = chunk.try_into().unwrap();
+            // Random masks, and the two extremes: all inactive, one active.
+            let bits = match k % 16 {
+                0 => 0,
+                1 => 1 << (k / 16 % LANES),
+                _ => rng.next_u64() as u32 & 0xff,
+            };
+            // Inactive lanes hold NaN rays, or the real (hitting) ray with a finite tmax.
+            let fills = [nan_ray(), ray(chunk[0].origin, chunk[0].dir, 7.5)];
+            for fill in fills {
+                let p = packet_with(chunk, bits, fill);
+                let h8 = accel.closest8(&p, &mut qs);
+                let o8 = simd::mask_bits(accel.occluded8(&p, &mut qs));
+                for i in 0..LANES {
+                    let l = h8.lane(i);
+                    if bits >> i & 1 == 1 {
+                        let h1 = accel.closest1(&chunk[i], &mut qs);
+                        assert!(
+                            l.prim == h1.prim && l.t.to_bits() == h1.t.to_bits(),
+                            "{label}, packet {k} mask {bits:#04x}: active lane {i} {} gives {} at \
+                             {}, closest1 {} at {}",
+                            describe_ray(&chunk[i]),
+                            describe_prim(l.prim),
+                            describe_t(l.t),
+                            describe_prim(h1.prim),
+                            describe_t(h1.t)
+                        );
+                        assert_eq!(
+                            o8 >> i & 1 == 1,
+                            accel.occluded1(&chunk[i], &mut qs),
+                            "{label}, packet {k} mask {bits:#04x}: active lane {i} occlusion, {}",
+                            describe_ray(&chunk[i])
+                        );
+                        checked_hits += h1.is_hit() as usize;
+                    } else {
+                        assert!(
+                            l.prim == prim_id::MISS
+                                && l.t.to_bits() == fill.tmax.to_bits()
+                                && o8 >> i & 1 == 0,
+                            "{label}, packet {k} mask {bits:#04x}: inactive lane {i} holding {} \
+                             came back as {} at t = {} (want MISS at {}), occluded {}",
+                            describe_ray(&fill),
+                            describe_prim(l.prim),
+                            describe_t(l.t),
+                            describe_t(fill.tmax),
+                            o8 >> i & 1 == 1
+                        );
+                    }
+                }
+            }
+        }
+    }
+    assert!(checked_hits > 0, "no active lane hit anything");
+}
+
+// ----- shipped scenes ---------------------------------------------------------------------------
+
+fn xy(fb_width: u32, k: usize) -> (usize, usize) {
+    (k % fb_width as usize, k / fb_width as usize)
+}
+
+#[test]
+fn primary_ids_match_on_every_shipped_scene() {
+    for (name, accel) in shipped_accels() {
+        let p = packet::primary_ids(accel);
+        let r = reference::primary_ids::<f32>(accel);
+        let w = accel.scene.camera.width;
+        let bad: Vec<usize> = (0..p.len()).filter(|&k| p[k] != r[k]).collect();
+        assert!(
+            within(bad.len(), tol::PRIMARY_ID_MISMATCHES_PACKET_VS_F32),
+            "{name}: {} pixels hit different primitives; first at {:?}: packet {}, f32 reference {}",
+            bad.len(),
+            xy(w, bad[0]),
+            describe_prim(p[bad[0]]),
+            describe_prim(r[bad[0]])
+        );
+        assert!(
+            p.iter().any(|&id| id != prim_id::MISS),
+            "{name}: no primary ray hits anything"
+        );
+    }
+}
+
+/// Traces every pixel's camera ray in the renderer's 4×2 packets and one at a time: the
+/// directions (`dir8` vs `dir1`) and the closest hits must agree bit for bit.
+#[test]
+fn primary_t_is_bit_identical_on_every_shipped_scene() {
+    for (name, accel) in shipped_accels() {
+        let cam = CameraBasis::<f32>::new(&accel.scene.camera);
+        let (w, h) = (accel.scene.camera.width, accel.scene.camera.height);
+        let mut qs = QueryStats::default();
+        let mut worst = 0u32;
+        for y0 in (0..h).step_by(2) {
+            for x0 in (0..w).step_by(4) {
+                let pix: [(u32, u32); LANES] =
+                    std::array::from_fn(|i| (x0 + i as u32 % 4, y0 + i as u32 / 4));
+                let bits = (0..LANES)
+                    .filter(|&i| pix[i].0 < w && pix[i].1 < h)
+                    .fold(0u32, |b, i| b | 1 << i);
+                let dir = cam.dir8(
+                    simd::from_array(pix.map(|p| p.0 as f32)),
+                    simd::from_array(pix.map(|p| p.1 as f32)),
+                );
+                let origin = cam.origin;
+                let rays8: [Ray1<f32>; LANES] =
+                    std::array::from_fn(|i| ray(origin, Vec3A::from(dir.lane(i)), f32::INFINITY));
+                let hit8 = accel.closest8(&RayPacket8::from_rays(&rays8, bits), &mut qs);
+                simd::for_each_lane(bits, |i| {
+                    let (x, y) = pix[i];
+                    let r1 = ray(origin, cam.dir1(x, y), f32::INFINITY);
+                    let same_dir = (0..3).all(|c| r1.dir[c].to_bits() == rays8[i].dir[c].to_bits());
+                    assert!(
+                        same_dir,
+                        "{name}: pixel ({x}, {y}): dir8 lane {i} {} differs from dir1 {}",
+                        describe_ray(&rays8[i]),
+                        describe_ray(&r1)
+                    );
+                    let h1 = accel.closest1(&r1, &mut qs);
+                    let l = hit8.lane(i);
+                    let d = ulps(l.t, h1.t);
+                    worst = worst.max(if l.prim == h1.prim { d } else { 0 });
+                    assert!(
+                        l.prim == h1.prim && within(d, tol::PRIMARY_T_ULPS),
+                        "{name}: pixel ({x}, {y}), lane {i}, {}:\n  closest8 {} at t = {}\n  \
+                         closest1 {} at t = {} ({d} ulps)",
+                        describe_ray(&r1),
+                        describe_prim(l.prim),
+                        describe_t(l.t),
+                        describe_prim(h1.prim),
+                        describe_t(h1.t)
+                    );
+                });
+            }
+        }
+        eprintln!("{name}: primary t, packet vs f32: worst {worst} ulps");
+    }
+}
+
+/// The first pixel whose channels differ, as a message.
+fn first_differing_pixel(a: &Framebuffer, b: &Framebuffer, what: (&str, &str)) -> String {
+    match (0..a.pixels.len())
+        .find(|&k| (0..3).any(|c| a.pixels[k][c].to_bits() != b.pixels[k][c].to_bits()))
+    {
+        Some(k) => format!(
+            "first differing pixel {:?}: {} {:?}, {} {:?}",
+            xy(a.width, k),
+            what.0,
+            a.pixels[k],
+            what.1,
+            b.pixels[k]
+        ),
+        None => "no pixel differs".into(),
+    }
+}
+
+fn first_differing_wave(a: &[u64], b: &[u64]) -> Option<(usize, u64, u64)> {
+    (0..a.len())
+        .find(|&k| a[k] != b[k])
+        .map(|k| (k, a[k], b[k]))
+}
+
+#[test]
+fn packet_image_and_ray_counts_match_f32_reference_on_every_shipped_scene() {
+    for (name, accel) in shipped_accels() {
+        let (fp, sp) = render::render(accel, Mode::Packet, &|| {});
+        let (fr, sr) = render::render(accel, Mode::Reference, &|| {});
+        assert_eq!(
+            first_differing_wave(&sp.rays, &sr.rays),
+            None,
+            "{name}: rays per bounce differ (bounce, packet, reference)"
+        );
+        assert_eq!(
+            first_differing_wave(&sp.shadow_rays, &sr.shadow_rays),
+            None,
+            "{name}: shadow rays per bounce differ (bounce, packet, reference)"
+        );
+        let e = metrics::compare(&fp, &fr);
+        eprintln!(
+            "{name}: packet vs f32: max abs {:e}, 8-bit differ {}, {} rays",
+            e.max_abs,
+            e.pixels_8bit_differ,
+            sp.total_rays()
+        );
+        let diff = || first_differing_pixel(&fp, &fr, ("packet", "f32 reference"));
+        assert_eq!(e.non_finite, 0, "{name}: non-finite pixels; {}", diff());
+        assert!(
+            within(e.max_abs, tol::IMAGE_MAX_ABS_PACKET_VS_F32),
+            "{name}: linear max abs {:e} > {:e}; {}",
+            e.max_abs,
+            tol::IMAGE_MAX_ABS_PACKET_VS_F32,
+            diff()
+        );
+        assert!(
+            within(e.pixels_8bit_differ, tol::PIXELS_8BIT_DIFFER_PACKET_VS_F32),
+            "{name}: {} pixels differ in 8 bits; {}",
+            e.pixels_8bit_differ,
+            diff()
+        );
+    }
+}
+
+/// `scenes/stability/` holds the hard numerical cases, which exist to show f32 error (and one
+/// known bug); they take part in every packet-versus-f32 and BVH test, but not in the f32-versus-
+/// f64 bounds, which `tests/stability.rs` checks case by case.
+fn is_stability_scene(name: &str) -> bool {
+    name.starts_with("stability")
+}
+
+/// The f32-versus-f64 tolerances of a scene: (max abs, mean abs, share off by more than 1).
+fn f32_vs_f64_tolerances(scene: &Scene) -> (f64, f64, f64) {
+    let near = scene
+        .camera
+        .position
+        .iter()
+        .all(|c| c.abs() <= tol::NEAR_ORIGIN_EXTENT);
+    if near {
+        (
+            tol::IMAGE_MAX_ABS_F32_VS_F64,
+            tol::IMAGE_MEAN_ABS_F32_VS_F64,
+            tol::PIXELS_8BIT_OFF_BY_MORE_THAN_1_F32_VS_F64,
+        )
+    } else {
+        (
+            tol::IMAGE_MAX_ABS_F32_VS_F64_FAR,
+            tol::IMAGE_MEAN_ABS_F32_VS_F64_FAR,
+            tol::PIXELS_8BIT_OFF_BY_MORE_THAN_1_F32_VS_F64_FAR,
+        )
+    }
+}
+
+#[test]
+fn f32_reference_is_within_named_tolerance_of_f64_on_every_shipped_scene() {
+    for (name, accel) in shipped_accels() {
+        if is_stability_scene(name) {
+            continue;
+        }
+        let (fb32, _) = render::render(accel, Mode::Reference, &|| {});
+        let (fb64, _) = render::render(accel, Mode::Reference64, &|| {});
+        let e = metrics::compare(&fb32, &fb64);
+        let ids32 = reference::primary_ids::<f32>(accel);
+        let ids64 = reference::primary_ids::<f64>(accel);
+        let id_mismatch = ids32.iter().zip(&ids64).filter(|(a, b)| a != b).count();
+        let share = |n: usize| n as f64 / e.pixel_count as f64;
+        let (max_abs, mean_abs, off_share) = f32_vs_f64_tolerances(&accel.scene);
+        let worst = xy(fb32.width, e.worst_pixel);
+        eprintln!(
+            "{name}: f32 vs f64: max abs {:e} at {worst:?}, mean abs {:e}, off by more than 1 in \
+             8 bits: {}, primary id mismatches: {id_mismatch}",
+            e.max_abs, e.mean_abs, e.pixels_8bit_off_by_more_than_1
+        );
+        assert_eq!(
+            e.non_finite, 0,
+            "{name}: non-finite pixels in the f32 image"
+        );
+        assert!(
+            e.max_abs <= max_abs,
+            "{name}: f32 vs f64 max abs {:e} > {max_abs:e} at pixel {worst:?}: f32 {:?}, f64 {:?}",
+            e.max_abs,
+            fb32.pixels[e.worst_pixel],
+            fb64.pixels[e.worst_pixel]
+        );
+        assert!(
+            e.mean_abs <= mean_abs,
+            "{name}: f32 vs f64 mean abs {:e} > {mean_abs:e}",
+            e.mean_abs
+        );
+        assert!(
+            share(e.pixels_8bit_off_by_more_than_1) <= off_share,
+            "{name}: {} of {} pixels are off by more than 1 in 8 bits (f32 vs f64), more than a \
+             share of {off_share}",
+            e.pixels_8bit_off_by_more_than_1,
+            e.pixel_count
+        );
+        let first = (0..ids32.len())
+            .find(|&k| ids32[k] != ids64[k])
+            .unwrap_or(0);
+        assert!(
+            share(id_mismatch) <= tol::PRIMARY_ID_MISMATCH_SHARE_F32_VS_F64,
+            "{name}: {id_mismatch} of {} primary rays hit different primitives in f32 and f64; \
+             first at {:?}: f32 {}, f64 {}",
+            e.pixel_count,
+            xy(fb32.width, first),
+            describe_prim(ids32[first]),
+            describe_prim(ids64[first])
+        );
+    }
+}
+
+// ----- only what the scene needs ----------------------------------------------------------------
+
+fn render_both(scene: &Scene) -> [(Mode, Stats); 2] {
+    let a = accel(scene.clone());
+    [Mode::Packet, Mode::Reference].map(|m| (m, render::render(&a, m, &|| {}).1))
+}
+
+#[test]
+fn scene_without_lights_casts_no_shadow_rays() {
+    let mut scene = random_scene_500();
+    scene.lights.clear();
+    for (mode, s) in render_both(&scene) {
+        assert!(
+            s.rays[0] > 0 && s.reflection_rays() > 0,
+            "{}: {s:?}",
+            mode.name()
+        );
+        assert_eq!(s.total_shadow_rays(), 0, "{}: shadow rays", mode.name());
+        assert_eq!(
+            s.shadow_packets.iter().sum::<u64>(),
+            0,
+            "{}: shadow packets",
+            mode.name()
+        );
+        assert_eq!(
+            s.queries.occluded.nodes,
+            0,
+            "{}: any-hit walks",
+            mode.name()
+        );
+    }
+}
+
+#[test]
+fn scene_without_mirrors_runs_no_reflection_wave() {
+    let mut scene = random_scene_500();
+    for m in &mut scene.materials {
+        m.kind = MaterialKind::Diffuse;
+    }
+    for (mode, s) in render_both(&scene) {
+        assert!(
+            s.rays[0] > 0 && s.total_shadow_rays() > 0,
+            "{}: the scene traced nothing: {s:?}",
+            mode.name()
+        );
+        for k in 1..s.rays.len() {
+            assert_eq!(s.rays[k], 0, "{}: rays[{k}]", mode.name());
+            assert_eq!(s.packets[k], 0, "{}: packets[{k}]", mode.name());
+            assert_eq!(s.shadow_rays[k], 0, "{}: shadow_rays[{k}]", mode.name());
+        }
+    }
+    // The same scene with its mirrors does run reflection waves: the counters are live.
+    for (mode, s) in render_both(&random_scene_500()) {
+        assert!(
+            s.rays[1] > 0,
+            "{}: no bounce-1 rays with mirrors",
+            mode.name()
+        );
+        if mode == Mode::Packet {
+            assert!(s.packets[1] > 0, "no bounce-1 packets with mirrors");
+        }
+    }
+}
+
+#[test]
+fn planes_are_tested_only_when_the_scene_has_some() {
+    let without = random_sphere_scene(500, 0x5eed_0500, false);
+    for (mode, s) in render_both(&without) {
+        assert!(s.rays[0] > 0, "{}: traced nothing", mode.name());
+        assert_eq!(s.queries.plane_tests, 0, "{}: plane tests", mode.name());
+    }
+    let with = random_scene_500();
+    let planes = with.planes.len() as u64;
+    for (mode, s) in render_both(&with) {
+        assert!(s.queries.plane_tests > 0, "{}: no plane tests", mode.name());
+        if mode == Mode::Reference {
+            // One test per plane per closest-hit and per any-hit query.
+            let queries = s.rays.iter().sum::<u64>() + s.total_shadow_rays();
+            assert_eq!(
+                s.queries.plane_tests,
+                planes * queries,
+                "reference plane tests"
+            );
+        }
+    }
+}
