@@ -74,6 +74,8 @@ pub struct BenchReport {
     pub frame_ms_min: f64,
     pub frame_ms_max: f64,
     pub frames: usize,
+    /// CPU time per frame over all threads (10 ms resolution over the whole run).
+    pub cpu_ms_per_frame: Option<f64>,
     pub rays_total: u64,
     pub mrays_per_s_total: f64,
     pub classes: Vec<ClassFigure>,
@@ -116,16 +118,33 @@ fn timed_builds(
     (accel.expect("at least one build"), times)
 }
 
-/// Times `frames` frames after a warm-up; returns per-frame times and the stats of one frame.
-pub fn time_frames(accel: &Accel, mode: Mode, frames: usize) -> (Vec<f64>, Stats) {
+/// CPU time this process has used (user + system), from /proc/self/stat; `None` elsewhere.
+/// On a shared machine wall time includes the time other processes took; CPU time does not.
+pub fn process_cpu_time() -> Option<Duration> {
+    let stat = std::fs::read_to_string("/proc/self/stat").ok()?;
+    // Fields after the parenthesised command name; utime and stime are fields 14 and 15.
+    let rest = &stat[stat.rfind(')')? + 2..];
+    let f: Vec<&str> = rest.split_whitespace().collect();
+    let ticks: u64 = f.get(11)?.parse::<u64>().ok()? + f.get(12)?.parse::<u64>().ok()?;
+    // The kernel reports in USER_HZ, which is 100 on every Linux target Rust supports.
+    Some(Duration::from_millis(ticks * 10))
+}
+
+/// Times `frames` frames after a warm-up; returns per-frame wall times, the CPU time per frame
+/// (all threads, averaged over the frames) and the stats of one frame.
+pub fn time_frames(accel: &Accel, mode: Mode, frames: usize) -> (Vec<f64>, Option<f64>, Stats) {
     let (_, stats) = render::render(accel, mode, &|| {});
     let mut times = Vec::new();
+    let cpu_start = process_cpu_time();
     for _ in 0..frames.max(1) {
         let start = Instant::now();
         let _ = render::render(accel, mode, &|| {});
         times.push(ms(start.elapsed()));
     }
-    (times, stats)
+    let cpu = cpu_start
+        .zip(process_cpu_time())
+        .map(|(a, b)| ms(b.saturating_sub(a)) / times.len() as f64);
+    (times, cpu, stats)
 }
 
 fn report(name: &str, scene: Scene, a: &BenchArgs) -> BenchReport {
@@ -142,7 +161,7 @@ fn report(name: &str, scene: Scene, a: &BenchArgs) -> BenchReport {
         a.overrides.build_params(),
     );
     drop(scene);
-    let (frame_times, stats) = time_frames(&accel, a.mode, a.frames);
+    let (frame_times, cpu_ms_per_frame, stats) = time_frames(&accel, a.mode, a.frames);
     let timed =
         (a.mode == Mode::Packet).then(|| render::packet::render_with(&accel, &|| {}, true).1);
     let threads = rayon::current_num_threads() as f64;
@@ -196,12 +215,13 @@ fn report(name: &str, scene: Scene, a: &BenchArgs) -> BenchReport {
         frame_ms_min: frame_times.iter().copied().fold(f64::INFINITY, f64::min),
         frame_ms_max: frame_times.iter().copied().fold(0.0, f64::max),
         frames: frame_times.len(),
+        cpu_ms_per_frame,
         rays_total: stats.total_rays(),
         mrays_per_s_total: stats.total_rays() as f64 / frame_median / 1e3,
         classes,
         nodes_per_closest_ray: stats.queries.closest.nodes as f64 / closest_rays as f64,
         nodes_per_shadow_ray: stats.queries.occluded.nodes as f64 / shadow_rays.max(1) as f64,
-        bvh_nodes: accel.sphere_bvh.as_ref().map_or(0, |b| b.nodes.len()),
+        bvh_nodes: accel.sphere_bvh.as_ref().map_or(0, |b| b.node_count()),
         bvh_depth: accel.sphere_bvh.as_ref().map_or(0, |b| b.depth),
         memory_bytes: accel.bytes(),
         bytes_per_sphere: accel.bytes() as f64 / spheres.max(1) as f64,
@@ -228,6 +248,13 @@ fn print_report(r: &BenchReport) {
         r.frames,
         1e3 / r.frame_ms_median
     );
+    if let Some(cpu) = r.cpu_ms_per_frame {
+        println!(
+            "CPU time: {cpu:.1} ms per frame over {} threads (wall x threads = {:.1} ms; more means the machine was shared)",
+            r.threads,
+            r.frame_ms_median * r.threads as f64
+        );
+    }
     println!(
         "rays: {} per frame, {:.1} Mrays/s in total",
         r.rays_total, r.mrays_per_s_total

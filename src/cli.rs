@@ -440,7 +440,7 @@ fn cmd_info(a: &InfoArgs) -> Result<()> {
         "memory: scene {} bytes, BVH {} bytes ({} nodes, depth {}), total {} bytes{}",
         scene_bytes,
         bvh_bytes,
-        accel.sphere_bvh.as_ref().map_or(0, |b| b.nodes.len()),
+        accel.sphere_bvh.as_ref().map_or(0, |b| b.node_count()),
         accel.sphere_bvh.as_ref().map_or(0, |b| b.depth),
         accel.bytes(),
         if n > 0 {

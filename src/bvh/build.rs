@@ -240,18 +240,17 @@ fn bounds_of(prims: &[PrimRef]) -> Box4 {
     }
 }
 
-/// In-place partition; returns how many satisfy `left`.
+/// In-place partition; returns how many satisfy `left`. Branch-free Lomuto: every element is
+/// swapped and the boundary advances by the predicate. The branchy two-pointer (Hoare) loop
+/// mispredicted on about half the primitives and was the build's hottest loop.
 fn partition(prims: &mut [PrimRef], left: impl Fn(&PrimRef) -> bool) -> usize {
-    let (mut i, mut j) = (0usize, prims.len());
-    while i < j {
-        if left(&prims[i]) {
-            i += 1;
-        } else {
-            j -= 1;
-            prims.swap(i, j);
-        }
+    let mut boundary = 0usize;
+    for i in 0..prims.len() {
+        let goes_left = left(&prims[i]);
+        prims.swap(i, boundary);
+        boundary += goes_left as usize;
     }
-    i
+    boundary
 }
 
 struct Ctx {
@@ -420,9 +419,11 @@ pub fn build(prim_bounds: &[Aabb], params: BuildParams) -> (Bvh, Vec<u32>) {
     let order: Vec<u32> = prims.par_iter().map(PrimRef::id).collect();
     drop(prims);
 
-    // Compact the sparse array into depth-first order, sibling pairs adjacent.
+    // Compact the sparse array into depth-first order: root at 0, a padding slot at 1, then
+    // sibling pairs at even indices (so each pair is one cache line in `Bvh`).
     let mut nodes = Vec::with_capacity(n);
     nodes.push(sparse[0]);
+    nodes.push(Node::EMPTY);
     let mut stack = vec![0usize];
     while let Some(out) = stack.pop() {
         let node = nodes[out];
@@ -437,13 +438,6 @@ pub fn build(prim_bounds: &[Aabb], params: BuildParams) -> (Bvh, Vec<u32>) {
         stack.push(new_l + 1);
         stack.push(new_l);
     }
-    nodes.shrink_to_fit();
-    (
-        Bvh {
-            nodes,
-            depth,
-            prim_count: n,
-        },
-        order,
-    )
+    drop(sparse);
+    (Bvh::from_nodes(&nodes, depth, n), order)
 }

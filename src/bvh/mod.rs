@@ -52,10 +52,19 @@ impl Node {
     }
 }
 
-/// A built BVH. Node 0 is the root; an empty BVH has no nodes.
+/// Two nodes on one 64-byte cache line: siblings are stored as a pair, so an interior visit,
+/// which tests both children, touches one line.
+#[derive(Clone, Copy, Debug, PartialEq)]
+#[repr(C, align(64))]
+pub struct NodePair(pub [Node; 2]);
+
+const _: () = assert!(std::mem::size_of::<NodePair>() == 64);
+
+/// A built BVH. Node 0 is the root and node 1 is unused, so that every sibling pair starts at
+/// an even index and fills one `NodePair`. An empty BVH has no nodes.
 #[derive(Clone, Debug, Default)]
 pub struct Bvh {
-    pub nodes: Vec<Node>,
+    pairs: Vec<NodePair>,
     /// Levels from the root to the deepest leaf (a lone leaf root has depth 1).
     pub depth: u32,
     /// Primitives the BVH was built over.
@@ -63,8 +72,37 @@ pub struct Bvh {
 }
 
 impl Bvh {
+    /// Wraps nodes laid out with the root at 0, node 1 unused and siblings at even indices.
+    pub(crate) fn from_nodes(nodes: &[Node], depth: u32, prim_count: usize) -> Bvh {
+        let pairs = nodes
+            .chunks(2)
+            .map(|c| NodePair([c[0], *c.get(1).unwrap_or(&Node::EMPTY)]))
+            .collect();
+        Bvh {
+            pairs,
+            depth,
+            prim_count,
+        }
+    }
+
+    /// All nodes, as a flat slice (`node 1` is padding).
+    #[inline]
+    pub fn nodes(&self) -> &[Node] {
+        // SAFETY: `NodePair` is `repr(C)` around `[Node; 2]` with no padding (size asserted
+        // above), so `n` pairs are `2n` contiguous, properly aligned `Node`s.
+        unsafe {
+            std::slice::from_raw_parts(self.pairs.as_ptr().cast::<Node>(), self.pairs.len() * 2)
+        }
+    }
+
+    /// Nodes in use (the padding slot after the root is not counted).
+    pub fn node_count(&self) -> usize {
+        let n = self.pairs.len() * 2;
+        n.saturating_sub(if n > 1 { 1 } else { 0 })
+    }
+
     pub fn bytes(&self) -> usize {
-        self.nodes.len() * std::mem::size_of::<Node>()
+        self.pairs.len() * std::mem::size_of::<NodePair>()
     }
 
     /// Checks the invariants traversal relies on: every child box lies inside its parent's, every
@@ -78,7 +116,8 @@ impl Bvh {
                 prim_bounds.len()
             ));
         }
-        if self.nodes.is_empty() {
+        let nodes = self.nodes();
+        if nodes.is_empty() {
             return if self.prim_count == 0 {
                 Ok(())
             } else {
@@ -89,7 +128,7 @@ impl Bvh {
         let mut max_depth = 0u32;
         let mut stack = vec![(0usize, 1u32)];
         while let Some((i, depth)) = stack.pop() {
-            let node = self.nodes.get(i).ok_or(format!("node {i} out of range"))?;
+            let node = nodes.get(i).ok_or(format!("node {i} out of range"))?;
             max_depth = max_depth.max(depth);
             if node.is_leaf() {
                 let (first, count) = (node.left_first as usize, node.count as usize);
@@ -104,11 +143,11 @@ impl Bvh {
                 }
             } else {
                 let l = node.left_first as usize;
-                if l == 0 || l + 1 >= self.nodes.len() {
+                if l < 2 || l % 2 != 0 || l + 1 >= nodes.len() {
                     return Err(format!("node {i} has children {l} out of range"));
                 }
                 for c in [l, l + 1] {
-                    if !node.bounds().contains(&self.nodes[c].bounds()) {
+                    if !node.bounds().contains(&nodes[c].bounds()) {
                         return Err(format!("node {i} does not contain child {c}"));
                     }
                     stack.push((c, depth + 1));

@@ -32,16 +32,17 @@ impl Bvh {
         stats: &mut WalkStats,
         mut leaf: impl FnMut(usize, usize, &mut Hit1<R>),
     ) {
-        if self.nodes.is_empty() {
+        let nodes = self.nodes();
+        if nodes.is_empty() {
             return;
         }
         let ray = SlabRay1::<R>::new(origin, dir);
-        if slab1(&ray, &self.nodes[0].bounds(), hit.t).is_none() {
+        if slab1(&ray, &nodes[0].bounds(), hit.t).is_none() {
             return;
         }
         let mut stack = [(0u32, R::ZERO); STACK_SIZE];
         let mut sp = 0usize;
-        let mut node = &self.nodes[0];
+        let mut node = &nodes[0];
         loop {
             stats.nodes += 1;
             if node.is_leaf() {
@@ -49,8 +50,8 @@ impl Bvh {
                 leaf(node.left_first as usize, node.count as usize, hit);
             } else {
                 let l = node.left_first as usize;
-                let hl = slab1(&ray, &self.nodes[l].bounds(), hit.t);
-                let hr = slab1(&ray, &self.nodes[l + 1].bounds(), hit.t);
+                let hl = slab1(&ray, &nodes[l].bounds(), hit.t);
+                let hr = slab1(&ray, &nodes[l + 1].bounds(), hit.t);
                 match (hl, hr) {
                     (Some(tl), Some(tr)) => {
                         let (near, far, tfar) = if tl <= tr {
@@ -60,15 +61,15 @@ impl Bvh {
                         };
                         stack[sp] = (far as u32, tfar);
                         sp += 1;
-                        node = &self.nodes[near];
+                        node = &nodes[near];
                         continue;
                     }
                     (Some(_), None) => {
-                        node = &self.nodes[l];
+                        node = &nodes[l];
                         continue;
                     }
                     (None, Some(_)) => {
-                        node = &self.nodes[l + 1];
+                        node = &nodes[l + 1];
                         continue;
                     }
                     (None, None) => {}
@@ -82,7 +83,7 @@ impl Bvh {
                 sp -= 1;
                 let (i, tnear) = stack[sp];
                 if tnear < hit.t {
-                    node = &self.nodes[i as usize];
+                    node = &nodes[i as usize];
                     break;
                 }
             }
@@ -100,19 +101,20 @@ impl Bvh {
         stats: &mut WalkStats,
         mut leaf: impl FnMut(usize, usize) -> bool,
     ) -> bool {
-        if self.nodes.is_empty() {
+        let nodes = self.nodes();
+        if nodes.is_empty() {
             return false;
         }
         let ray = SlabRay1::<R>::new(origin, dir);
         let mut stack = [0u32; STACK_SIZE];
         let mut sp = 0usize;
-        if slab1(&ray, &self.nodes[0].bounds(), tmax).is_some() {
+        if slab1(&ray, &nodes[0].bounds(), tmax).is_some() {
             stack[0] = 0;
             sp = 1;
         }
         while sp > 0 {
             sp -= 1;
-            let node = &self.nodes[stack[sp] as usize];
+            let node = &nodes[stack[sp] as usize];
             stats.nodes += 1;
             if node.is_leaf() {
                 stats.leaves += 1;
@@ -123,11 +125,11 @@ impl Bvh {
                 let l = node.left_first as usize;
                 // Any-hit needs no order; the right child is pushed first only so the left is
                 // taken first.
-                if slab1(&ray, &self.nodes[l + 1].bounds(), tmax).is_some() {
+                if slab1(&ray, &nodes[l + 1].bounds(), tmax).is_some() {
                     stack[sp] = (l + 1) as u32;
                     sp += 1;
                 }
-                if slab1(&ray, &self.nodes[l].bounds(), tmax).is_some() {
+                if slab1(&ray, &nodes[l].bounds(), tmax).is_some() {
                     stack[sp] = l as u32;
                     sp += 1;
                 }
@@ -148,17 +150,18 @@ impl Bvh {
         stats: &mut WalkStats,
         mut leaf: impl FnMut(usize, usize, &mut Hit8),
     ) {
-        if self.nodes.is_empty() {
+        let nodes = self.nodes();
+        if nodes.is_empty() {
             return;
         }
         let inf = simd::splat(f32::INFINITY);
-        let (_, root_hit) = slab8(ray, &self.nodes[0].bounds(), hit.t);
+        let (_, root_hit) = slab8(ray, &nodes[0].bounds(), hit.t);
         if simd::none(simd::and(root_hit, active)) {
             return;
         }
         let mut stack = [(0u32, inf); STACK_SIZE];
         let mut sp = 0usize;
-        let mut node = &self.nodes[0];
+        let mut node = &nodes[0];
         loop {
             stats.nodes += 1;
             if node.is_leaf() {
@@ -166,8 +169,8 @@ impl Bvh {
                 leaf(node.left_first as usize, node.count as usize, hit);
             } else {
                 let l = node.left_first as usize;
-                let (tl, ml) = slab8(ray, &self.nodes[l].bounds(), hit.t);
-                let (tr, mr) = slab8(ray, &self.nodes[l + 1].bounds(), hit.t);
+                let (tl, ml) = slab8(ray, &nodes[l].bounds(), hit.t);
+                let (tr, mr) = slab8(ray, &nodes[l + 1].bounds(), hit.t);
                 let ml = simd::and(ml, active);
                 let mr = simd::and(mr, active);
                 let bl = simd::mask_bits(ml);
@@ -186,13 +189,13 @@ impl Bvh {
                     };
                     stack[sp] = (far as u32, tfar);
                     sp += 1;
-                    node = &self.nodes[near];
+                    node = &nodes[near];
                     continue;
                 } else if bl != 0 {
-                    node = &self.nodes[l];
+                    node = &nodes[l];
                     continue;
                 } else if br != 0 {
-                    node = &self.nodes[l + 1];
+                    node = &nodes[l + 1];
                     continue;
                 }
             }
@@ -204,7 +207,7 @@ impl Bvh {
                 sp -= 1;
                 let (i, tnear) = stack[sp];
                 if simd::any(simd::and(active, simd::lt(tnear, hit.t))) {
-                    node = &self.nodes[i as usize];
+                    node = &nodes[i as usize];
                     break;
                 }
             }
@@ -223,20 +226,21 @@ impl Bvh {
         stats: &mut WalkStats,
         mut leaf: impl FnMut(usize, usize, Mask8) -> Mask8,
     ) -> Mask8 {
+        let nodes = self.nodes();
         let mut blocked = simd::mask_none();
-        if self.nodes.is_empty() {
+        if nodes.is_empty() {
             return blocked;
         }
         let mut open = active;
         let mut stack = [0u32; STACK_SIZE];
         let mut sp = 0usize;
-        let (_, root_hit) = slab8(ray, &self.nodes[0].bounds(), tmax);
+        let (_, root_hit) = slab8(ray, &nodes[0].bounds(), tmax);
         if simd::any(simd::and(root_hit, open)) {
             sp = 1;
         }
         while sp > 0 {
             sp -= 1;
-            let node = &self.nodes[stack[sp] as usize];
+            let node = &nodes[stack[sp] as usize];
             stats.nodes += 1;
             if node.is_leaf() {
                 stats.leaves += 1;
@@ -250,12 +254,12 @@ impl Bvh {
                 }
             } else {
                 let l = node.left_first as usize;
-                let (_, mr) = slab8(ray, &self.nodes[l + 1].bounds(), tmax);
+                let (_, mr) = slab8(ray, &nodes[l + 1].bounds(), tmax);
                 if simd::any(simd::and(mr, open)) {
                     stack[sp] = (l + 1) as u32;
                     sp += 1;
                 }
-                let (_, ml) = slab8(ray, &self.nodes[l].bounds(), tmax);
+                let (_, ml) = slab8(ray, &nodes[l].bounds(), tmax);
                 if simd::any(simd::and(ml, open)) {
                     stack[sp] = l as u32;
                     sp += 1;
