@@ -143,7 +143,7 @@ impl Bvh {
                 }
             } else {
                 let l = node.left_first as usize;
-                if l < 2 || l % 2 != 0 || l + 1 >= nodes.len() {
+                if l < 2 || !l.is_multiple_of(2) || l + 1 >= nodes.len() {
                     return Err(format!("node {i} has children {l} out of range"));
                 }
                 for c in [l, l + 1] {
