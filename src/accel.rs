@@ -9,6 +9,7 @@ use std::time::{Duration, Instant};
 use crate::bvh::traverse::WalkStats;
 use crate::bvh::{self, BuildParams, Bvh};
 use crate::geometry::aabb::{Aabb, SlabRay8};
+use crate::geometry::sphere::{SphereRay1, SphereRay8};
 use crate::geometry::{Hit1, Hit8, KernelConfig, Ray1, RayPacket8, plane, sphere};
 use crate::real::Real;
 use crate::scene::Scene;
@@ -49,7 +50,13 @@ pub struct Accel {
     pub sphere_bvh: Option<Bvh>,
     pub kernels: KernelConfig,
     pub build_time: Duration,
+    /// Packets with at most this many active lanes are traced one ray at a time (see
+    /// `closest8_adaptive`); 0 traces every packet as a packet.
+    pub single_ray_max_lanes: u32,
 }
+
+/// The default `single_ray_max_lanes`; see the measurements at `closest8_adaptive`.
+pub const SINGLE_RAY_MAX_LANES: u32 = 0;
 
 /// The box of every sphere, in the scene's current order.
 pub fn sphere_bounds(scene: &Scene) -> Vec<Aabb> {
@@ -81,6 +88,7 @@ impl Accel {
             sphere_bvh,
             kernels,
             build_time: start.elapsed(),
+            single_ray_max_lanes: SINGLE_RAY_MAX_LANES,
         }
     }
 
@@ -95,6 +103,7 @@ impl Accel {
         let mut hit = Hit1::miss(ray.tmax);
         let spheres = &self.scene.spheres;
         let formula = self.kernels.sphere_formula;
+        let pre = SphereRay1::new(ray.dir);
         match &self.sphere_bvh {
             Some(bvh) => bvh.closest1(
                 ray.origin,
@@ -103,13 +112,13 @@ impl Accel {
                 &mut stats.closest,
                 |first, count, hit| {
                     for i in first..first + count {
-                        sphere::intersect1(ray, spheres, i, formula, hit);
+                        sphere::intersect1_pre(ray, &pre, spheres, i, formula, hit);
                     }
                 },
             ),
             None => {
                 for i in 0..spheres.len() {
-                    sphere::intersect1(ray, spheres, i, formula, &mut hit);
+                    sphere::intersect1_pre(ray, &pre, spheres, i, formula, &mut hit);
                 }
             }
         }
@@ -131,6 +140,7 @@ impl Accel {
         }
         let spheres = &self.scene.spheres;
         let formula = self.kernels.sphere_formula;
+        let pre = SphereRay1::new(ray.dir);
         match &self.sphere_bvh {
             Some(bvh) => bvh.occluded1(
                 ray.origin,
@@ -138,10 +148,13 @@ impl Accel {
                 ray.tmax,
                 &mut stats.occluded,
                 |first, count| {
-                    (first..first + count).any(|i| sphere::occluded1(ray, spheres, i, formula))
+                    (first..first + count)
+                        .any(|i| sphere::occluded1_pre(ray, &pre, spheres, i, formula))
                 },
             ),
-            None => (0..spheres.len()).any(|i| sphere::occluded1(ray, spheres, i, formula)),
+            None => {
+                (0..spheres.len()).any(|i| sphere::occluded1_pre(ray, &pre, spheres, i, formula))
+            }
         }
     }
 
@@ -151,6 +164,7 @@ impl Accel {
         let mut hit = Hit8::miss(p.tmax);
         let spheres = &self.scene.spheres;
         let formula = self.kernels.sphere_formula;
+        let pre = SphereRay8::new(p.dir);
         match &self.sphere_bvh {
             Some(bvh) => {
                 let slab = SlabRay8::new(p.origin, p.dir, self.kernels.approx_math);
@@ -161,14 +175,14 @@ impl Accel {
                     &mut stats.closest,
                     |first, count, hit| {
                         for i in first..first + count {
-                            sphere::intersect8(p, spheres, i, formula, hit);
+                            sphere::intersect8_pre(p, &pre, spheres, i, formula, hit);
                         }
                     },
                 )
             }
             None => {
                 for i in 0..spheres.len() {
-                    sphere::intersect8(p, spheres, i, formula, &mut hit);
+                    sphere::intersect8_pre(p, &pre, spheres, i, formula, &mut hit);
                 }
             }
         }
@@ -196,6 +210,7 @@ impl Accel {
         let spheres = &self.scene.spheres;
         let formula = self.kernels.sphere_formula;
         let sub = RayPacket8 { active: open, ..*p };
+        let pre = SphereRay8::new(p.dir);
         let by_spheres = match &self.sphere_bvh {
             Some(bvh) => {
                 let slab = SlabRay8::new(p.origin, p.dir, self.kernels.approx_math);
@@ -208,7 +223,7 @@ impl Accel {
                         let q = RayPacket8 { active: open, ..*p };
                         let mut b = simd::mask_none();
                         for i in first..first + count {
-                            b = simd::or(b, sphere::occluded8(&q, spheres, i, formula));
+                            b = simd::or(b, sphere::occluded8_pre(&q, &pre, spheres, i, formula));
                             if simd::none(simd::and_not(open, b)) {
                                 break;
                             }
@@ -220,7 +235,7 @@ impl Accel {
             None => {
                 let mut b = simd::mask_none();
                 for i in 0..spheres.len() {
-                    b = simd::or(b, sphere::occluded8(&sub, spheres, i, formula));
+                    b = simd::or(b, sphere::occluded8_pre(&sub, &pre, spheres, i, formula));
                     if simd::none(simd::and_not(open, b)) {
                         break;
                     }
@@ -229,5 +244,43 @@ impl Accel {
             }
         };
         simd::or(blocked, by_spheres)
+    }
+
+    /// `closest8`, except that a sparse packet (at most `single_ray_max_lanes` active lanes) is
+    /// traced lane by lane with the single-ray walk, as Embree does when most lanes are idle.
+    /// Results are identical either way (same kernels, same closest hit).
+    #[inline]
+    pub fn closest8_adaptive(&self, p: &RayPacket8, stats: &mut QueryStats) -> Hit8 {
+        let bits = simd::mask_bits(p.active);
+        if bits.count_ones() > self.single_ray_max_lanes {
+            return self.closest8(p, stats);
+        }
+        let mut t = simd::to_array(p.tmax);
+        let mut prim = simd::u_to_array(simd::u_splat(crate::scene::prim_id::MISS));
+        simd::for_each_lane(bits, |lane| {
+            let h = self.closest1(&p.lane(lane), stats);
+            t[lane] = h.t;
+            prim[lane] = h.prim;
+        });
+        Hit8 {
+            t: simd::from_array(t),
+            prim: simd::u_from_array(prim),
+        }
+    }
+
+    /// `occluded8`, tracing a sparse packet lane by lane (see `closest8_adaptive`).
+    #[inline]
+    pub fn occluded8_adaptive(&self, p: &RayPacket8, stats: &mut QueryStats) -> Mask8 {
+        let bits = simd::mask_bits(p.active);
+        if bits.count_ones() > self.single_ray_max_lanes {
+            return self.occluded8(p, stats);
+        }
+        let mut blocked = 0u32;
+        simd::for_each_lane(bits, |lane| {
+            if self.occluded1(&p.lane(lane), stats) {
+                blocked |= 1 << lane;
+            }
+        });
+        simd::mask_from_bits(blocked)
     }
 }

@@ -154,13 +154,14 @@ fn report(name: &str, scene: Scene, a: &BenchArgs) -> BenchReport {
         scene.camera.height,
         scene.settings.max_depth,
     );
-    let (accel, build_times) = timed_builds(
+    let (mut accel, build_times) = timed_builds(
         &scene,
         a.builds,
         a.overrides.search(),
         a.overrides.build_params(),
     );
     drop(scene);
+    a.overrides.apply_policy(&mut accel);
     let (frame_times, cpu_ms_per_frame, stats) = time_frames(&accel, a.mode, a.frames);
     let timed =
         (a.mode == Mode::Packet).then(|| render::packet::render_with(&accel, &|| {}, true).1);

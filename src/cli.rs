@@ -76,6 +76,9 @@ pub struct SceneOverrides {
     /// Most primitives per BVH leaf (BVH tuning).
     #[arg(long, hide = true)]
     pub bvh_max_leaf: Option<usize>,
+    /// Trace packets with at most this many active lanes one ray at a time (tuning).
+    #[arg(long, hide = true)]
+    pub single_ray_max_lanes: Option<u32>,
 }
 
 #[derive(clap::ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
@@ -183,6 +186,13 @@ impl SceneOverrides {
             p.max_leaf = m.max(1);
         }
         p
+    }
+
+    /// Applies the traversal-policy overrides to a built accelerator.
+    pub fn apply_policy(&self, accel: &mut Accel) {
+        if let Some(n) = self.single_ray_max_lanes {
+            accel.single_ray_max_lanes = n.min(8);
+        }
     }
 
     pub fn search(&self) -> SphereSearch {
@@ -350,7 +360,8 @@ fn cmd_render(a: &RenderArgs) -> Result<()> {
         a.mode.name(),
         threads_in_use()
     ));
-    let accel = Accel::new(scene, a.overrides.search(), a.overrides.build_params());
+    let mut accel = Accel::new(scene, a.overrides.search(), a.overrides.build_params());
+    a.overrides.apply_policy(&mut accel);
     let bar = progress_bar(h, a.quiet);
     let start = Instant::now();
     let (fb, stats) = render::render(&accel, a.mode, &|| bar.inc(1));

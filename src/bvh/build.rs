@@ -35,9 +35,13 @@ pub struct BuildParams {
 
 impl Default for BuildParams {
     fn default() -> Self {
-        // Tuned on million_spheres, 2 threads, packet path: see the README's BVH section.
+        // Tuned on million_spheres, 2 threads, packet path, by CPU time per frame (the machine
+        // was shared): traversal cost 1 → 133 ms (81.7 B/sphere), 2 → 131 ms, 4 → 120–123 ms,
+        // 8 with leaves of at most 8 → 114 ms (28.4 B/sphere), 8 or 16 with leaves of 16 →
+        // 122–124 ms (24.3 B/sphere). An 8-wide sphere test costs about as much as a node visit
+        // with its two box tests, so leaves of a few spheres pay.
         BuildParams {
-            traversal_cost: 1.0,
+            traversal_cost: 8.0,
             max_leaf: 8,
         }
     }

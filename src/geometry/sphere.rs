@@ -15,34 +15,79 @@ use crate::real::{Real, Vec3R};
 use crate::scene::{SphereFormula, Spheres, prim_id};
 use crate::simd::{self, F8, Mask8, Vec3x8};
 
+/// What the sphere kernels need of a ray beyond origin and direction: `a = d·d` and `1/a`,
+/// computed once per ray instead of once per sphere. Dividing by `a` twice per sphere cost as
+/// much divider throughput as the rest of the test; multiplying by `1/a` rounds once more (one
+/// ulp at most), the same in both widths.
+#[derive(Clone, Copy, Debug)]
+pub struct SphereRay1<R: Real> {
+    pub a: R,
+    pub inv_a: R,
+}
+
+impl<R: Real> SphereRay1<R> {
+    #[inline]
+    pub fn new(d: R::V) -> Self {
+        let a = R::dot(d, d);
+        SphereRay1 {
+            a,
+            inv_a: R::ONE / a,
+        }
+    }
+}
+
+/// The 8-wide `SphereRay1`.
+#[derive(Clone, Copy, Debug)]
+pub struct SphereRay8 {
+    pub a: F8,
+    pub inv_a: F8,
+}
+
+impl SphereRay8 {
+    #[inline]
+    pub fn new(d: Vec3x8) -> Self {
+        let a = d.dot(d);
+        SphereRay8 {
+            a,
+            inv_a: simd::splat(1.0) / a,
+        }
+    }
+}
+
 /// The nearest positive root of the ray/sphere quadratic, or `None` when the ray's line misses.
 /// The caller still checks `0 < t < tmax`: `t` may be ≤ 0 when the sphere lies behind.
 #[inline]
-pub fn sphere_t1<R: Real>(o: R::V, d: R::V, c: R::V, r: R, formula: SphereFormula) -> Option<R> {
+pub fn sphere_t1<R: Real>(
+    o: R::V,
+    d: R::V,
+    pre: &SphereRay1<R>,
+    c: R::V,
+    r: R,
+    formula: SphereFormula,
+) -> Option<R> {
     let f = o - c;
-    let a = R::dot(d, d);
     let b = -R::dot(f, d);
     let cc = R::dot(f, f) - r * r;
     let (tn, tf) = match formula {
         SphereFormula::Robust => {
-            let l = f + d * (b / a);
-            let disc = a * (r * r - R::dot(l, l));
+            let l = f + d * (b * pre.inv_a);
+            let disc = pre.a * (r * r - R::dot(l, l));
             if !(disc >= R::ZERO) {
                 return None;
             }
             let s = disc.sqrt();
             let q = if b >= R::ZERO { b + s } else { b - s };
             let t0 = cc / q;
-            let t1 = q / a;
+            let t1 = q * pre.inv_a;
             if t0 < t1 { (t0, t1) } else { (t1, t0) }
         }
         SphereFormula::Naive => {
-            let disc = b * b - a * cc;
+            let disc = b * b - pre.a * cc;
             if !(disc >= R::ZERO) {
                 return None;
             }
             let s = disc.sqrt();
-            ((b - s) / a, (b + s) / a)
+            ((b - s) * pre.inv_a, (b + s) * pre.inv_a)
         }
     };
     Some(if tn > R::ZERO { tn } else { tf })
@@ -51,24 +96,31 @@ pub fn sphere_t1<R: Real>(o: R::V, d: R::V, c: R::V, r: R, formula: SphereFormul
 /// The 8-wide `sphere_t1`: the same operations in the same order. Lanes outside the returned mask
 /// missed the sphere's line (or were NaN) and their `t` is meaningless.
 #[inline]
-pub fn sphere_t8(o: Vec3x8, d: Vec3x8, c: Vec3x8, r: F8, formula: SphereFormula) -> (F8, Mask8) {
+pub fn sphere_t8(
+    o: Vec3x8,
+    d: Vec3x8,
+    pre: &SphereRay8,
+    c: Vec3x8,
+    r: F8,
+    formula: SphereFormula,
+) -> (F8, Mask8) {
     let zero = simd::splat(0.0);
     let f = o - c;
-    let a = d.dot(d);
     let b = -f.dot(d);
     let cc = f.dot(f) - r * r;
     let (tn, tf, valid) = match formula {
         SphereFormula::Robust => {
-            let l = f + d * (b / a);
-            let disc = a * (r * r - l.dot(l));
+            let l = f + d * (b * pre.inv_a);
+            let disc = pre.a * (r * r - l.dot(l));
             let valid = simd::ge(disc, zero);
+            // Embree-style: mask, then leave early when no lane's line meets the sphere.
             if simd::none(valid) {
                 return (zero, valid);
             }
             let s = simd::sqrt(disc);
             let q = simd::select(simd::ge(b, zero), b + s, b - s);
             let t0 = cc / q;
-            let t1 = q / a;
+            let t1 = q * pre.inv_a;
             let near0 = simd::lt(t0, t1);
             (
                 simd::select(near0, t0, t1),
@@ -77,13 +129,13 @@ pub fn sphere_t8(o: Vec3x8, d: Vec3x8, c: Vec3x8, r: F8, formula: SphereFormula)
             )
         }
         SphereFormula::Naive => {
-            let disc = b * b - a * cc;
+            let disc = b * b - pre.a * cc;
             let valid = simd::ge(disc, zero);
             if simd::none(valid) {
                 return (zero, valid);
             }
             let s = simd::sqrt(disc);
-            ((b - s) / a, (b + s) / a, valid)
+            ((b - s) * pre.inv_a, (b + s) * pre.inv_a, valid)
         }
     };
     (simd::select(simd::gt(tn, zero), tn, tf), valid)
@@ -118,8 +170,21 @@ pub fn intersect1<R: Real>(
     formula: SphereFormula,
     hit: &mut Hit1<R>,
 ) {
+    intersect1_pre(ray, &SphereRay1::new(ray.dir), s, i, formula, hit)
+}
+
+/// `intersect1` with the per-ray terms already computed (what traversal calls).
+#[inline]
+pub fn intersect1_pre<R: Real>(
+    ray: &Ray1<R>,
+    pre: &SphereRay1<R>,
+    s: &Spheres,
+    i: usize,
+    formula: SphereFormula,
+    hit: &mut Hit1<R>,
+) {
     let (c, r) = center1::<R>(s, i);
-    if let Some(t) = sphere_t1(ray.origin, ray.dir, c, r, formula)
+    if let Some(t) = sphere_t1(ray.origin, ray.dir, pre, c, r, formula)
         && t > R::ZERO
         && t < hit.t
     {
@@ -131,8 +196,21 @@ pub fn intersect1<R: Real>(
 /// Closest hit of eight rays against sphere `i` (broadcast). Inactive lanes are never changed.
 #[inline]
 pub fn intersect8(p: &RayPacket8, s: &Spheres, i: usize, formula: SphereFormula, hit: &mut Hit8) {
+    intersect8_pre(p, &SphereRay8::new(p.dir), s, i, formula, hit)
+}
+
+/// `intersect8` with the per-ray terms already computed (what traversal calls).
+#[inline]
+pub fn intersect8_pre(
+    p: &RayPacket8,
+    pre: &SphereRay8,
+    s: &Spheres,
+    i: usize,
+    formula: SphereFormula,
+    hit: &mut Hit8,
+) {
     let (c, r) = center8(s, i);
-    let (t, valid) = sphere_t8(p.origin, p.dir, c, r, formula);
+    let (t, valid) = sphere_t8(p.origin, p.dir, pre, c, r, formula);
     let closer = simd::and(
         simd::and(p.active, valid),
         simd::and(simd::gt(t, simd::splat(0.0)), simd::lt(t, hit.t)),
@@ -146,15 +224,39 @@ pub fn intersect8(p: &RayPacket8, s: &Spheres, i: usize, formula: SphereFormula,
 /// Any hit of one ray against sphere `i` in `(0, ray.tmax)`.
 #[inline]
 pub fn occluded1<R: Real>(ray: &Ray1<R>, s: &Spheres, i: usize, formula: SphereFormula) -> bool {
+    occluded1_pre(ray, &SphereRay1::new(ray.dir), s, i, formula)
+}
+
+/// `occluded1` with the per-ray terms already computed.
+#[inline]
+pub fn occluded1_pre<R: Real>(
+    ray: &Ray1<R>,
+    pre: &SphereRay1<R>,
+    s: &Spheres,
+    i: usize,
+    formula: SphereFormula,
+) -> bool {
     let (c, r) = center1::<R>(s, i);
-    matches!(sphere_t1(ray.origin, ray.dir, c, r, formula), Some(t) if t > R::ZERO && t < ray.tmax)
+    matches!(sphere_t1(ray.origin, ray.dir, pre, c, r, formula), Some(t) if t > R::ZERO && t < ray.tmax)
 }
 
 /// The lanes of `p` that sphere `i` blocks in `(0, tmax)`, among the active ones.
 #[inline]
 pub fn occluded8(p: &RayPacket8, s: &Spheres, i: usize, formula: SphereFormula) -> Mask8 {
+    occluded8_pre(p, &SphereRay8::new(p.dir), s, i, formula)
+}
+
+/// `occluded8` with the per-ray terms already computed.
+#[inline]
+pub fn occluded8_pre(
+    p: &RayPacket8,
+    pre: &SphereRay8,
+    s: &Spheres,
+    i: usize,
+    formula: SphereFormula,
+) -> Mask8 {
     let (c, r) = center8(s, i);
-    let (t, valid) = sphere_t8(p.origin, p.dir, c, r, formula);
+    let (t, valid) = sphere_t8(p.origin, p.dir, pre, c, r, formula);
     simd::and(
         simd::and(p.active, valid),
         simd::and(simd::gt(t, simd::splat(0.0)), simd::lt(t, p.tmax)),

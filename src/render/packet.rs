@@ -254,7 +254,7 @@ impl Ctx<'_> {
                     active: lit,
                 };
                 let timer = self.timing.then(std::time::Instant::now);
-                let blocked = self.accel.occluded8(&shadow, &mut stats.queries);
+                let blocked = self.accel.occluded8_adaptive(&shadow, &mut stats.queries);
                 if let Some(t) = timer {
                     stats.shadow_nanos[depth] += t.elapsed().as_nanos() as u64;
                 }
@@ -347,7 +347,7 @@ impl Ctx<'_> {
                 let (packet, weight, pixel) = buf.current.load(start);
                 stats.rays[depth] += simd::mask_bits(packet.active).count_ones() as u64;
                 stats.packets[depth] += 1;
-                let hit = self.accel.closest8(&packet, &mut stats.queries);
+                let hit = self.accel.closest8_adaptive(&packet, &mut stats.queries);
                 self.shade8(
                     &packet,
                     &hit,

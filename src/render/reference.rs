@@ -32,8 +32,29 @@ pub fn trace_pixel<R: Real>(
     trace1(accel, ray, stats)
 }
 
+/// Receives every ray the reference casts, with its wave (bounce) number; used to record the
+/// ray sets the benchmarks replay. `()` records nothing and compiles away.
+pub trait RayLog<R: Real> {
+    /// A closest-hit ray: primary (depth 0) or reflection (depth >= 1).
+    fn closest(&mut self, _depth: usize, _ray: &Ray1<R>) {}
+    /// A shadow ray cast from a hit of wave `depth`.
+    fn shadow(&mut self, _depth: usize, _ray: &Ray1<R>) {}
+}
+
+impl<R: Real> RayLog<R> for () {}
+
 /// `Trace(ray)` of the lecture, for a primary ray (depth 0).
-pub fn trace1<R: Real>(accel: &Accel, mut ray: Ray1<R>, stats: &mut Stats) -> R::V {
+pub fn trace1<R: Real>(accel: &Accel, ray: Ray1<R>, stats: &mut Stats) -> R::V {
+    trace1_logged(accel, ray, stats, &mut ())
+}
+
+/// `trace1`, handing every ray it casts to `log`.
+pub fn trace1_logged<R: Real>(
+    accel: &Accel,
+    mut ray: Ray1<R>,
+    stats: &mut Stats,
+    log: &mut impl RayLog<R>,
+) -> R::V {
     let scene = &accel.scene;
     let settings = &scene.settings;
     let zero = R::v(R::ZERO, R::ZERO, R::ZERO);
@@ -41,6 +62,7 @@ pub fn trace1<R: Real>(accel: &Accel, mut ray: Ray1<R>, stats: &mut Stats) -> R:
     let cutoff = R::from_f32(settings.weight_cutoff);
     for depth in 0..=settings.max_depth as usize {
         stats.rays[depth] += 1;
+        log.closest(depth, &ray);
         let hit = accel.closest1(&ray, &mut stats.queries);
         if !hit.is_hit() {
             return weight * R::v_f32(settings.background);
@@ -79,6 +101,7 @@ pub fn trace1<R: Real>(accel: &Accel, mut ray: Ray1<R>, stats: &mut Stats) -> R:
                         dir: l,
                         tmax: d * R::from_f32(SHADOW_TMAX_SCALE),
                     };
+                    log.shadow(depth, &shadow);
                     if !accel.occluded1(&shadow, &mut stats.queries) {
                         sum = sum + R::v_f32(light.emission()) * (ndl / d2);
                     }
@@ -150,4 +173,66 @@ pub fn primary_ids<R: Real>(accel: &Accel) -> Vec<u32> {
                 .prim
         })
         .collect()
+}
+
+/// Every ray one f32 reference frame casts, by class, in pixel order: what the benchmarks replay
+/// through both the scalar and the packet queries.
+#[derive(Clone, Debug, Default)]
+pub struct RaySets {
+    /// `closest[0]` primary rays, `closest[k]` reflection rays of bounce `k`.
+    pub closest: Vec<Vec<Ray1<f32>>>,
+    /// All shadow rays, whatever wave cast them.
+    pub shadow: Vec<Ray1<f32>>,
+}
+
+impl RayLog<f32> for RaySets {
+    fn closest(&mut self, depth: usize, ray: &Ray1<f32>) {
+        if self.closest.len() <= depth {
+            self.closest.resize(depth + 1, Vec::new());
+        }
+        self.closest[depth].push(*ray);
+    }
+
+    fn shadow(&mut self, _depth: usize, ray: &Ray1<f32>) {
+        self.shadow.push(*ray);
+    }
+}
+
+/// Records the rays of one f32 reference frame (single-threaded, row-major pixel order). The
+/// primary rays are stored in the packet path's 4×2 block order instead, so that eight
+/// consecutive primary rays form the packet the packet path would trace.
+pub fn record_rays(accel: &Accel) -> RaySets {
+    let cam = CameraBasis::<f32>::new(&accel.scene.camera);
+    let (w, h) = (accel.scene.camera.width, accel.scene.camera.height);
+    let mut sets = RaySets::default();
+    let mut stats = Stats::default();
+    for y in 0..h {
+        for x in 0..w {
+            let ray = Ray1 {
+                origin: cam.origin,
+                dir: cam.dir1(x, y),
+                tmax: f32::INFINITY,
+            };
+            trace1_logged(accel, ray, &mut stats, &mut sets);
+        }
+    }
+    let mut blocked = Vec::with_capacity((w * h) as usize);
+    for by in (0..h).step_by(2) {
+        for bx in (0..w).step_by(4) {
+            for lane in 0..8 {
+                let (x, y) = (bx + lane % 4, by + lane / 4);
+                if x < w && y < h {
+                    blocked.push(Ray1 {
+                        origin: cam.origin,
+                        dir: cam.dir1(x, y),
+                        tmax: f32::INFINITY,
+                    });
+                }
+            }
+        }
+    }
+    if let Some(primary) = sets.closest.first_mut() {
+        *primary = blocked;
+    }
+    sets
 }
