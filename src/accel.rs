@@ -53,7 +53,13 @@ pub struct Accel {
     /// Packets with at most this many active lanes are traced one ray at a time (see
     /// `closest8_adaptive`); 0 traces every packet as a packet.
     pub single_ray_max_lanes: u32,
+    /// Regroup each reflection wave by direction octant before tracing it (an experiment; see
+    /// `SORT_WAVES`).
+    pub sort_waves: bool,
 }
+
+/// The default `sort_waves`.
+pub const SORT_WAVES: bool = false;
 
 /// The default `single_ray_max_lanes`; see the measurements at `closest8_adaptive`.
 pub const SINGLE_RAY_MAX_LANES: u32 = 0;
@@ -89,6 +95,7 @@ impl Accel {
             kernels,
             build_time: start.elapsed(),
             single_ray_max_lanes: SINGLE_RAY_MAX_LANES,
+            sort_waves: SORT_WAVES,
         }
     }
 

@@ -79,6 +79,9 @@ pub struct SceneOverrides {
     /// Trace packets with at most this many active lanes one ray at a time (tuning).
     #[arg(long, hide = true)]
     pub single_ray_max_lanes: Option<u32>,
+    /// Regroup reflection waves by direction octant before tracing them (tuning).
+    #[arg(long, hide = true)]
+    pub sort_waves: bool,
 }
 
 #[derive(clap::ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
@@ -192,6 +195,9 @@ impl SceneOverrides {
     pub fn apply_policy(&self, accel: &mut Accel) {
         if let Some(n) = self.single_ray_max_lanes {
             accel.single_ray_max_lanes = n.min(8);
+        }
+        if self.sort_waves {
+            accel.sort_waves = true;
         }
     }
 

@@ -84,6 +84,44 @@ impl WaveQueue {
         });
     }
 
+    /// Regroups the queue by direction octant (stable counting sort, so pixel order is kept
+    /// inside each octant), using `out` as the destination; then swaps it in. An experiment in
+    /// wave coherence: see `SORT_WAVES`.
+    fn sort_by_octant(&mut self, out: &mut WaveQueue) {
+        let octant = |i: usize| {
+            (self.dir[0][i].is_sign_negative() as usize)
+                | (self.dir[1][i].is_sign_negative() as usize) << 1
+                | (self.dir[2][i].is_sign_negative() as usize) << 2
+        };
+        let mut start = [0usize; 9];
+        for i in 0..self.len() {
+            start[octant(i) + 1] += 1;
+        }
+        for o in 0..8 {
+            start[o + 1] += start[o];
+        }
+        out.clear();
+        let n = self.len();
+        for k in 0..3 {
+            out.origin[k].resize(n, 0.0);
+            out.dir[k].resize(n, 0.0);
+            out.weight[k].resize(n, 0.0);
+        }
+        out.pixel.resize(n, 0);
+        for i in 0..n {
+            let o = octant(i);
+            let j = start[o];
+            start[o] += 1;
+            for k in 0..3 {
+                out.origin[k][j] = self.origin[k][i];
+                out.dir[k][j] = self.dir[k][i];
+                out.weight[k][j] = self.weight[k][i];
+            }
+            out.pixel[j] = self.pixel[i];
+        }
+        std::mem::swap(self, out);
+    }
+
     /// The packet of entries `start..start + 8`; past the end lanes are inactive.
     fn load(&self, start: usize) -> (RayPacket8, Vec3x8, [u32; LANES]) {
         let v3 = |c: &[Vec<f32>; 3], fill: f32| {
@@ -112,6 +150,8 @@ impl WaveQueue {
 struct Buffers {
     current: WaveQueue,
     next: WaveQueue,
+    /// Scratch for `WaveQueue::sort_by_octant`.
+    scratch: WaveQueue,
 }
 
 impl Buffers {
@@ -119,6 +159,7 @@ impl Buffers {
         Buffers {
             current: WaveQueue::with_capacity(TILE * TILE),
             next: WaveQueue::with_capacity(TILE * TILE),
+            scratch: WaveQueue::with_capacity(TILE * TILE),
         }
     }
 }
@@ -343,6 +384,9 @@ impl Ctx<'_> {
             depth += 1;
             std::mem::swap(&mut buf.current, &mut buf.next);
             buf.next.clear();
+            if self.accel.sort_waves {
+                buf.current.sort_by_octant(&mut buf.scratch);
+            }
             for start in (0..buf.current.len()).step_by(LANES) {
                 let (packet, weight, pixel) = buf.current.load(start);
                 stats.rays[depth] += simd::mask_bits(packet.active).count_ones() as u64;
