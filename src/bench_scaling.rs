@@ -95,7 +95,7 @@ fn measure(scene: &crate::scene::Scene, a: &BenchArgs) -> ScalingRow {
         accel = Some(acc);
     }
     let accel = accel.expect("at least one build");
-    let (frame_times, stats) = time_frames(&accel, a.mode, a.frames);
+    let (frame_times, _cpu_ms, stats) = time_frames(&accel, a.mode, a.frames);
     let frame = median(&frame_times);
     ScalingRow {
         spheres: scene.spheres.len(),

@@ -59,13 +59,13 @@ pub struct SceneOverrides {
     #[arg(long, value_enum)]
     pub offset: Option<OffsetArg>,
     /// The fixed offset distance for `--offset epsilon`.
-    #[arg(long)]
+    #[arg(long, allow_negative_numbers = true)]
     pub epsilon: Option<f32>,
     /// Reciprocal/rsqrt in the packet kernels: exact, estimate, or estimate-newton.
     #[arg(long, value_enum)]
     pub approx_math: Option<ApproxArg>,
     /// Drop reflection rays whose largest colour-weight component falls below this.
-    #[arg(long)]
+    #[arg(long, allow_negative_numbers = true)]
     pub weight_cutoff: Option<f32>,
     /// Search spheres by brute force instead of the BVH (for testing the BVH).
     #[arg(long, hide = true)]
@@ -80,6 +80,12 @@ pub struct SceneOverrides {
     /// (512M, 2G). The memory the machine has available is always a limit.
     #[arg(long, value_name = "SIZE", value_parser = crate::limits::parse_size)]
     pub max_memory: Option<u64>,
+    /// Trace packets with at most this many active lanes one ray at a time (tuning).
+    #[arg(long, hide = true)]
+    pub single_ray_max_lanes: Option<u32>,
+    /// Regroup reflection waves by direction octant before tracing them (tuning).
+    #[arg(long, hide = true)]
+    pub sort_waves: bool,
 }
 
 #[derive(clap::ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
@@ -189,6 +195,16 @@ impl SceneOverrides {
         p
     }
 
+    /// Applies the traversal-policy overrides to a built accelerator.
+    pub fn apply_policy(&self, accel: &mut Accel) {
+        if let Some(n) = self.single_ray_max_lanes {
+            accel.single_ray_max_lanes = n.min(8);
+        }
+        if self.sort_waves {
+            accel.sort_waves = true;
+        }
+    }
+
     pub fn search(&self) -> SphereSearch {
         if self.brute_force {
             SphereSearch::BruteForce
@@ -237,7 +253,7 @@ pub struct CompareArgs {
     #[arg(short, long)]
     pub out: Option<PathBuf>,
     /// Exit with status 1 when the max abs linear difference exceeds this.
-    #[arg(long)]
+    #[arg(long, allow_negative_numbers = true)]
     pub max_error: Option<f64>,
     /// Worker threads for both renders (default: all cores).
     #[arg(long)]
@@ -356,7 +372,8 @@ fn cmd_render(a: &RenderArgs) -> Result<()> {
         a.mode.name(),
         threads_in_use()
     ));
-    let accel = Accel::new(scene, a.overrides.search(), a.overrides.build_params());
+    let mut accel = Accel::new(scene, a.overrides.search(), a.overrides.build_params());
+    a.overrides.apply_policy(&mut accel);
     let bar = progress_bar(h, a.quiet);
     let start = Instant::now();
     let (fb, stats) = render::render(&accel, a.mode, &|| bar.inc(1));
@@ -446,7 +463,7 @@ fn cmd_info(a: &InfoArgs) -> Result<()> {
         "memory: scene {} bytes, BVH {} bytes ({} nodes, depth {}), total {} bytes{}",
         scene_bytes,
         bvh_bytes,
-        accel.sphere_bvh.as_ref().map_or(0, |b| b.nodes.len()),
+        accel.sphere_bvh.as_ref().map_or(0, |b| b.node_count()),
         accel.sphere_bvh.as_ref().map_or(0, |b| b.depth),
         accel.bytes(),
         if n > 0 {

@@ -350,6 +350,13 @@ fn surface1<R: Real>(accel: &Accel, ray: &Ray1<R>) -> Option<(Hit1<R>, R::V, R::
     Some((hit, p, sphere::normal1::<R>(&accel.scene.spheres, i, p)))
 }
 
+/// The per-lane offset scale of the hit lanes in `bits`, as `packet::shade8` gathers it.
+fn scale8(accel: &Accel, hits: &[Hit; LANES], bits: u32) -> simd::F8 {
+    let mut s = [0.0f32; LANES];
+    simd::for_each_lane(bits, |lane| s[lane] = accel.offset_scale::<f32>(hits[lane].prim));
+    simd::from_array(s)
+}
+
 /// `surface1` for a packet, as the packet renderer rebuilds them: the lanes that hit a sphere,
 /// their hit, points and normals (`normal8` over the gathered centres and radii).
 fn surface8(accel: &Accel, p: &RayPacket8) -> (u32, [Hit; LANES], Vec3x8, Vec3x8) {
@@ -419,7 +426,7 @@ fn shadow_and_reflection1<R: Real>(
             continue;
         }
         let s = Ray1 {
-            origin: offset1::<R>(p, n, mode),
+            origin: offset1::<R>(p, n, accel.offset_scale::<R>(hit.prim), mode),
             dir: l,
             tmax: d * R::from_f32(SHADOW_TMAX_SCALE),
         };
@@ -428,7 +435,7 @@ fn shadow_and_reflection1<R: Real>(
     let dn = R::dot(ray.dir, n);
     let facing = if dn > R::ZERO { -n } else { n };
     let r = Ray1 {
-        origin: offset1::<R>(p, facing, mode),
+        origin: offset1::<R>(p, facing, accel.offset_scale::<R>(hit.prim), mode),
         dir: ray.dir - n * (R::from_f32(2.0) * dn),
         tmax: R::INFINITY,
     };
@@ -456,7 +463,7 @@ fn shadow_and_reflection8(
         let l = to_light.div_s(d);
         let lit = simd::and(hit_mask, simd::gt(n.dot(l), zero));
         let s = RayPacket8 {
-            origin: offset8(point, n, mode),
+            origin: offset8(point, n, scale8(accel, &hits, bits), mode),
             dir: l,
             tmax: d * simd::splat(SHADOW_TMAX_SCALE),
             active: lit,
@@ -469,7 +476,7 @@ fn shadow_and_reflection8(
     let dn = p.dir.dot(n);
     let facing = Vec3x8::select(simd::gt(dn, zero), -n, n);
     let r = RayPacket8 {
-        origin: offset8(point, facing, mode),
+        origin: offset8(point, facing, scale8(accel, &hits, bits), mode),
         dir: p.dir - n * (simd::splat(2.0) * dn),
         tmax: simd::splat(f32::INFINITY),
         active: hit_mask,
@@ -637,11 +644,16 @@ fn reintersect1<R: Real>(
     r: &mut Reintersect,
     path: usize,
 ) {
-    let Some((_, p, n)) = surface1(accel, ray) else {
+    let Some((hit, p, n)) = surface1(accel, ray) else {
         return;
     };
     r.primary[path] += 1;
-    let origin = offset1::<R>(p, n, accel.scene.settings.offset);
+    let origin = offset1::<R>(
+        p,
+        n,
+        accel.offset_scale::<R>(hit.prim),
+        accel.scene.settings.offset,
+    );
     let mut q = QueryStats::default();
     for _ in 0..directions {
         let s = Ray1 {
@@ -661,9 +673,9 @@ fn reintersect8(
     directions: usize,
     r: &mut Reintersect,
 ) {
-    let (bits, _, point, n) = surface8(accel, p);
+    let (bits, hits, point, n) = surface8(accel, p);
     r.primary[PACKET] += bits.count_ones() as usize;
-    let origin = offset8(point, n, accel.scene.settings.offset);
+    let origin = offset8(point, n, scale8(accel, &hits, bits), accel.scene.settings.offset);
     let mut q = QueryStats::default();
     for _ in 0..directions {
         let dirs =
@@ -734,7 +746,8 @@ fn all_t64(accel: &Accel, ray: &Ray1<f32>) -> Vec<f64> {
     let mut ts: Vec<f64> = (0..s.len())
         .filter_map(|i| {
             let c = DVec3::from_array(s.center(i).map(f64::from));
-            sphere::sphere_t1::<f64>(r.origin, r.dir, c, s.r[i] as f64, SphereFormula::Robust)
+            let pre = sphere::SphereRay1::new(r.dir);
+            sphere::sphere_t1::<f64>(r.origin, r.dir, &pre, c, s.r[i] as f64, SphereFormula::Robust)
         })
         .chain((0..p.len()).map(|i| {
             let n = DVec3::new(p.nx[i] as f64, p.ny[i] as f64, p.nz[i] as f64);
