@@ -30,7 +30,8 @@ pub enum SphereSearch {
 pub struct QueryStats {
     pub closest: WalkStats,
     pub occluded: WalkStats,
-    /// Ray–plane tests (one per plane per ray): zero in a scene without planes.
+    /// Plane kernel calls (one per plane per query; a packet query counts once): zero in a
+    /// scene without planes.
     pub plane_tests: u64,
 }
 

@@ -69,12 +69,8 @@ pub trait Real:
     const ZERO: Self;
     const ONE: Self;
     const INFINITY: Self;
-    /// Wächter & Binder's offset parameters (Ray Tracing Gems, ch. 6) for this precision:
-    /// below `OFFSET_ORIGIN` in magnitude a coordinate is pushed by `OFFSET_FLOAT_SCALE · n`,
-    /// above it by `OFFSET_INT_SCALE · n` units in the last place.
-    const OFFSET_ORIGIN: Self;
-    const OFFSET_FLOAT_SCALE: Self;
-    const OFFSET_INT_SCALE: Self;
+    /// Machine epsilon (the gap between 1 and the next number).
+    const EPSILON: Self;
     /// The name used in reports: "f32" or "f64".
     const NAME: &'static str;
 
@@ -87,11 +83,6 @@ pub trait Real:
     fn max(self, other: Self) -> Self;
     fn min(self, other: Self) -> Self;
     fn is_finite(self) -> bool;
-    /// Moves `x` by `ulps` units in the last place away from zero if `ulps > 0`, towards it otherwise
-    /// (the integer reinterpretation of Wächter & Binder).
-    fn offset_ulps(self, ulps: i64) -> Self;
-    /// `ulps` as an integer, rounding towards zero (what a C cast does in Wächter & Binder).
-    fn to_ulps(self) -> i64;
 
     #[inline]
     fn v(x: Self, y: Self, z: Self) -> Self::V {
@@ -130,9 +121,7 @@ impl Real for f32 {
     const ZERO: f32 = 0.0;
     const ONE: f32 = 1.0;
     const INFINITY: f32 = f32::INFINITY;
-    const OFFSET_ORIGIN: f32 = 1.0 / 32.0;
-    const OFFSET_FLOAT_SCALE: f32 = 1.0 / 65536.0;
-    const OFFSET_INT_SCALE: f32 = 256.0;
+    const EPSILON: f32 = f32::EPSILON;
     const NAME: &'static str = "f32";
 
     #[inline]
@@ -171,16 +160,6 @@ impl Real for f32 {
     fn is_finite(self) -> bool {
         f32::is_finite(self)
     }
-    #[inline]
-    fn offset_ulps(self, ulps: i64) -> f32 {
-        let bits = self.to_bits() as i32;
-        let step = if self < 0.0 { -ulps } else { ulps } as i32;
-        f32::from_bits(bits.wrapping_add(step) as u32)
-    }
-    #[inline]
-    fn to_ulps(self) -> i64 {
-        self as i32 as i64
-    }
 }
 
 impl Real for f64 {
@@ -188,10 +167,7 @@ impl Real for f64 {
     const ZERO: f64 = 0.0;
     const ONE: f64 = 1.0;
     const INFINITY: f64 = f64::INFINITY;
-    const OFFSET_ORIGIN: f64 = 1.0 / 32.0;
-    // 29 more mantissa bits than f32: the same relative offset scaled down by 2^29.
-    const OFFSET_FLOAT_SCALE: f64 = 1.0 / 65536.0 / 536_870_912.0;
-    const OFFSET_INT_SCALE: f64 = 256.0;
+    const EPSILON: f64 = f64::EPSILON;
     const NAME: &'static str = "f64";
 
     #[inline]
@@ -229,15 +205,5 @@ impl Real for f64 {
     #[inline]
     fn is_finite(self) -> bool {
         f64::is_finite(self)
-    }
-    #[inline]
-    fn offset_ulps(self, ulps: i64) -> f64 {
-        let bits = self.to_bits() as i64;
-        let step = if self < 0.0 { -ulps } else { ulps };
-        f64::from_bits(bits.wrapping_add(step) as u64)
-    }
-    #[inline]
-    fn to_ulps(self) -> i64 {
-        self as i64
     }
 }

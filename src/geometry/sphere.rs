@@ -8,7 +8,12 @@
 //! - the roots are `c/q` and `q/a` with `q = b + sign(b)·√disc` (Press et al.), so neither root is
 //!   formed by cancelling `b` against `√disc` near a huge sphere.
 //!
-//! The naive form (`b² − a·c`, `(b ± √disc)/a`) is kept as a speed-against-error knob.
+//! When the origin is inside or on the sphere (`c ≤ 0`), `b² − a·c` is a sum of two
+//! non-negative terms and exact to rounding, whereas Hearn & Baker's `r² − |l|²` cancels down to
+//! `r²·(w·n)²` for rays leaving the surface at a grazing angle (60% error in t measured in
+//! tests/stability.rs); so the robust form uses `b² − a·c` there.
+//!
+//! The naive form (`b² − a·c` always, `(b ± √disc)/a`) is kept as a speed-against-error knob.
 
 use super::{Hit1, Hit8, Ray1, RayPacket8};
 use crate::real::{Real, Vec3R};
@@ -70,8 +75,12 @@ pub fn sphere_t1<R: Real>(
     let cc = R::dot(f, f) - r * r;
     let (tn, tf) = match formula {
         SphereFormula::Robust => {
-            let l = f + d * (b * pre.inv_a);
-            let disc = pre.a * (r * r - R::dot(l, l));
+            let disc = if cc <= R::ZERO {
+                b * b - pre.a * cc
+            } else {
+                let l = f + d * (b * pre.inv_a);
+                pre.a * (r * r - R::dot(l, l))
+            };
             if !(disc >= R::ZERO) {
                 return None;
             }
@@ -111,7 +120,9 @@ pub fn sphere_t8(
     let (tn, tf, valid) = match formula {
         SphereFormula::Robust => {
             let l = f + d * (b * pre.inv_a);
-            let disc = pre.a * (r * r - l.dot(l));
+            let outside = pre.a * (r * r - l.dot(l));
+            let inside = b * b - pre.a * cc;
+            let disc = simd::select(simd::le(cc, zero), inside, outside);
             let valid = simd::ge(disc, zero);
             // Embree-style: mask, then leave early when no lane's line meets the sphere.
             if simd::none(valid) {

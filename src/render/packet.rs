@@ -13,10 +13,11 @@ use super::camera::CameraBasis;
 use super::stats::Stats;
 use super::{Framebuffer, SHADOW_TMAX_SCALE, TILE};
 use crate::accel::Accel;
-use crate::geometry::offset::offset8;
+use crate::geometry::offset::{offset8, sphere_scale};
 use crate::geometry::{Hit8, RayPacket8};
+use crate::real::Real;
 use crate::scene::{MaterialKind, prim_id};
-use crate::simd::{self, LANES, Mask8, Vec3x8};
+use crate::simd::{self, F8, LANES, Mask8, Vec3x8};
 use rayon::prelude::*;
 
 /// Primary packet footprint: 4 columns × 2 rows. (2×4 measured the same on million_spheres.)
@@ -176,6 +177,8 @@ struct Ctx<'a> {
 /// Per-lane surface data gathered from the hit primitives.
 struct Surface {
     normal: Vec3x8,
+    /// The primitive's error scale for the secondary-ray offset (see `geometry::offset`).
+    scale: F8,
     color: Vec3x8,
     mirror: Mask8,
 }
@@ -199,16 +202,19 @@ impl Ctx<'_> {
         let mut plane_bits = 0u32;
         let mut mirror_bits = 0u32;
         let mut plane_n = [[0.0f32; 3]; LANES];
+        let mut scale = [0.0f32; LANES];
         simd::for_each_lane(hit_bits, |lane| {
             let id = prim[lane];
             let i = (id & prim_id::INDEX_MASK) as usize;
             let material = if id & !prim_id::INDEX_MASK == prim_id::SPHERE {
                 c[lane] = s.center(i);
                 r[lane] = s.r[i];
+                scale[lane] = sphere_scale::<f32>(f32::v_f32(c[lane]), r[lane]);
                 s.material[i]
             } else {
                 plane_bits |= 1 << lane;
                 plane_n[lane] = [pl.nx[i], pl.ny[i], pl.nz[i]];
+                scale[lane] = pl.d[i].abs();
                 pl.material[i]
             };
             let m = &scene.materials[material as usize];
@@ -228,6 +234,7 @@ impl Ctx<'_> {
         }
         Surface {
             normal,
+            scale: simd::from_array(scale),
             color: Vec3x8::from_lanes(color),
             mirror: simd::mask_from_bits(mirror_bits),
         }
@@ -289,7 +296,7 @@ impl Ctx<'_> {
                 stats.shadow_rays[depth] += lit_bits.count_ones() as u64;
                 stats.shadow_packets[depth] += 1;
                 let shadow = RayPacket8 {
-                    origin: offset8(point, surf.normal, settings.offset),
+                    origin: offset8(point, surf.normal, surf.scale, settings.offset),
                     dir: l,
                     tmax: d * simd::splat(SHADOW_TMAX_SCALE),
                     active: lit,
@@ -325,7 +332,7 @@ impl Ctx<'_> {
         }
         let dn = p.dir.dot(surf.normal);
         let facing = Vec3x8::select(simd::gt(dn, zero), -surf.normal, surf.normal);
-        let origin = offset8(point, facing, settings.offset);
+        let origin = offset8(point, facing, surf.scale, settings.offset);
         let dir = p.dir - surf.normal * (simd::splat(2.0) * dn);
         next.push(keep, &origin, &dir, &new_weight, pixel);
     }

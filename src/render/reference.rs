@@ -10,7 +10,7 @@ use super::camera::CameraBasis;
 use super::stats::Stats;
 use super::{Framebuffer, SHADOW_TMAX_SCALE, TILE};
 use crate::accel::Accel;
-use crate::geometry::offset::offset1;
+use crate::geometry::offset::{offset1, sphere_scale};
 use crate::geometry::{Ray1, plane, sphere};
 use crate::real::{Real, Vec3R};
 use crate::scene::{MaterialKind, prim_id};
@@ -69,16 +69,22 @@ pub fn trace1_logged<R: Real>(
         }
         let p = ray.origin + ray.dir * hit.t;
         let index = (hit.prim & prim_id::INDEX_MASK) as usize;
-        let (normal, material) = if hit.prim & !prim_id::INDEX_MASK == prim_id::SPHERE {
+        let (normal, material, scale) = if hit.prim & !prim_id::INDEX_MASK == prim_id::SPHERE {
+            let s = &scene.spheres;
             (
-                sphere::normal1::<R>(&scene.spheres, index, p),
-                scene.spheres.material[index],
+                sphere::normal1::<R>(s, index, p),
+                s.material[index],
+                sphere_scale::<R>(R::v_f32(s.center(index)), R::from_f32(s.r[index])),
             )
         } else {
             // A plane's normal is flipped to face the ray.
             let n = plane::normal1::<R>(&scene.planes, index);
             let n = if R::dot(n, ray.dir) > R::ZERO { -n } else { n };
-            (n, scene.planes.material[index])
+            (
+                n,
+                scene.planes.material[index],
+                R::from_f32(scene.planes.d[index]).abs(),
+            )
         };
         let material = &scene.materials[material as usize];
         let color = R::v_f32(material.color);
@@ -97,7 +103,7 @@ pub fn trace1_logged<R: Real>(
                     }
                     stats.shadow_rays[depth] += 1;
                     let shadow = Ray1 {
-                        origin: offset1::<R>(p, normal, settings.offset),
+                        origin: offset1::<R>(p, normal, scale, settings.offset),
                         dir: l,
                         tmax: d * R::from_f32(SHADOW_TMAX_SCALE),
                     };
@@ -120,7 +126,7 @@ pub fn trace1_logged<R: Real>(
                 let dn = R::dot(ray.dir, normal);
                 let facing = if dn > R::ZERO { -normal } else { normal };
                 ray = Ray1 {
-                    origin: offset1::<R>(p, facing, settings.offset),
+                    origin: offset1::<R>(p, facing, scale, settings.offset),
                     dir: ray.dir - normal * (R::from_f32(2.0) * dn),
                     tmax: R::INFINITY,
                 };

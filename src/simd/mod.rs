@@ -416,31 +416,5 @@ pub fn load_packet(src: &[f32], start: usize, fill: f32) -> (F8, Mask8) {
     (F8::new(a), mask_from_bits((1u32 << n) - 1))
 }
 
-// ----- integer-ULP offsets -------------------------------------------------------------------------
-
-/// Wächter & Binder's integer step (Ray Tracing Gems, ch. 6) for one coordinate: `p` moved by
-/// `trunc(int_scale · n)` units in the last place, away from zero when the step points away from
-/// zero. Scalar twin: `offset_ulps1`.
-#[inline]
-pub fn offset_ulps(p: F8, n: F8, int_scale: f32) -> F8 {
-    let of = (F8::splat(int_scale) * n).trunc_int();
-    let neg = p.simd_lt(F8::splat(0.0));
-    let step = neg.select(
-        wide::bytemuck::cast::<wide::i32x8, F8>(-of),
-        wide::bytemuck::cast::<wide::i32x8, F8>(of),
-    );
-    let bits =
-        wide::bytemuck::cast::<F8, wide::i32x8>(p) + wide::bytemuck::cast::<F8, wide::i32x8>(step);
-    wide::bytemuck::cast::<wide::i32x8, F8>(bits)
-}
-
-/// The scalar form of `offset_ulps`.
-#[inline]
-pub fn offset_ulps1(p: f32, n: f32, int_scale: f32) -> f32 {
-    let of = (int_scale * n) as i32;
-    let step = if p < 0.0 { of.wrapping_neg() } else { of };
-    f32::from_bits((p.to_bits() as i32).wrapping_add(step) as u32)
-}
-
 #[cfg(test)]
 mod tests;
