@@ -113,6 +113,29 @@ impl Accel {
         }
     }
 
+    /// The error scale for offsetting secondary rays from `hit` of `ray` (see
+    /// `geometry::offset::hit_scale1`).
+    #[inline]
+    pub fn hit_scale1<R: Real>(&self, ray: &Ray1<R>, hit: &Hit1<R>) -> R {
+        crate::geometry::offset::hit_scale1::<R>(
+            ray.origin,
+            ray.dir,
+            hit.t,
+            self.offset_scale::<R>(hit.prim),
+        )
+    }
+
+    /// `hit_scale1` for the lanes of `hit` in `bits` (other lanes get the ray term alone).
+    #[inline]
+    pub fn hit_scale8(&self, p: &RayPacket8, hit: &Hit8, bits: u32) -> crate::simd::F8 {
+        let prim = simd::u_to_array(hit.prim);
+        let mut scale = [0.0f32; simd::LANES];
+        simd::for_each_lane(bits, |lane| {
+            scale[lane] = self.offset_scale::<f32>(prim[lane])
+        });
+        crate::geometry::offset::hit_scale8(p.origin, p.dir, hit.t, simd::from_array(scale))
+    }
+
     /// Bytes of the scene plus its acceleration structure.
     pub fn bytes(&self) -> usize {
         self.scene.bytes() + self.sphere_bvh.as_ref().map_or(0, Bvh::bytes)

@@ -12,7 +12,7 @@ use glam::{DVec3, Vec3A};
 use wavetrace::accel::{Accel, QueryStats, SphereSearch};
 use wavetrace::bvh::BuildParams;
 use wavetrace::geometry::offset::{offset1, offset8};
-use wavetrace::geometry::{Hit1, Ray1, RayPacket8, sphere};
+use wavetrace::geometry::{Hit1, Hit8, Ray1, RayPacket8, sphere};
 use wavetrace::real::{Real, Vec3R};
 use wavetrace::render::{self, Framebuffer, Mode, SHADOW_TMAX_SCALE, Stats};
 use wavetrace::scene::{
@@ -351,10 +351,13 @@ fn surface1<R: Real>(accel: &Accel, ray: &Ray1<R>) -> Option<(Hit1<R>, R::V, R::
 }
 
 /// The per-lane offset scale of the hit lanes in `bits`, as `packet::shade8` gathers it.
-fn scale8(accel: &Accel, hits: &[Hit; LANES], bits: u32) -> simd::F8 {
-    let mut s = [0.0f32; LANES];
-    simd::for_each_lane(bits, |lane| s[lane] = accel.offset_scale::<f32>(hits[lane].prim));
-    simd::from_array(s)
+fn scale8(accel: &Accel, p: &RayPacket8, hits: &[Hit; LANES], bits: u32) -> simd::F8 {
+    // The widened `t` came from f32, so narrowing it back is exact.
+    let hit = Hit8 {
+        t: simd::from_array(hits.map(|h| h.t as f32)),
+        prim: simd::u_from_array(hits.map(|h| h.prim)),
+    };
+    accel.hit_scale8(p, &hit, bits)
 }
 
 /// `surface1` for a packet, as the packet renderer rebuilds them: the lanes that hit a sphere,
@@ -426,7 +429,7 @@ fn shadow_and_reflection1<R: Real>(
             continue;
         }
         let s = Ray1 {
-            origin: offset1::<R>(p, n, accel.offset_scale::<R>(hit.prim), mode),
+            origin: offset1::<R>(p, n, accel.hit_scale1(ray, &hit), mode),
             dir: l,
             tmax: d * R::from_f32(SHADOW_TMAX_SCALE),
         };
@@ -435,7 +438,7 @@ fn shadow_and_reflection1<R: Real>(
     let dn = R::dot(ray.dir, n);
     let facing = if dn > R::ZERO { -n } else { n };
     let r = Ray1 {
-        origin: offset1::<R>(p, facing, accel.offset_scale::<R>(hit.prim), mode),
+        origin: offset1::<R>(p, facing, accel.hit_scale1(ray, &hit), mode),
         dir: ray.dir - n * (R::from_f32(2.0) * dn),
         tmax: R::INFINITY,
     };
@@ -463,7 +466,7 @@ fn shadow_and_reflection8(
         let l = to_light.div_s(d);
         let lit = simd::and(hit_mask, simd::gt(n.dot(l), zero));
         let s = RayPacket8 {
-            origin: offset8(point, n, scale8(accel, &hits, bits), mode),
+            origin: offset8(point, n, scale8(accel, p, &hits, bits), mode),
             dir: l,
             tmax: d * simd::splat(SHADOW_TMAX_SCALE),
             active: lit,
@@ -476,7 +479,7 @@ fn shadow_and_reflection8(
     let dn = p.dir.dot(n);
     let facing = Vec3x8::select(simd::gt(dn, zero), -n, n);
     let r = RayPacket8 {
-        origin: offset8(point, facing, scale8(accel, &hits, bits), mode),
+        origin: offset8(point, facing, scale8(accel, p, &hits, bits), mode),
         dir: p.dir - n * (simd::splat(2.0) * dn),
         tmax: simd::splat(f32::INFINITY),
         active: hit_mask,
@@ -651,7 +654,7 @@ fn reintersect1<R: Real>(
     let origin = offset1::<R>(
         p,
         n,
-        accel.offset_scale::<R>(hit.prim),
+        accel.hit_scale1(ray, &hit),
         accel.scene.settings.offset,
     );
     let mut q = QueryStats::default();
@@ -675,7 +678,12 @@ fn reintersect8(
 ) {
     let (bits, hits, point, n) = surface8(accel, p);
     r.primary[PACKET] += bits.count_ones() as usize;
-    let origin = offset8(point, n, scale8(accel, &hits, bits), accel.scene.settings.offset);
+    let origin = offset8(
+        point,
+        n,
+        scale8(accel, p, &hits, bits),
+        accel.scene.settings.offset,
+    );
     let mut q = QueryStats::default();
     for _ in 0..directions {
         let dirs =
@@ -747,7 +755,14 @@ fn all_t64(accel: &Accel, ray: &Ray1<f32>) -> Vec<f64> {
         .filter_map(|i| {
             let c = DVec3::from_array(s.center(i).map(f64::from));
             let pre = sphere::SphereRay1::new(r.dir);
-            sphere::sphere_t1::<f64>(r.origin, r.dir, &pre, c, s.r[i] as f64, SphereFormula::Robust)
+            sphere::sphere_t1::<f64>(
+                r.origin,
+                r.dir,
+                &pre,
+                c,
+                s.r[i] as f64,
+                SphereFormula::Robust,
+            )
         })
         .chain((0..p.len()).map(|i| {
             let n = DVec3::new(p.nx[i] as f64, p.ny[i] as f64, p.nz[i] as f64);
@@ -1012,13 +1027,12 @@ fn huge_ground_sphere_has_no_acne_or_holes() {
 }
 
 #[test]
-#[ignore = "fails: acne in f32, packet and f64 (the scaled offset follows |p|, not |O − C| ≈ R), see report"]
 fn huge_floor_sphere_under_the_origin_has_no_acne() {
     assert_ground_clean(Layout::Floor, &[(1e4, 1.0), (1e6, 1.0), (1e4, 1e-2)]);
 }
 
 #[test]
-#[ignore = "fails: f32 and packet hit the far side (h = 1e-2 is lost in O − C at |C| = 1e6), see report"]
+#[ignore = "known f32 limit: at |C| = 1e6 the ulp is 0.0625, so a camera 1e-2 above the surface rounds onto it in O − C (and in its own position); the f64 reference passes"]
 fn huge_floor_sphere_seen_from_1e_2_above_has_no_holes() {
     assert_ground_clean(Layout::Floor, &[(1e6, 1e-2)]);
 }
@@ -1251,10 +1265,15 @@ fn rays_starting_exactly_on_a_sphere_hit_the_far_side_or_nothing() {
     assert_eq!(s.failures(), 0, "{s:?}");
 }
 
+/// Grazing inward rays from the surface. The kernel uses `b² − a·c` when the origin is on or
+/// inside the sphere (`c ≤ 0`), which has no cancellation; what remains is the conditioning of
+/// the problem itself: an f32 origin is only on the surface to `δc ≈ ε·r²`, which moves the far
+/// root `t ≈ 2r·(w·n)` by `δc / (2r·(w·n))`, a relative error of `ε / (4(w·n)²)`. So the bound is
+/// the same `T_TOL / (w·n)²` as above. (With Hearn & Baker's `r² − |l|²` here, t was off by up
+/// to 60%.)
 #[test]
-#[ignore = "fails: Hearn–Baker discriminant cancels for grazing inward rays from the surface (t off by up to 60% for |w·n| < 0.05), see report"]
 fn grazing_inward_rays_from_a_sphere_surface_hit_where_f64_says() {
-    let s = on_surface_check(1e-4, ON_SURFACE_GRAZING, |_| 4.0 * T_TOL);
+    let s = on_surface_check(1e-4, ON_SURFACE_GRAZING, |cos| T_TOL / (cos * cos));
     eprintln!("on the surface, |w·n| < {ON_SURFACE_GRAZING}: {s:?}");
     assert_eq!(s.failures(), 0, "{s:?}");
 }
@@ -1505,7 +1524,6 @@ fn translated_by_1e5_image_degrades_within_bounds() {
 }
 
 #[test]
-#[ignore = "fails: at 1e5 the scaled offset is 2 units and loses contact shadows (f32 mean error 30x f64's), see report"]
 fn translated_by_1e5_f32_image_is_as_close_as_f64s() {
     let [_, _, t64, t32, t8] = translation_errors();
     for e in [t32, t8] {

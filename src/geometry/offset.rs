@@ -2,9 +2,11 @@
 //! side the new ray leaves by, so that it cannot re-hit the surface it left ("shadow acne").
 //!
 //! `Scaled` (the default) is an error-bound offset in the manner of pbrt-v4 (`OffsetRayOrigin`):
-//! the push is `OFFSET_ERROR_ULPS · ε · max(|P|∞, s)`, where `s` is the magnitude the kernels
-//! work at for this primitive — `max(|C|∞, r)` for a sphere (its kernel forms `O − C` and
-//! `|O − C|² − r²`, whose rounding is relative to those), `|D|` for a plane. So the offset grows
+//! the push is `OFFSET_ERROR_ULPS · ε · max(|P|∞, s)`, where `s` (see `hit_scale1`) bounds the
+//! magnitudes whose rounding the hit point carries: `|O|∞ + t·|d|∞` for `P = O + t·d` (a root `t`
+//! good to a few ulps still moves `P` by a few ε·t), and the magnitude the kernels work at for
+//! the primitive — `max(|C|∞, r)` for a sphere (its kernel forms `O − C` and `|O − C|² − r²`),
+//! `|D|` for a plane. So the offset grows
 //! with coordinate magnitude, as Wächter & Binder's (Ray Tracing Gems, ch. 6) does, but is also
 //! large enough near a huge sphere whose centre is far from the hit point, and no larger than the
 //! error needs: Wächter & Binder's 256 ULPs moved origins by 2 world units at 1e5 and 7.8e-3 at
@@ -20,9 +22,11 @@ use crate::simd::{self, F8, Vec3x8};
 
 /// The offset in units of `ε · max(|P|∞, s)`. The hit point and the kernel's `O − C` each carry
 /// a few ε of relative error (Ray Tracing Gems ch. 7 bounds the robust sphere root at a few
-/// ULPs), so 8 leaves a margin of about 2×; 4 let 3 of 12,800 re-intersection rays at scale 1e5
-/// re-hit their sphere in tests/stability.rs.
-pub const OFFSET_ERROR_ULPS: f32 = 8.0;
+/// ULPs). Measured with tests/stability.rs: 1 let reflection and shadow rays re-hit their own
+/// sphere; 2 was the smallest power of two with no re-hit; 4 keeps a 2× margin over that; 8
+/// left the scene translated by 1e5 with 2.8× the mean image error of the f64 reference
+/// (contact shadows lost), where 4 stays within 2×.
+pub const OFFSET_ERROR_ULPS: f32 = 4.0;
 
 /// The error scale of a sphere for `offset1`: `max(|C|∞, r)`.
 #[inline]
@@ -30,8 +34,25 @@ pub fn sphere_scale<R: Real>(c: R::V, r: R) -> R {
     c.x().abs().max(c.y().abs()).max(c.z().abs()).max(r)
 }
 
+/// The error scale of a hit at distance `t` along `origin + t·dir` on a primitive whose own scale
+/// is `prim_scale` (`sphere_scale`, or `|D|` for a plane): `max(|O|∞ + t·|d|∞, prim_scale)`.
+#[inline]
+pub fn hit_scale1<R: Real>(origin: R::V, dir: R::V, t: R, prim_scale: R) -> R {
+    let o = origin.x().abs().max(origin.y().abs()).max(origin.z().abs());
+    let d = dir.x().abs().max(dir.y().abs()).max(dir.z().abs());
+    (o + t * d).max(prim_scale)
+}
+
+/// `hit_scale1` for eight lanes.
+#[inline]
+pub fn hit_scale8(origin: Vec3x8, dir: Vec3x8, t: F8, prim_scale: F8) -> F8 {
+    let o = simd::max(simd::max(origin.x.abs(), origin.y.abs()), origin.z.abs());
+    let d = simd::max(simd::max(dir.x.abs(), dir.y.abs()), dir.z.abs());
+    simd::max(o + t * d, prim_scale)
+}
+
 /// `p` pushed off the surface along `n` (which must point to the side the new ray leaves by);
-/// `scale` is the primitive's error scale (`sphere_scale`, or `|D|` for a plane).
+/// `scale` is the hit's error scale (`hit_scale1`).
 #[inline]
 pub fn offset1<R: Real>(p: R::V, n: R::V, scale: R, mode: OffsetMode) -> R::V {
     match mode {
@@ -49,10 +70,7 @@ pub fn offset1<R: Real>(p: R::V, n: R::V, scale: R, mode: OffsetMode) -> R::V {
 pub fn offset8(p: Vec3x8, n: Vec3x8, scale: F8, mode: OffsetMode) -> Vec3x8 {
     match mode {
         OffsetMode::Scaled => {
-            let m = simd::max(
-                simd::max(simd::max(p.x.abs(), p.y.abs()), p.z.abs()),
-                scale,
-            );
+            let m = simd::max(simd::max(simd::max(p.x.abs(), p.y.abs()), p.z.abs()), scale);
             let delta = simd::splat(OFFSET_ERROR_ULPS) * simd::splat(f32::EPSILON) * m;
             p + n * delta
         }

@@ -2,7 +2,7 @@
 //! the active-mask contract, and a few hits whose distances are worked out by hand.
 
 use super::aabb::{Aabb, SlabRay1, SlabRay8, slab1, slab8};
-use super::offset::{offset1, offset8};
+use super::offset::{OFFSET_ERROR_ULPS, offset1, offset8};
 use super::{Hit1, Hit8, Ray1, RayPacket8, plane, sphere};
 use crate::real::Real;
 use crate::scene::{ApproxMath, OffsetMode, Planes, SphereFormula, Spheres, prim_id};
@@ -620,13 +620,13 @@ fn slab8_matches_slab1_without_nan() {
     assert!(entered > PACKETS, "only {entered} rays entered their box");
 }
 
-/// Points and normals for the offset kernels: coordinates on both sides of `OFFSET_ORIGIN`, on it,
-/// ±0, negative, up to 1e5; normals with ±0 and ±1 components.
-fn offset_inputs(rng: &mut Rng) -> ([f32; 3], [f32; 3]) {
+/// Points, normals and error scales for the offset kernels: coordinates near 0, ±0, negative,
+/// up to 1e5; normals with ±0 and ±1 components; scales from 0 to 1e6.
+fn offset_inputs(rng: &mut Rng) -> ([f32; 3], [f32; 3], f32) {
     let coord = |rng: &mut Rng| -> f32 {
         let v = match rng.below(6) {
             0 => rng.zero(),
-            1 => f32::OFFSET_ORIGIN,
+            1 => 1.0 / 32.0,
             2 => rng.range(-0.05, 0.05),
             3 => rng.range(-1.0e5, 1.0e5),
             4 => 10f32.powf(rng.range(-6.0, 5.0)),
@@ -643,7 +643,11 @@ fn offset_inputs(rng: &mut Rng) -> ([f32; 3], [f32; 3]) {
         }
         _ => rng.dir().to_array(),
     };
-    (p, n)
+    let scale = match rng.below(3) {
+        0 => 0.0,
+        _ => 10f32.powf(rng.range(-3.0, 6.0)),
+    };
+    (p, n, scale)
 }
 
 #[test]
@@ -655,14 +659,15 @@ fn offset8_matches_offset1_bit_for_bit() {
         OffsetMode::Epsilon(0.0),
     ] {
         for _ in 0..PACKETS {
-            let inputs: [([f32; 3], [f32; 3]); LANES] =
+            let inputs: [([f32; 3], [f32; 3], f32); LANES] =
                 std::array::from_fn(|_| offset_inputs(&mut rng));
             let p8 = Vec3x8::from_lanes(inputs.map(|x| x.0));
             let n8 = Vec3x8::from_lanes(inputs.map(|x| x.1));
-            let got = offset8(p8, n8, mode);
+            let s8 = simd::from_array(inputs.map(|x| x.2));
+            let got = offset8(p8, n8, s8, mode);
             for lane in 0..LANES {
-                let (p, n) = inputs[lane];
-                let want = offset1::<f32>(Vec3A::from_array(p), Vec3A::from_array(n), mode);
+                let (p, n, scale) = inputs[lane];
+                let want = offset1::<f32>(Vec3A::from_array(p), Vec3A::from_array(n), scale, mode);
                 let g = got.lane(lane);
                 assert_eq!(
                     g.map(f32::to_bits),
@@ -933,27 +938,33 @@ fn slab_with_zero_direction_components_has_exact_entry() {
 }
 
 #[test]
-fn scaled_offset_steps_by_integer_ulps_far_from_origin() {
-    // Far from the origin the scaled offset is 256·n ULPs; near it, n/65536.
-    let p = Vec3A::new(1000.0, -1000.0, 0.01);
-    let n = Vec3A::new(1.0, 1.0, -1.0);
-    let got = offset1::<f32>(p, n, OffsetMode::Scaled);
-    assert_eq!(got.x.to_bits(), 1000.0f32.to_bits() + 256);
-    assert_eq!(
-        got.y.to_bits(),
-        (-1000.0f32).to_bits() - 256,
-        "towards zero along +n"
-    );
-    assert_eq!(got.z, 0.01 - 1.0 / 65536.0);
-    let got8 = offset8(
-        Vec3x8::splat(p.to_array()),
-        Vec3x8::splat(n.to_array()),
-        OffsetMode::Scaled,
-    );
-    for lane in 0..LANES {
-        assert_eq!(
-            got8.lane(lane).map(f32::to_bits),
-            got.to_array().map(f32::to_bits)
+fn scaled_offset_moves_by_the_error_bound_of_the_larger_scale() {
+    // The push is OFFSET_ERROR_ULPS · ε · max(|P|∞, scale) along n, computed independently here.
+    let n = Vec3A::new(0.0, 1.0, 0.0);
+    for (p, scale, magnitude) in [
+        (Vec3A::new(1000.0, -1000.0, 0.01), 0.5, 1000.0f64),
+        // A point near the origin on a huge sphere: the sphere's scale wins.
+        (Vec3A::new(0.25, 0.0, -0.5), 1.0e4, 1.0e4),
+    ] {
+        let got = offset1::<f32>(p, n, scale, OffsetMode::Scaled);
+        let want = p.y as f64 + OFFSET_ERROR_ULPS as f64 * f32::EPSILON as f64 * magnitude;
+        assert!(
+            ((got.y as f64) - want).abs() <= (want.abs() * 1e-6).max(1e-12),
+            "offset of {p:?} at scale {scale}: got y = {}, want {want}",
+            got.y
         );
+        assert_eq!((got.x, got.z), (p.x, p.z), "moves only along n");
+        let got8 = offset8(
+            Vec3x8::splat(p.to_array()),
+            Vec3x8::splat(n.to_array()),
+            simd::splat(scale),
+            OffsetMode::Scaled,
+        );
+        for lane in 0..LANES {
+            assert_eq!(
+                got8.lane(lane).map(f32::to_bits),
+                got.to_array().map(f32::to_bits)
+            );
+        }
     }
 }

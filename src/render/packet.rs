@@ -13,9 +13,8 @@ use super::camera::CameraBasis;
 use super::stats::Stats;
 use super::{Framebuffer, SHADOW_TMAX_SCALE, TILE};
 use crate::accel::Accel;
-use crate::geometry::offset::{offset8, sphere_scale};
+use crate::geometry::offset::offset8;
 use crate::geometry::{Hit8, RayPacket8};
-use crate::real::Real;
 use crate::scene::{MaterialKind, prim_id};
 use crate::simd::{self, F8, LANES, Mask8, Vec3x8};
 use rayon::prelude::*;
@@ -189,6 +188,7 @@ impl Ctx<'_> {
     fn surface(
         &self,
         p: &RayPacket8,
+        hit: &Hit8,
         point: &Vec3x8,
         hit_bits: u32,
         prim: &[u32; LANES],
@@ -202,22 +202,18 @@ impl Ctx<'_> {
         let mut plane_bits = 0u32;
         let mut mirror_bits = 0u32;
         let mut plane_n = [[0.0f32; 3]; LANES];
-        let mut scale = [0.0f32; LANES];
         simd::for_each_lane(hit_bits, |lane| {
             let id = prim[lane];
             let i = (id & prim_id::INDEX_MASK) as usize;
             let material = if id & !prim_id::INDEX_MASK == prim_id::SPHERE {
                 c[lane] = s.center(i);
                 r[lane] = s.r[i];
-                scale[lane] = sphere_scale::<f32>(f32::v_f32(c[lane]), r[lane]);
                 s.material[i]
             } else {
                 plane_bits |= 1 << lane;
                 plane_n[lane] = [pl.nx[i], pl.ny[i], pl.nz[i]];
-                scale[lane] = pl.d[i].abs();
                 pl.material[i]
             };
-            scale[lane] = self.accel.offset_scale::<f32>(id);
             let m = &scene.materials[material as usize];
             color[lane] = m.color;
             if m.kind == MaterialKind::Mirror {
@@ -235,7 +231,7 @@ impl Ctx<'_> {
         }
         Surface {
             normal,
-            scale: simd::from_array(scale),
+            scale: self.accel.hit_scale8(p, hit, hit_bits),
             color: Vec3x8::from_lanes(color),
             mirror: simd::mask_from_bits(mirror_bits),
         }
@@ -275,7 +271,7 @@ impl Ctx<'_> {
             return;
         }
         let point = p.origin + p.dir * hit.t;
-        let surf = self.surface(p, &point, hit_bits, &prim);
+        let surf = self.surface(p, hit, &point, hit_bits, &prim);
         let hit_mask = simd::mask_from_bits(hit_bits);
         let diffuse = simd::and_not(hit_mask, surf.mirror);
         let diffuse_bits = simd::mask_bits(diffuse);

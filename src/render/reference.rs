@@ -10,7 +10,7 @@ use super::camera::CameraBasis;
 use super::stats::Stats;
 use super::{Framebuffer, SHADOW_TMAX_SCALE, TILE};
 use crate::accel::Accel;
-use crate::geometry::offset::{offset1, sphere_scale};
+use crate::geometry::offset::offset1;
 use crate::geometry::{Ray1, plane, sphere};
 use crate::real::{Real, Vec3R};
 use crate::scene::{MaterialKind, prim_id};
@@ -69,23 +69,18 @@ pub fn trace1_logged<R: Real>(
         }
         let p = ray.origin + ray.dir * hit.t;
         let index = (hit.prim & prim_id::INDEX_MASK) as usize;
-        let (normal, material, scale) = if hit.prim & !prim_id::INDEX_MASK == prim_id::SPHERE {
-            let s = &scene.spheres;
+        let (normal, material) = if hit.prim & !prim_id::INDEX_MASK == prim_id::SPHERE {
             (
-                sphere::normal1::<R>(s, index, p),
-                s.material[index],
-                sphere_scale::<R>(R::v_f32(s.center(index)), R::from_f32(s.r[index])),
+                sphere::normal1::<R>(&scene.spheres, index, p),
+                scene.spheres.material[index],
             )
         } else {
             // A plane's normal is flipped to face the ray.
             let n = plane::normal1::<R>(&scene.planes, index);
             let n = if R::dot(n, ray.dir) > R::ZERO { -n } else { n };
-            (
-                n,
-                scene.planes.material[index],
-                R::from_f32(scene.planes.d[index]).abs(),
-            )
+            (n, scene.planes.material[index])
         };
+        let scale = accel.hit_scale1(&ray, &hit);
         let material = &scene.materials[material as usize];
         let color = R::v_f32(material.color);
         match material.kind {

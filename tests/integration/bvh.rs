@@ -32,7 +32,7 @@ fn validate(label: &str, accel: &Accel, params: BuildParams) {
         "{label}: depth {}",
         bvh.depth
     );
-    let biggest = bvh.nodes.iter().map(|node| node.count).max().unwrap_or(0);
+    let biggest = bvh.nodes().iter().map(|node| node.count).max().unwrap_or(0);
     assert!(
         biggest as usize <= params.max_leaf,
         "{label}: a leaf holds {biggest} spheres, more than max_leaf = {}",
@@ -86,7 +86,7 @@ fn bvh_over_one_sphere_is_a_single_leaf() {
     let a = accel(scene_with(s));
     validate("one sphere", &a, BuildParams::default());
     let bvh = a.sphere_bvh.as_ref().unwrap();
-    assert_eq!((bvh.nodes.len(), bvh.depth), (1, 1));
+    assert_eq!((bvh.node_count(), bvh.depth), (1, 1));
     let mut qs = QueryStats::default();
     let r = ray(Vec3A::new(1.0, 2.0, -10.0), Vec3A::Z, f32::INFINITY);
     let h = a.closest1(&r, &mut qs);

@@ -355,7 +355,9 @@ pub fn ray_sets(accel: &Accel, seed: u64, n: usize) -> Vec<(&'static str, Vec<Ra
         // Origins exactly on a node's box face, moving parallel to it (tnear == tfar grazing).
         let mut faces = Vec::new();
         while faces.len() < n {
-            let node = &bvh.nodes[rng.below(bvh.nodes.len())];
+            // Node 1 is the padding slot after the root (see `Bvh::nodes`).
+            let k = rng.below(bvh.nodes().len());
+            let node = &bvh.nodes()[if k == 1 { 0 } else { k }];
             let (bmin, bmax) = (Vec3A::from(node.min), Vec3A::from(node.max));
             let axis_k = rng.below(3);
             let mut o = rng.point_in(bmin, bmax);
@@ -413,7 +415,7 @@ pub fn ray_sets(accel: &Accel, seed: u64, n: usize) -> Vec<(&'static str, Vec<Ra
     let mut shadow = Vec::new();
     for (r, h) in &hits {
         let (p, n, facing) = surface(accel, r, h);
-        let o = offset1::<f32>(p, facing, OffsetMode::Scaled);
+        let o = offset1::<f32>(p, facing, accel.hit_scale1(r, h), OffsetMode::Scaled);
         reflected.push(ray(o, r.dir - n * (2.0 * r.dir.dot(n)), inf));
         let light = match accel.scene.lights.first() {
             Some(l) => Vec3A::from(l.position),

@@ -15,6 +15,13 @@ const ALL_MODES: [Mode; 3] = [Mode::Reference64, Mode::Reference, Mode::Packet];
 /// Measured: at most 6.7e-8 (about one f32 ulp) in every mode; 3e-7 is 2.5 ulps.
 const ANALYTIC_REL_TOL: f64 = 3e-7;
 
+/// The same for a pixel seen through one mirror bounce. The reflected ray starts from the offset
+/// origin (`geometry::offset`, 4·ε·scale off the mirror), which is not a round number, so the
+/// f32 hit distance over the 14-unit chord rounds by up to ulp(14) ≈ 1e-6; relative to the
+/// light distance d = 3 that is 3e-7 in d, doubled by 1/d². Measured 1.05e-6 (f32 reference and
+/// packet, identical); 2e-6 is the bound.
+const ANALYTIC_REL_TOL_REFLECTED: f64 = 2e-6;
+
 fn render_mode(scene_text: &str, mode: Mode) -> (Framebuffer, Stats) {
     render::render(&accel(scene_from(scene_text)), mode, &|| {})
 }
@@ -25,10 +32,14 @@ fn centre(fb: &Framebuffer) -> [f32; 3] {
 }
 
 fn assert_close(mode: Mode, what: &str, got: [f32; 3], want: [f64; 3]) {
+    assert_close_tol(mode, what, got, want, ANALYTIC_REL_TOL)
+}
+
+fn assert_close_tol(mode: Mode, what: &str, got: [f32; 3], want: [f64; 3], tol: f64) {
     for c in 0..3 {
         let err = (got[c] as f64 - want[c]).abs();
         assert!(
-            err <= ANALYTIC_REL_TOL * want[c].abs().max(1e-30),
+            err <= tol * want[c].abs().max(1e-30),
             "{what} ({}): channel {c} is {} but the model gives {} (got {got:?}, want {want:?})",
             mode.name(),
             got[c],
@@ -193,7 +204,13 @@ fn mirror_facing_red_sphere_shows_red_times_mirror_colour() {
     let want = [0, 1, 2].map(|c| mirror[c] * lit[c]);
     for mode in ALL_MODES {
         let (fb, stats) = render_mode(&text, mode);
-        assert_close(mode, "mirror → red sphere", centre(&fb), want);
+        assert_close_tol(
+            mode,
+            "mirror → red sphere",
+            centre(&fb),
+            want,
+            ANALYTIC_REL_TOL_REFLECTED,
+        );
         // Every primary ray hits the mirror; a mirror casts no shadow rays.
         assert_eq!(stats.rays[0], 81, "{}", mode.name());
         assert_eq!(stats.rays[1], 81, "{}", mode.name());
