@@ -59,10 +59,21 @@ pub struct Accel {
     pub sort_waves: bool,
 }
 
-/// The default `sort_waves`.
+/// The default `sort_waves`: off. Regrouping each tile's wave by direction octant (a stable
+/// counting sort, pixel order kept within an octant) measured slower on million_spheres, 2 threads,
+/// same run: frame 56.4 → 60.3 ms, bounce1 25.4 → 21.9 Mrays/s. Within one 16×16 tile the
+/// reflections of neighbouring pixels are already coherent; sorting breaks up the pixel-order
+/// neighbourhoods for little octant gain.
 pub const SORT_WAVES: bool = false;
 
-/// The default `single_ray_max_lanes`; see the measurements at `closest8_adaptive`.
+/// The default `single_ray_max_lanes`: 0, packets are always traced as packets.
+///
+/// Measured on million_spheres, 1280×720, 2 threads, same run (`wavetrace bench
+/// --single-ray-max-lanes N`): frame 56.4 ms with 0; 58.0 ms with 2 (bounce3 8.4 → 7.5 Mrays/s,
+/// shadow 35.5 → 25.1 Mrays/s); 60.3 ms with 3. A packet's walk of a sparse wave visits about as
+/// many nodes as one ray's (2.65 per lane against 17.7 per ray when full, ~21 per packet
+/// either way), and an 8-wide box test costs about what a scalar one does, so splitting the
+/// packet only multiplies the walks. Embree's switch pays off with wider nodes, not here.
 pub const SINGLE_RAY_MAX_LANES: u32 = 0;
 
 /// The box of every sphere, in the scene's current order.
@@ -81,9 +92,12 @@ impl Accel {
         let start = Instant::now();
         let sphere_bvh = match search {
             SphereSearch::Bvh if !scene.spheres.is_empty() => {
-                let bounds = sphere_bounds(&scene);
-                let (bvh, order) = bvh::build(&bounds, params);
-                drop(bounds);
+                let s = &scene.spheres;
+                let (bvh, order) = bvh::build::build_with(
+                    s.len(),
+                    |i| Aabb::of_sphere(s.center(i), s.r[i]),
+                    params,
+                );
                 scene.spheres.permute(&order);
                 Some(bvh)
             }

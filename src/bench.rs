@@ -81,6 +81,8 @@ pub struct BenchReport {
     pub classes: Vec<ClassFigure>,
     pub nodes_per_closest_ray: f64,
     pub nodes_per_shadow_ray: f64,
+    /// Leaves opened per closest-hit ray (a subset of the nodes visited).
+    pub leaves_per_closest_ray: f64,
     pub bvh_nodes: usize,
     pub bvh_depth: u32,
     pub memory_bytes: usize,
@@ -222,6 +224,7 @@ fn report(name: &str, scene: Scene, a: &BenchArgs) -> BenchReport {
         classes,
         nodes_per_closest_ray: stats.queries.closest.nodes as f64 / closest_rays as f64,
         nodes_per_shadow_ray: stats.queries.occluded.nodes as f64 / shadow_rays.max(1) as f64,
+        leaves_per_closest_ray: stats.queries.closest.leaves as f64 / closest_rays as f64,
         bvh_nodes: accel.sphere_bvh.as_ref().map_or(0, |b| b.node_count()),
         bvh_depth: accel.sphere_bvh.as_ref().map_or(0, |b| b.depth),
         memory_bytes: accel.bytes(),
@@ -271,8 +274,8 @@ fn print_report(r: &BenchReport) {
         println!("{line}");
     }
     println!(
-        "nodes visited: {:.1} per closest-hit ray, {:.1} per shadow ray (packet mode: per packet lane traced)",
-        r.nodes_per_closest_ray, r.nodes_per_shadow_ray
+        "nodes visited: {:.2} per closest-hit ray ({:.2} of them leaves), {:.2} per shadow ray (packet mode: node visits of a packet divided by its active lanes)",
+        r.nodes_per_closest_ray, r.leaves_per_closest_ray, r.nodes_per_shadow_ray
     );
     println!(
         "memory: {} bytes scene + BVH, {:.1} bytes per sphere",
