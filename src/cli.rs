@@ -55,7 +55,8 @@ pub struct SceneOverrides {
     /// Ray/sphere formula.
     #[arg(long, value_enum)]
     pub sphere_formula: Option<FormulaArg>,
-    /// Secondary-ray offset: `scaled` (ULP-based) or `epsilon` (fixed, see --epsilon).
+    /// Secondary-ray offset: `scaled` (an error bound that grows with coordinate magnitude) or
+    /// `epsilon` (a fixed distance, see --epsilon).
     #[arg(long, value_enum)]
     pub offset: Option<OffsetArg>,
     /// The fixed offset distance for `--offset epsilon`.

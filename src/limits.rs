@@ -118,6 +118,25 @@ fn planned_spheres(t: &toml::Table) -> u64 {
     n
 }
 
+/// The generator with the largest sphere count, named as the loader names it
+/// (`generators[0] (field)`), for messages.
+fn largest_generator(t: &toml::Table) -> Option<(String, u64)> {
+    let mut best: Option<(String, u64)> = None;
+    for (i, g) in array(t, "generators").iter().enumerate() {
+        let Some(g) = g.as_table() else { continue };
+        let kind = g.get("kind").and_then(|k| k.as_str()).unwrap_or("?");
+        let single = toml::Table::from_iter([(
+            "generators".to_string(),
+            toml::Value::Array(vec![toml::Value::Table(g.clone())]),
+        )]);
+        let n = planned_spheres(&single);
+        if best.as_ref().is_none_or(|(_, b)| n > *b) {
+            best = Some((format!("generators[{i}] ({kind}): count {n}"), n));
+        }
+    }
+    best
+}
+
 /// The `path` of every `[[sphere_lists]]` entry, as written.
 fn sphere_list_paths(t: &toml::Table) -> Vec<PathBuf> {
     array(t, "sphere_lists")
@@ -265,10 +284,17 @@ pub fn preflight_scene_file(path: &Path, max_memory: Option<u64>) -> Result<()> 
         return Ok(());
     };
     let base_dir = path.parent().unwrap_or(Path::new(""));
-    match estimate_scene_text(&text, base_dir) {
-        Some(e) => check_memory(&path.display().to_string(), &e, max_memory),
-        None => Ok(()),
+    let Some(e) = estimate_scene_text(&text, base_dir) else {
+        return Ok(());
+    };
+    // Name the item when one generator holds most of the spheres, as the loader would.
+    let mut what = path.display().to_string();
+    if let Some((name, n)) = table(&text).as_ref().and_then(largest_generator)
+        && n >= e.spheres / 2
+    {
+        what = format!("{what}: {name}");
     }
+    check_memory(&what, &e, max_memory)
 }
 
 /// After loading, before the BVH and the framebuffers: the exact count against the budget.

@@ -111,7 +111,8 @@ impl RayPacket8 {
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct KernelConfig {
     pub sphere_formula: SphereFormula,
-    /// Packet path only: the scalar reference is always exact.
+    /// Packet path only (slab-test reciprocals, primary-ray and light-vector normalization); the
+    /// scalar reference is always exact.
     pub approx_math: ApproxMath,
 }
 

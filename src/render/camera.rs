@@ -4,7 +4,7 @@
 //! the same operations, so the f32 scalar and packet paths shoot bit-identical primary rays.
 
 use crate::real::{Real, Vec3R};
-use crate::scene::Camera;
+use crate::scene::{ApproxMath, Camera};
 use crate::simd::{self, F8, Vec3x8};
 
 /// The camera reduced to what ray generation needs, in precision `R`.
@@ -56,9 +56,25 @@ impl<R: Real> CameraBasis<R> {
 }
 
 impl CameraBasis<f32> {
+    /// `dir8`, normalized with the hardware rsqrt estimate (and one Newton step if asked) when
+    /// `approx` is not `Exact`: the speed-against-error knob; `Exact` is `dir8`.
+    #[inline]
+    pub fn dir8_with(&self, x: F8, y: F8, approx: ApproxMath) -> Vec3x8 {
+        match approx {
+            ApproxMath::Exact => self.dir8(x, y),
+            ApproxMath::Estimate => self.unnormalized8(x, y).normalize_approx(false),
+            ApproxMath::EstimateNewton => self.unnormalized8(x, y).normalize_approx(true),
+        }
+    }
+
     /// `dir1` for eight pixels at once; lane for lane bit-identical to it.
     #[inline]
     pub fn dir8(&self, x: F8, y: F8) -> Vec3x8 {
+        self.unnormalized8(x, y).normalize()
+    }
+
+    #[inline]
+    fn unnormalized8(&self, x: F8, y: F8) -> Vec3x8 {
         let half = simd::splat(0.5);
         let one = simd::splat(1.0);
         let px = x + half;
@@ -68,6 +84,6 @@ impl CameraBasis<f32> {
         let f = Vec3x8::splat([self.forward.x(), self.forward.y(), self.forward.z()]);
         let r = Vec3x8::splat([self.right.x(), self.right.y(), self.right.z()]);
         let u = Vec3x8::splat([self.up.x(), self.up.y(), self.up.z()]);
-        (f + r * sx + u * sy).normalize()
+        f + r * sx + u * sy
     }
 }

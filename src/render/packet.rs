@@ -15,7 +15,7 @@ use super::{Framebuffer, SHADOW_TMAX_SCALE, TILE};
 use crate::accel::Accel;
 use crate::geometry::offset::offset8;
 use crate::geometry::{Hit8, RayPacket8};
-use crate::scene::{MaterialKind, prim_id};
+use crate::scene::{ApproxMath, MaterialKind, prim_id};
 use crate::simd::{self, F8, LANES, Mask8, Vec3x8};
 use rayon::prelude::*;
 
@@ -281,8 +281,21 @@ impl Ctx<'_> {
             for light in &scene.lights {
                 let to_light = Vec3x8::splat(light.position) - point;
                 let d2 = to_light.dot(to_light);
-                let d = simd::sqrt(d2);
-                let l = to_light.div_s(d);
+                let (d, l) = match self.accel.kernels.approx_math {
+                    ApproxMath::Exact => {
+                        let d = simd::sqrt(d2);
+                        (d, to_light.div_s(d))
+                    }
+                    // The knob: 1/d from the rsqrt estimate, then d = d²·(1/d) and L = v·(1/d).
+                    approx => {
+                        let inv = if approx == ApproxMath::Estimate {
+                            simd::rsqrt_estimate(d2)
+                        } else {
+                            simd::rsqrt_newton(d2)
+                        };
+                        (d2 * inv, to_light * inv)
+                    }
+                };
                 let ndl = surf.normal.dot(l);
                 // Only lanes with N·L > 0 cast a shadow ray, as in the lecture.
                 let lit = simd::and(diffuse, simd::gt(ndl, zero));
@@ -369,7 +382,7 @@ impl Ctx<'_> {
                 let ys = simd::splat((y0 + yb) as f32) + lane_dy;
                 let packet = RayPacket8 {
                     origin,
-                    dir: self.cam.dir8(xs, ys),
+                    dir: self.cam.dir8_with(xs, ys, self.accel.kernels.approx_math),
                     tmax: simd::splat(f32::INFINITY),
                     active: simd::mask_from_bits(bits),
                 };
@@ -490,7 +503,7 @@ pub fn primary_ids(accel: &Accel) -> Vec<u32> {
                 }));
                 let packet = RayPacket8 {
                     origin,
-                    dir: basis.dir8(xs, ys),
+                    dir: basis.dir8_with(xs, ys, accel.kernels.approx_math),
                     tmax: simd::splat(f32::INFINITY),
                     active: simd::mask_from_bits(bits),
                 };

@@ -32,8 +32,13 @@ const PARALLEL_SINE: f64 = 1e-3;
 
 /// Reads and loads the scene at `path`; sphere-list paths resolve against its directory.
 pub fn load(path: &Path) -> Result<Scene> {
-    let text = std::fs::read_to_string(path)
-        .map_err(|e| Error::input(format!("cannot read scene file {}: {e}", path.display())))?;
+    let bytes = super::read_input_file(path, "scene file")?;
+    let text = String::from_utf8(bytes).map_err(|_| {
+        Error::input(format!(
+            "{}: the scene file is not UTF-8 text",
+            path.display()
+        ))
+    })?;
     // `parent` of a bare file name is the empty path, which joins to the bare list name.
     let base_dir = path.parent().unwrap_or(Path::new(""));
     load_str(&text, &path.display().to_string(), base_dir)

@@ -10,6 +10,19 @@ pub mod sphere_list;
 
 pub use file::{load, load_str};
 
+/// Reads a whole input file, refusing anything that is not a regular file (a FIFO or a device
+/// such as /dev/zero would otherwise be read forever). `what` names the file in messages.
+pub(crate) fn read_input_file(path: &std::path::Path, what: &str) -> crate::error::Result<Vec<u8>> {
+    let fail = |e: String| {
+        crate::error::Error::input(format!("cannot read {what} {}: {e}", path.display()))
+    };
+    let meta = std::fs::metadata(path).map_err(|e| fail(e.to_string()))?;
+    if !meta.is_file() {
+        return Err(fail("not a regular file".into()));
+    }
+    std::fs::read(path).map_err(|e| fail(e.to_string()))
+}
+
 /// The largest accepted image side, in pixels.
 pub const MAX_RESOLUTION: u32 = 16384;
 

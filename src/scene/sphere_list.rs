@@ -14,8 +14,7 @@ const PIECE_BYTES: usize = 1 << 20;
 
 /// Reads the sphere list at `path` and appends its spheres to `out`. Errors name `path`.
 pub fn load_sphere_list(path: &Path, material_count: usize, out: &mut Spheres) -> Result<()> {
-    let bytes = std::fs::read(path)
-        .map_err(|e| Error::input(format!("cannot read sphere list {}: {e}", path.display())))?;
+    let bytes = super::read_input_file(path, "sphere list")?;
     let name = path.display().to_string();
     let text = std::str::from_utf8(&bytes).map_err(|e| {
         let line = 1 + bytes[..e.valid_up_to()]

@@ -327,6 +327,36 @@ fn missing_scene_file_is_named() {
 }
 
 #[test]
+fn device_as_scene_file_is_refused_not_read_forever() {
+    // /dev/zero never ends: reading it would hang and fill memory.
+    let dir = TempDir::new("devzero");
+    let out = dir.path("out.png");
+    let o = wavetrace(&["render", "/dev/zero", "-o", s(&out)]);
+    assert_bad_input(&o, &["/dev/zero", "not a regular file"], &dir, &[]);
+}
+
+#[test]
+fn device_as_sphere_list_is_refused_not_read_forever() {
+    let dir = TempDir::new("devzero-list");
+    let scene = dir.path("s.toml");
+    std::fs::write(
+        &scene,
+        "[camera]\nposition = [0.0, 0.0, 0.0]\nlook_at = [0.0, 0.0, 1.0]\nvfov = 40.0\n\
+         width = 4\nheight = 4\n[[materials]]\nkind = \"diffuse\"\ncolor = [1.0, 1.0, 1.0]\n\
+         [[sphere_lists]]\npath = \"/dev/zero\"\n",
+    )
+    .unwrap();
+    let out = dir.path("out.png");
+    let o = wavetrace(&["render", s(&scene), "-o", s(&out)]);
+    assert_bad_input(
+        &o,
+        &["sphere_lists[0]", "/dev/zero", "not a regular file"],
+        &dir,
+        &["s.toml"],
+    );
+}
+
+#[test]
 fn unknown_flag_is_a_usage_error() {
     let dir = TempDir::new("flag");
     let out = dir.path("out.png");
