@@ -1,5 +1,6 @@
 //! The scene's query engine: answers closest-hit and any-hit for one ray or a packet, over the
-//! spheres (through their BVH, or brute force) and the planes (always tested apart).
+//! spheres and the triangles (each through its own BVH, or brute force) and the planes (always
+//! tested apart).
 //!
 //! Both renderers take an `Accel`, so the scalar reference and the packet path always run on the
 //! same geometry in the same (leaf) order through the same tree.
@@ -10,6 +11,7 @@ use crate::bvh::traverse::WalkStats;
 use crate::bvh::{self, BuildParams, Bvh};
 use crate::geometry::aabb::{Aabb, SlabRay8};
 use crate::geometry::sphere::{SphereRay1, SphereRay8};
+use crate::geometry::triangle::{self, TriRay1, TriRay8};
 use crate::geometry::{Hit1, Hit8, KernelConfig, Ray1, RayPacket8, plane, sphere};
 use crate::real::Real;
 use crate::scene::{Scene, prim_id};
@@ -33,6 +35,8 @@ pub struct QueryStats {
     /// Plane kernel calls (one per plane per query; a packet query counts once): zero in a
     /// scene without planes.
     pub plane_tests: u64,
+    /// Ray/triangle kernel calls (a packet call counts once): zero in a scene without triangles.
+    pub triangle_tests: u64,
 }
 
 impl QueryStats {
@@ -42,6 +46,7 @@ impl QueryStats {
         self.occluded.nodes += o.occluded.nodes;
         self.occluded.leaves += o.occluded.leaves;
         self.plane_tests += o.plane_tests;
+        self.triangle_tests += o.triangle_tests;
     }
 }
 
@@ -49,6 +54,9 @@ impl QueryStats {
 pub struct Accel {
     pub scene: Scene,
     pub sphere_bvh: Option<Bvh>,
+    /// One BVH per primitive kind: triangles have their own, over the faces in leaf order. One
+    /// shared BVH over spheres and triangles was not tried or measured.
+    pub triangle_bvh: Option<Bvh>,
     pub kernels: KernelConfig,
     pub build_time: Duration,
     /// Packets with at most this many active lanes are traced one ray at a time (see
@@ -75,6 +83,32 @@ pub fn sphere_bounds(scene: &Scene) -> Vec<Aabb> {
         .collect()
 }
 
+/// Triangle boxes are widened by this many ε of the triangle's largest coordinate magnitude. The
+/// slab test rounds its distances, so a box that exactly touches a vertex or an axis-aligned face
+/// (a box of zero thickness) can be missed by a ray the watertight triangle test would hit; the
+/// pad keeps the BVH from reopening the leaks that test closes (Ize, "Robust BVH Ray Traversal",
+/// JCGT 2013, widens the distances instead).
+pub const TRIANGLE_BOX_PAD_ULPS: f32 = 4.0;
+
+/// The (padded) box of every triangle, in the scene's current face order.
+pub fn triangle_bounds(scene: &Scene) -> Vec<Aabb> {
+    let t = &scene.triangles;
+    (0..t.len())
+        .map(|i| {
+            let mut b = Aabb::EMPTY;
+            for p in t.corners(i) {
+                b.grow_point(p);
+            }
+            let pad = TRIANGLE_BOX_PAD_ULPS * f32::EPSILON * triangle::scale1::<f32>(t, i);
+            for k in 0..3 {
+                b.min[k] -= pad;
+                b.max[k] += pad;
+            }
+            b
+        })
+        .collect()
+}
+
 impl Accel {
     /// Builds the sphere BVH (unless `search` is brute force) and reorders the spheres to match.
     pub fn new(mut scene: Scene, search: SphereSearch, params: BuildParams) -> Accel {
@@ -89,10 +123,20 @@ impl Accel {
             }
             _ => None,
         };
+        let triangle_bvh = match search {
+            SphereSearch::Bvh if !scene.triangles.is_empty() => {
+                let bounds = triangle_bounds(&scene);
+                let (bvh, order) = bvh::build(&bounds, params);
+                scene.triangles.permute(&order);
+                Some(bvh)
+            }
+            _ => None,
+        };
         let kernels = KernelConfig::from_settings(&scene.settings);
         Accel {
             scene,
             sphere_bvh,
+            triangle_bvh,
             kernels,
             build_time: start.elapsed(),
             single_ray_max_lanes: SINGLE_RAY_MAX_LANES,
@@ -101,15 +145,21 @@ impl Accel {
     }
 
     /// The error scale of primitive `prim` for the secondary-ray offset
-    /// (`geometry::offset::offset1`): `max(|C|∞, r)` for a sphere, `|D|` for a plane.
+    /// (`geometry::offset::offset1`): `max(|C|∞, r)` for a sphere, `|D|` for a plane, the
+    /// largest vertex coordinate magnitude for a triangle.
     #[inline]
     pub fn offset_scale<R: Real>(&self, prim: u32) -> R {
         let i = (prim & prim_id::INDEX_MASK) as usize;
-        if prim & !prim_id::INDEX_MASK == prim_id::SPHERE {
-            let s = &self.scene.spheres;
-            crate::geometry::offset::sphere_scale::<R>(R::v_f32(s.center(i)), R::from_f32(s.r[i]))
-        } else {
-            R::from_f32(self.scene.planes.d[i]).abs()
+        match prim & !prim_id::INDEX_MASK {
+            prim_id::SPHERE => {
+                let s = &self.scene.spheres;
+                crate::geometry::offset::sphere_scale::<R>(
+                    R::v_f32(s.center(i)),
+                    R::from_f32(s.r[i]),
+                )
+            }
+            prim_id::TRIANGLE => triangle::scale1::<R>(&self.scene.triangles, i),
+            _ => R::from_f32(self.scene.planes.d[i]).abs(),
         }
     }
 
@@ -138,7 +188,9 @@ impl Accel {
 
     /// Bytes of the scene plus its acceleration structure.
     pub fn bytes(&self) -> usize {
-        self.scene.bytes() + self.sphere_bvh.as_ref().map_or(0, Bvh::bytes)
+        self.scene.bytes()
+            + self.sphere_bvh.as_ref().map_or(0, Bvh::bytes)
+            + self.triangle_bvh.as_ref().map_or(0, Bvh::bytes)
     }
 
     /// The closest hit of `ray` in `(0, ray.tmax)`.
@@ -166,12 +218,99 @@ impl Accel {
                 }
             }
         }
+        let tris = &self.scene.triangles;
+        if !tris.is_empty() {
+            let pre = TriRay1::new(ray.dir);
+            let mut tests = 0u64;
+            match &self.triangle_bvh {
+                Some(bvh) => bvh.closest1(
+                    ray.origin,
+                    ray.dir,
+                    &mut hit,
+                    &mut stats.closest,
+                    |first, count, hit| {
+                        tests += count as u64;
+                        for i in first..first + count {
+                            triangle::intersect1(ray, &pre, tris, i, hit);
+                        }
+                    },
+                ),
+                None => {
+                    tests += tris.len() as u64;
+                    for i in 0..tris.len() {
+                        triangle::intersect1(ray, &pre, tris, i, &mut hit);
+                    }
+                }
+            }
+            stats.triangle_tests += tests;
+        }
         let planes = &self.scene.planes;
         stats.plane_tests += planes.len() as u64;
         for i in 0..planes.len() {
             plane::intersect1(ray, planes, i, &mut hit);
         }
         hit
+    }
+
+    /// Whether a triangle blocks `ray` in `(0, ray.tmax)`.
+    #[inline]
+    fn triangles_occluded1<R: Real>(&self, ray: &Ray1<R>, stats: &mut QueryStats) -> bool {
+        let tris = &self.scene.triangles;
+        if tris.is_empty() {
+            return false;
+        }
+        let pre = TriRay1::new(ray.dir);
+        let mut tests = 0u64;
+        let blocked = match &self.triangle_bvh {
+            Some(bvh) => bvh.occluded1(
+                ray.origin,
+                ray.dir,
+                ray.tmax,
+                &mut stats.occluded,
+                |first, count| {
+                    tests += count as u64;
+                    (first..first + count).any(|i| triangle::occluded1(ray, &pre, tris, i))
+                },
+            ),
+            None => {
+                tests += tris.len() as u64;
+                (0..tris.len()).any(|i| triangle::occluded1(ray, &pre, tris, i))
+            }
+        };
+        stats.triangle_tests += tests;
+        blocked
+    }
+
+    /// The active lanes of `p` among `open` that a triangle blocks.
+    #[inline]
+    fn triangles_occluded8(&self, p: &RayPacket8, open: Mask8, stats: &mut QueryStats) -> Mask8 {
+        let tris = &self.scene.triangles;
+        if tris.is_empty() || simd::none(open) {
+            return simd::mask_none();
+        }
+        let pre = TriRay8::new(p.origin, p.dir);
+        let mut tests = 0u64;
+        let mut leaf = |first: usize, count: usize, open: Mask8| {
+            let q = RayPacket8 { active: open, ..*p };
+            let mut b = simd::mask_none();
+            for i in first..first + count {
+                tests += 1;
+                b = simd::or(b, triangle::occluded8(&q, &pre, tris, i));
+                if simd::none(simd::and_not(open, b)) {
+                    break;
+                }
+            }
+            b
+        };
+        let blocked = match &self.triangle_bvh {
+            Some(bvh) => {
+                let slab = SlabRay8::new(p.origin, p.dir, self.kernels.approx_math);
+                bvh.occluded8(&slab, open, p.tmax, &mut stats.occluded, leaf)
+            }
+            None => leaf(0, tris.len(), open),
+        };
+        stats.triangle_tests += tests;
+        blocked
     }
 
     /// Whether anything blocks `ray` in `(0, ray.tmax)`.
@@ -185,7 +324,7 @@ impl Accel {
         let spheres = &self.scene.spheres;
         let formula = self.kernels.sphere_formula;
         let pre = SphereRay1::new(ray.dir);
-        match &self.sphere_bvh {
+        let by_spheres = match &self.sphere_bvh {
             Some(bvh) => bvh.occluded1(
                 ray.origin,
                 ray.dir,
@@ -199,7 +338,8 @@ impl Accel {
             None => {
                 (0..spheres.len()).any(|i| sphere::occluded1_pre(ray, &pre, spheres, i, formula))
             }
-        }
+        };
+        by_spheres || self.triangles_occluded1(ray, stats)
     }
 
     /// The closest hits of the packet's active lanes; inactive lanes keep `tmax` and `MISS`.
@@ -229,6 +369,25 @@ impl Accel {
                     sphere::intersect8_pre(p, &pre, spheres, i, formula, &mut hit);
                 }
             }
+        }
+        let tris = &self.scene.triangles;
+        if !tris.is_empty() {
+            let pre = TriRay8::new(p.origin, p.dir);
+            let mut tests = 0u64;
+            let mut leaf = |first: usize, count: usize, hit: &mut Hit8| {
+                tests += count as u64;
+                for i in first..first + count {
+                    triangle::intersect8(p, &pre, tris, i, hit);
+                }
+            };
+            match &self.triangle_bvh {
+                Some(bvh) => {
+                    let slab = SlabRay8::new(p.origin, p.dir, self.kernels.approx_math);
+                    bvh.closest8(&slab, p.active, &mut hit, &mut stats.closest, leaf)
+                }
+                None => leaf(0, tris.len(), &mut hit),
+            }
+            stats.triangle_tests += tests;
         }
         let planes = &self.scene.planes;
         stats.plane_tests += planes.len() as u64;
@@ -287,7 +446,9 @@ impl Accel {
                 b
             }
         };
-        simd::or(blocked, by_spheres)
+        let blocked = simd::or(blocked, by_spheres);
+        let open = simd::and_not(p.active, blocked);
+        simd::or(blocked, self.triangles_occluded8(p, open, stats))
     }
 
     /// `closest8`, except that a sparse packet (at most `single_ray_max_lanes` active lanes) is

@@ -90,6 +90,7 @@ fn scene_of(spheres: &[Sphere], planes: &[([f32; 3], f32)], settings: Settings) 
     Scene {
         spheres: s,
         planes: p,
+        triangles: Default::default(),
         materials: vec![Material {
             kind: MaterialKind::Diffuse,
             color: [0.8; 3],

@@ -9,6 +9,7 @@ pub mod aabb;
 pub mod offset;
 pub mod plane;
 pub mod sphere;
+pub mod triangle;
 
 use crate::real::Real;
 use crate::scene::{ApproxMath, SphereFormula, prim_id};

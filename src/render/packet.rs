@@ -176,6 +176,9 @@ struct Ctx<'a> {
 /// Per-lane surface data gathered from the hit primitives.
 struct Surface {
     normal: Vec3x8,
+    /// The geometric normal, which places secondary-ray origins; it differs from `normal` only
+    /// on smooth triangles.
+    geo: Vec3x8,
     /// The primitive's error scale for the secondary-ray offset (see `geometry::offset`).
     scale: F8,
     color: Vec3x8,
@@ -202,17 +205,33 @@ impl Ctx<'_> {
         let mut plane_bits = 0u32;
         let mut mirror_bits = 0u32;
         let mut plane_n = [[0.0f32; 3]; LANES];
+        let mut tri_bits = 0u32;
+        let mut tri_n = [[0.0f32; 3]; LANES];
+        let mut tri_g = [[0.0f32; 3]; LANES];
         simd::for_each_lane(hit_bits, |lane| {
             let id = prim[lane];
             let i = (id & prim_id::INDEX_MASK) as usize;
-            let material = if id & !prim_id::INDEX_MASK == prim_id::SPHERE {
-                c[lane] = s.center(i);
-                r[lane] = s.r[i];
-                s.material[i]
-            } else {
-                plane_bits |= 1 << lane;
-                plane_n[lane] = [pl.nx[i], pl.ny[i], pl.nz[i]];
-                pl.material[i]
+            let material = match id & !prim_id::INDEX_MASK {
+                prim_id::SPHERE => {
+                    c[lane] = s.center(i);
+                    r[lane] = s.r[i];
+                    s.material[i]
+                }
+                prim_id::TRIANGLE => {
+                    // Triangle lanes are shaded by the scalar f32 formulas, lane by lane (the
+                    // gathers dominate anyway), so they match the reference bit for bit.
+                    tri_bits |= 1 << lane;
+                    let ray = p.lane(lane);
+                    let (n, g) = crate::geometry::triangle::normals1(&ray, &scene.triangles, i);
+                    tri_n[lane] = [n.x, n.y, n.z];
+                    tri_g[lane] = [g.x, g.y, g.z];
+                    scene.triangles.material(i)
+                }
+                _ => {
+                    plane_bits |= 1 << lane;
+                    plane_n[lane] = [pl.nx[i], pl.ny[i], pl.nz[i]];
+                    pl.material[i]
+                }
             };
             let m = &scene.materials[material as usize];
             color[lane] = m.color;
@@ -229,8 +248,15 @@ impl Ctx<'_> {
             let n = Vec3x8::select(away, -n, n);
             normal = Vec3x8::select(simd::mask_from_bits(plane_bits), n, normal);
         }
+        let mut geo = normal;
+        if tri_bits != 0 {
+            let m = simd::mask_from_bits(tri_bits);
+            normal = Vec3x8::select(m, Vec3x8::from_lanes(tri_n), normal);
+            geo = Vec3x8::select(m, Vec3x8::from_lanes(tri_g), geo);
+        }
         Surface {
             normal,
+            geo,
             scale: self.accel.hit_scale8(p, hit, hit_bits),
             color: Vec3x8::from_lanes(color),
             mirror: simd::mask_from_bits(mirror_bits),
@@ -292,8 +318,11 @@ impl Ctx<'_> {
                 }
                 stats.shadow_rays[depth] += lit_bits.count_ones() as u64;
                 stats.shadow_packets[depth] += 1;
+                // Off the side of the geometric surface the shadow ray leaves by.
+                let behind = simd::lt(surf.geo.dot(l), zero);
+                let out = Vec3x8::select(behind, -surf.geo, surf.geo);
                 let shadow = RayPacket8 {
-                    origin: offset8(point, surf.normal, surf.scale, settings.offset),
+                    origin: offset8(point, out, surf.scale, settings.offset),
                     dir: l,
                     tmax: d * simd::splat(SHADOW_TMAX_SCALE),
                     active: lit,
@@ -328,7 +357,7 @@ impl Ctx<'_> {
             return;
         }
         let dn = p.dir.dot(surf.normal);
-        let facing = Vec3x8::select(simd::gt(dn, zero), -surf.normal, surf.normal);
+        let facing = Vec3x8::select(simd::gt(p.dir.dot(surf.geo), zero), -surf.geo, surf.geo);
         let origin = offset8(point, facing, surf.scale, settings.offset);
         let dir = p.dir - surf.normal * (simd::splat(2.0) * dn);
         next.push(keep, &origin, &dir, &new_weight, pixel);

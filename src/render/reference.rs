@@ -11,7 +11,7 @@ use super::stats::Stats;
 use super::{Framebuffer, SHADOW_TMAX_SCALE, TILE};
 use crate::accel::Accel;
 use crate::geometry::offset::offset1;
-use crate::geometry::{Ray1, plane, sphere};
+use crate::geometry::{Ray1, plane, sphere, triangle};
 use crate::real::{Real, Vec3R};
 use crate::scene::{MaterialKind, prim_id};
 use rayon::prelude::*;
@@ -69,16 +69,23 @@ pub fn trace1_logged<R: Real>(
         }
         let p = ray.origin + ray.dir * hit.t;
         let index = (hit.prim & prim_id::INDEX_MASK) as usize;
-        let (normal, material) = if hit.prim & !prim_id::INDEX_MASK == prim_id::SPHERE {
-            (
-                sphere::normal1::<R>(&scene.spheres, index, p),
-                scene.spheres.material[index],
-            )
-        } else {
-            // A plane's normal is flipped to face the ray.
-            let n = plane::normal1::<R>(&scene.planes, index);
-            let n = if R::dot(n, ray.dir) > R::ZERO { -n } else { n };
-            (n, scene.planes.material[index])
+        // `normal` shades; `geo`, the geometric normal, places secondary-ray origins. They differ
+        // only on smooth triangles.
+        let (normal, geo, material) = match hit.prim & !prim_id::INDEX_MASK {
+            prim_id::SPHERE => {
+                let n = sphere::normal1::<R>(&scene.spheres, index, p);
+                (n, n, scene.spheres.material[index])
+            }
+            prim_id::TRIANGLE => {
+                let (n, g) = triangle::normals1(&ray, &scene.triangles, index);
+                (n, g, scene.triangles.material(index))
+            }
+            _ => {
+                // A plane's normal is flipped to face the ray.
+                let n = plane::normal1::<R>(&scene.planes, index);
+                let n = if R::dot(n, ray.dir) > R::ZERO { -n } else { n };
+                (n, n, scene.planes.material[index])
+            }
         };
         let scale = accel.hit_scale1(&ray, &hit);
         let material = &scene.materials[material as usize];
@@ -97,8 +104,10 @@ pub fn trace1_logged<R: Real>(
                         continue;
                     }
                     stats.shadow_rays[depth] += 1;
+                    // Off the side of the geometric surface the shadow ray leaves by.
+                    let out = if R::dot(geo, l) < R::ZERO { -geo } else { geo };
                     let shadow = Ray1 {
-                        origin: offset1::<R>(p, normal, scale, settings.offset),
+                        origin: offset1::<R>(p, out, scale, settings.offset),
                         dir: l,
                         tmax: d * R::from_f32(SHADOW_TMAX_SCALE),
                     };
@@ -119,7 +128,11 @@ pub fn trace1_logged<R: Real>(
                 }
                 // R = D − 2(D·N)N, not renormalized; it leaves on the side the ray came from.
                 let dn = R::dot(ray.dir, normal);
-                let facing = if dn > R::ZERO { -normal } else { normal };
+                let facing = if R::dot(ray.dir, geo) > R::ZERO {
+                    -geo
+                } else {
+                    geo
+                };
                 ray = Ray1 {
                     origin: offset1::<R>(p, facing, scale, settings.offset),
                     dir: ray.dir - normal * (R::from_f32(2.0) * dn),

@@ -11,10 +11,11 @@ use serde::de::{self, Deserializer, Visitor};
 use toml::Spanned;
 
 use super::generate::{self, FieldParams, GridParams};
+use super::mesh::{self, MAX_ICOSPHERE_SUBDIVISIONS, MAX_TORUS_STEPS, MeshData, Transform};
 use super::sphere_list;
 use super::{
-    ApproxMath, Camera, Light, MAX_RESOLUTION, Material, MaterialKind, OffsetMode, Planes, Scene,
-    Settings, SphereFormula, Spheres, prim_id,
+    ApproxMath, Camera, Light, MAX_RESOLUTION, Material, MaterialKind, MeshInfo, OffsetMode,
+    Planes, Scene, Settings, Shading, SphereFormula, Spheres, Triangles, prim_id,
 };
 use crate::error::{Error, Result};
 
@@ -66,6 +67,46 @@ struct SceneDef {
     sphere_lists: Vec<Spanned<SphereListDef>>,
     #[serde(default)]
     generators: Vec<Spanned<GeneratorDef>>,
+    #[serde(default)]
+    meshes: Vec<Spanned<MeshDef>>,
+}
+
+/// `[[meshes]]`: `obj = "file.obj"` or `kind = "icosphere" | "torus"` with its parameters.
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct MeshDef {
+    obj: Option<PathBuf>,
+    kind: Option<MeshKindDef>,
+    subdivisions: Option<u32>,
+    radius: Option<f64>,
+    major_radius: Option<f64>,
+    minor_radius: Option<f64>,
+    segments: Option<u32>,
+    rings: Option<u32>,
+    #[serde(default)]
+    translate: [f64; 3],
+    #[serde(default = "one")]
+    scale: f64,
+    #[serde(default)]
+    rotate: [f64; 3],
+    material: MaterialRef,
+    #[serde(default)]
+    shading: ShadingDef,
+}
+
+#[derive(Deserialize, Clone, Copy, PartialEq)]
+#[serde(rename_all = "lowercase")]
+enum MeshKindDef {
+    Icosphere,
+    Torus,
+}
+
+#[derive(Deserialize, Clone, Copy, Default)]
+#[serde(rename_all = "lowercase")]
+enum ShadingDef {
+    #[default]
+    Smooth,
+    Flat,
 }
 
 fn default_up() -> [f64; 3] {
@@ -561,14 +602,102 @@ impl<'a> Builder<'a> {
             )));
         }
 
+        let mut triangles = Triangles::default();
+        for (i, m) in def.meshes.iter().enumerate() {
+            let item = format!("meshes[{i}]");
+            let span = m.span();
+            self.mesh(m.get_ref(), &mut triangles)
+                .map_err(|e| self.err(&span, &item, e))?;
+            if triangles.len() > prim_id::MAX_INDEX {
+                let msg = format!(
+                    "the scene has {} triangles, more than the {} a primitive id can name",
+                    triangles.len(),
+                    prim_id::MAX_INDEX
+                );
+                return Err(self.err(&span, &item, msg));
+            }
+        }
+
         Ok(Scene {
             spheres,
             planes,
+            triangles,
             materials,
             lights,
             camera,
             settings,
         })
+    }
+
+    /// Validates, makes or loads, and appends one `[[meshes]]` entry.
+    fn mesh(&self, m: &MeshDef, out: &mut Triangles) -> Check<()> {
+        let material = self.resolve("material", &m.material)?;
+        let shading = match m.shading {
+            ShadingDef::Smooth => Shading::Smooth,
+            ShadingDef::Flat => Shading::Flat,
+        };
+        let transform = Transform {
+            translate: finite3("translate", m.translate)?.map(f64::from),
+            scale: positive("scale", m.scale)? as f64,
+            rotate_deg: finite3("rotate", m.rotate)?.map(f64::from),
+        };
+        let unused = |kind: &str, keys: &[(&str, bool)]| -> Check<()> {
+            match keys.iter().find(|(_, given)| *given) {
+                Some((key, _)) => Err(format!("`{key}` does not apply to {kind}")),
+                None => Ok(()),
+            }
+        };
+        let icosphere_keys = [
+            ("subdivisions", m.subdivisions.is_some()),
+            ("radius", m.radius.is_some()),
+        ];
+        let torus_keys = [
+            ("major_radius", m.major_radius.is_some()),
+            ("minor_radius", m.minor_radius.is_some()),
+            ("segments", m.segments.is_some()),
+            ("rings", m.rings.is_some()),
+        ];
+        let data: MeshData = match (&m.obj, m.kind) {
+            (Some(_), Some(_)) => return Err("give either `obj` or `kind`, not both".into()),
+            (None, None) => {
+                return Err(
+                    "expected `obj = \"file.obj\"` or `kind = \"icosphere\"` or \"torus\"".into(),
+                );
+            }
+            (Some(path), None) => {
+                unused("an OBJ mesh", &icosphere_keys)?;
+                unused("an OBJ mesh", &torus_keys)?;
+                mesh::load_obj(&self.base_dir.join(path))?
+            }
+            (None, Some(MeshKindDef::Icosphere)) => {
+                unused("an icosphere", &torus_keys)?;
+                let s = m.subdivisions.unwrap_or(0);
+                if s > MAX_ICOSPHERE_SUBDIVISIONS {
+                    return Err(format!(
+                        "subdivisions must be at most {MAX_ICOSPHERE_SUBDIVISIONS}, got {s}"
+                    ));
+                }
+                let r = positive("radius", m.radius.unwrap_or(1.0))?;
+                mesh::icosphere(s, r as f64)
+            }
+            (None, Some(MeshKindDef::Torus)) => {
+                unused("a torus", &icosphere_keys)?;
+                let major = positive("major_radius", m.major_radius.unwrap_or(1.0))?;
+                let minor = positive("minor_radius", m.minor_radius.unwrap_or(0.25))?;
+                let steps = |key: &str, v: Option<u32>, default: u32| {
+                    let v = v.unwrap_or(default);
+                    if (3..=MAX_TORUS_STEPS).contains(&v) {
+                        Ok(v)
+                    } else {
+                        Err(format!("{key} must be 3 to {MAX_TORUS_STEPS}, got {v}"))
+                    }
+                };
+                let segments = steps("segments", m.segments, 32)?;
+                let rings = steps("rings", m.rings, 16)?;
+                mesh::torus(major as f64, minor as f64, segments, rings)
+            }
+        };
+        mesh::push(out, &data, &transform, MeshInfo { material, shading })
     }
 
     fn camera(&self, c: &Spanned<CameraDef>) -> Result<Camera> {

@@ -6,6 +6,7 @@
 
 pub mod file;
 pub mod generate;
+pub mod mesh;
 pub mod sphere_list;
 
 pub use file::{load, load_str};
@@ -126,6 +127,143 @@ impl Planes {
     }
 }
 
+/// How a mesh's shading normal is made.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum Shading {
+    /// The barycentric interpolation of the vertex normals, normalized (the lecture's cow).
+    #[default]
+    Smooth,
+    /// The geometric (face) normal.
+    Flat,
+}
+
+/// What one mesh shares across its faces.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct MeshInfo {
+    pub material: u32,
+    pub shading: Shading,
+}
+
+/// Triangle meshes as structure-of-arrays. Vertices are shared by all meshes (faces index into
+/// them with absolute indices); after the BVH build the *faces* are in leaf order, the vertices
+/// stay where they are.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct Triangles {
+    pub px: Vec<f32>,
+    pub py: Vec<f32>,
+    pub pz: Vec<f32>,
+    /// Unit vertex normals, one per vertex, or empty when no mesh is smooth. The vertices of a
+    /// flat mesh hold zeros here (never read).
+    pub nx: Vec<f32>,
+    pub ny: Vec<f32>,
+    pub nz: Vec<f32>,
+    pub v0: Vec<u32>,
+    pub v1: Vec<u32>,
+    pub v2: Vec<u32>,
+    /// Index into `meshes` of each face.
+    pub mesh: Vec<u32>,
+    pub meshes: Vec<MeshInfo>,
+}
+
+impl Triangles {
+    /// Faces.
+    pub fn len(&self) -> usize {
+        self.v0.len()
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.v0.is_empty()
+    }
+
+    pub fn vertex_count(&self) -> usize {
+        self.px.len()
+    }
+
+    pub fn position(&self, v: u32) -> [f32; 3] {
+        let v = v as usize;
+        [self.px[v], self.py[v], self.pz[v]]
+    }
+
+    pub fn normal(&self, v: u32) -> [f32; 3] {
+        let v = v as usize;
+        [self.nx[v], self.ny[v], self.nz[v]]
+    }
+
+    /// The three vertex positions of face `i`.
+    pub fn corners(&self, i: usize) -> [[f32; 3]; 3] {
+        [
+            self.position(self.v0[i]),
+            self.position(self.v1[i]),
+            self.position(self.v2[i]),
+        ]
+    }
+
+    /// Appends one mesh: `positions`, optional unit `normals` (one per position, used when
+    /// `info.shading` is smooth) and `faces` indexing `positions`. The caller has validated
+    /// them (finite, indices in range).
+    pub fn push_mesh(
+        &mut self,
+        positions: &[[f32; 3]],
+        normals: Option<&[[f32; 3]]>,
+        faces: &[[u32; 3]],
+        info: MeshInfo,
+    ) {
+        let base = self.vertex_count() as u32;
+        let mesh = self.meshes.len() as u32;
+        self.meshes.push(info);
+        let want_normals = normals.is_some() || !self.nx.is_empty();
+        if want_normals && self.nx.is_empty() {
+            self.nx.resize(self.px.len(), 0.0);
+            self.ny.resize(self.px.len(), 0.0);
+            self.nz.resize(self.px.len(), 0.0);
+        }
+        for (k, p) in positions.iter().enumerate() {
+            self.px.push(p[0]);
+            self.py.push(p[1]);
+            self.pz.push(p[2]);
+            if want_normals {
+                let n = normals.map_or([0.0; 3], |n| n[k]);
+                self.nx.push(n[0]);
+                self.ny.push(n[1]);
+                self.nz.push(n[2]);
+            }
+        }
+        for f in faces {
+            self.v0.push(base + f[0]);
+            self.v1.push(base + f[1]);
+            self.v2.push(base + f[2]);
+            self.mesh.push(mesh);
+        }
+    }
+
+    /// Reorders the faces so that new face `k` is old face `order[k]`.
+    pub fn permute(&mut self, order: &[u32]) {
+        debug_assert_eq!(order.len(), self.len());
+        fn gather(v: &[u32], order: &[u32]) -> Vec<u32> {
+            order.iter().map(|&i| v[i as usize]).collect()
+        }
+        self.v0 = gather(&self.v0, order);
+        self.v1 = gather(&self.v1, order);
+        self.v2 = gather(&self.v2, order);
+        self.mesh = gather(&self.mesh, order);
+    }
+
+    pub fn material(&self, i: usize) -> u32 {
+        self.meshes[self.mesh[i] as usize].material
+    }
+
+    pub fn shading(&self, i: usize) -> Shading {
+        self.meshes[self.mesh[i] as usize].shading
+    }
+
+    /// Bytes held by the SoA arrays (not counting spare capacity).
+    pub fn bytes(&self) -> usize {
+        (self.px.len() + self.nx.len()) * 3 * 4
+            + self.len() * 4 * 4
+            + self.meshes.len() * std::mem::size_of::<MeshInfo>()
+    }
+}
+
 /// What a surface does with light.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum MaterialKind {
@@ -234,6 +372,7 @@ impl Default for Settings {
 pub struct Scene {
     pub spheres: Spheres,
     pub planes: Planes,
+    pub triangles: Triangles,
     pub materials: Vec<Material>,
     pub lights: Vec<Light>,
     pub camera: Camera,
@@ -245,6 +384,7 @@ impl Scene {
     pub fn bytes(&self) -> usize {
         self.spheres.bytes()
             + self.planes.bytes()
+            + self.triangles.bytes()
             + self.materials.len() * std::mem::size_of::<Material>()
             + self.lights.len() * std::mem::size_of::<Light>()
     }

@@ -162,6 +162,7 @@ pub fn random_sphere_scene(n: usize, seed: u64, with_planes: bool) -> Scene {
     Scene {
         spheres,
         planes,
+        triangles: Default::default(),
         materials: vec![
             mat(MaterialKind::Diffuse, [0.7, 0.7, 0.7]),
             mat(MaterialKind::Diffuse, [0.8, 0.15, 0.1]),

@@ -88,6 +88,7 @@ fn build_scene(spheres: &[([f32; 3], f32)], planes: &[([f32; 3], f32)]) -> Scene
     Scene {
         spheres: s,
         planes: p,
+        triangles: Default::default(),
         materials: vec![
             Material {
                 kind: MaterialKind::Diffuse,

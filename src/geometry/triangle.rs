@@ -1,0 +1,338 @@
+//! Ray/triangle kernels: the watertight test of Woop, Benthin & Wald, "Watertight Ray/Triangle
+//! Intersection" (JCGT 2(1), 2013), as `intersect1`/`intersect8` and `occluded1`/`occluded8`,
+//! plus the shading terms (barycentrics, geometric and interpolated normals) rebuilt from a hit.
+//!
+//! Per ray: `kz` is the dominant axis of `d`, `kx`, `ky` the next two (swapped when `d[kz] < 0`
+//! to keep the winding), and the shear `Sx = dx/dz`, `Sy = dy/dz`, `Sz = 1/dz` maps the ray onto
+//! +z. Per triangle, the vertices relative to the origin are sheared into ray space and the 2D
+//! edge functions `U, V, W` are evaluated there. A point on a shared edge gives the same edge
+//! value (up to sign) from both triangles, because both evaluate the same expression on the same
+//! sheared vertices, so no ray slips between them.
+//!
+//! The paper re-evaluates `U, V, W` in double precision when one rounds to exactly 0. That is
+//! not done here: the packet path has no f64 lanes, and the two widths must agree bit for bit.
+//! Without it a zero edge value still counts as inside (the sign test admits zeros), so a ray
+//! through an edge or vertex hits at least one of the triangles sharing it: watertightness holds,
+//! only the choice among them is left to the closest-t rule.
+//!
+//! In a packet the dominant axis may differ per lane: the permutation is three lane masks per
+//! axis, and vertex components are picked with selects. Picking a component of `P − O` or
+//! subtracting picked components is the same rounding, so both widths see the same numbers.
+//! No backface culling.
+
+use super::{Hit1, Hit8, Ray1, RayPacket8};
+use crate::real::{Real, Vec3R};
+use crate::scene::{Shading, Triangles, prim_id};
+use crate::simd::{self, F8, Mask8, Vec3x8};
+
+#[inline]
+fn comp<R: Real>(v: R::V, k: usize) -> R {
+    match k {
+        0 => v.x(),
+        1 => v.y(),
+        _ => v.z(),
+    }
+}
+
+/// The per-ray terms of the watertight test: axis permutation and shear.
+#[derive(Clone, Copy, Debug)]
+pub struct TriRay1<R: Real> {
+    pub kx: usize,
+    pub ky: usize,
+    pub kz: usize,
+    pub sx: R,
+    pub sy: R,
+    pub sz: R,
+}
+
+impl<R: Real> TriRay1<R> {
+    #[inline]
+    pub fn new(d: R::V) -> Self {
+        let (ax, ay, az) = (d.x().abs(), d.y().abs(), d.z().abs());
+        // Ties go to the lower axis; NaN compares false and lands on z, in both widths.
+        let kz = if ax >= ay && ax >= az {
+            0
+        } else if ay >= az {
+            1
+        } else {
+            2
+        };
+        let (mut kx, mut ky) = ((kz + 1) % 3, (kz + 2) % 3);
+        let dz = comp::<R>(d, kz);
+        if dz < R::ZERO {
+            std::mem::swap(&mut kx, &mut ky);
+        }
+        TriRay1 {
+            kx,
+            ky,
+            kz,
+            sx: comp::<R>(d, kx) / dz,
+            sy: comp::<R>(d, ky) / dz,
+            sz: R::ONE / dz,
+        }
+    }
+}
+
+/// The edge functions `(U, V, W)`, `det = U + V + W` and the scaled distance `T` of the ray
+/// against the triangle `p0 p1 p2`; `t = T / det`, barycentrics `(U, V, W) / det`.
+#[inline]
+fn edges1<R: Real>(o: R::V, pre: &TriRay1<R>, p: [R::V; 3]) -> (R, R, R, R, R) {
+    let (kx, ky, kz) = (pre.kx, pre.ky, pre.kz);
+    let a = p[0] - o;
+    let b = p[1] - o;
+    let c = p[2] - o;
+    let (az, bz, cz) = (comp::<R>(a, kz), comp::<R>(b, kz), comp::<R>(c, kz));
+    let ax = comp::<R>(a, kx) - pre.sx * az;
+    let ay = comp::<R>(a, ky) - pre.sy * az;
+    let bx = comp::<R>(b, kx) - pre.sx * bz;
+    let by = comp::<R>(b, ky) - pre.sy * bz;
+    let cx = comp::<R>(c, kx) - pre.sx * cz;
+    let cy = comp::<R>(c, ky) - pre.sy * cz;
+    let u = cx * by - cy * bx;
+    let v = ax * cy - ay * cx;
+    let w = bx * ay - by * ax;
+    let det = u + v + w;
+    let t = u * (pre.sz * az) + v * (pre.sz * bz) + w * (pre.sz * cz);
+    (u, v, w, det, t)
+}
+
+#[inline]
+fn corners1<R: Real>(tris: &Triangles, i: usize) -> [R::V; 3] {
+    let c = tris.corners(i);
+    [R::v_f32(c[0]), R::v_f32(c[1]), R::v_f32(c[2])]
+}
+
+/// The hit distance of the ray on triangle `i`, or `None` when the ray's line passes outside it
+/// or the triangle is degenerate as seen from the ray. The caller checks `0 < t < tmax`.
+#[inline]
+pub fn triangle_t1<R: Real>(o: R::V, pre: &TriRay1<R>, tris: &Triangles, i: usize) -> Option<R> {
+    let (u, v, w, det, t) = edges1(o, pre, corners1::<R>(tris, i));
+    let z = R::ZERO;
+    if (u < z || v < z || w < z) && (u > z || v > z || w > z) {
+        return None;
+    }
+    // (A NaN `det` passes here and gives a NaN `t`, which the caller's `t > 0` rejects.)
+    if det == z {
+        return None;
+    }
+    Some(t / det)
+}
+
+/// Closest hit of one ray against triangle `i`: updates `hit` when `0 < t < hit.t`.
+#[inline]
+pub fn intersect1<R: Real>(
+    ray: &Ray1<R>,
+    pre: &TriRay1<R>,
+    tris: &Triangles,
+    i: usize,
+    hit: &mut Hit1<R>,
+) {
+    if let Some(t) = triangle_t1(ray.origin, pre, tris, i)
+        && t > R::ZERO
+        && t < hit.t
+    {
+        hit.t = t;
+        hit.prim = prim_id::TRIANGLE | i as u32;
+    }
+}
+
+/// Any hit of one ray against triangle `i` in `(0, ray.tmax)`.
+#[inline]
+pub fn occluded1<R: Real>(ray: &Ray1<R>, pre: &TriRay1<R>, tris: &Triangles, i: usize) -> bool {
+    matches!(triangle_t1(ray.origin, pre, tris, i), Some(t) if t > R::ZERO && t < ray.tmax)
+}
+
+/// The 8-wide `TriRay1`: per lane, the permutation as masks (`kx0` = "kx is axis 0", ...), the
+/// shear, and the origin already permuted into ray space.
+#[derive(Clone, Copy, Debug)]
+pub struct TriRay8 {
+    kx0: Mask8,
+    kx1: Mask8,
+    ky0: Mask8,
+    ky1: Mask8,
+    kz0: Mask8,
+    kz1: Mask8,
+    sx: F8,
+    sy: F8,
+    sz: F8,
+    ox: F8,
+    oy: F8,
+    oz: F8,
+}
+
+/// Lane-wise component `k` of `v`, where `m0`/`m1` mark the lanes with `k = 0`/`k = 1`.
+#[inline]
+fn pick(m0: Mask8, m1: Mask8, v: Vec3x8) -> F8 {
+    simd::select(m0, v.x, simd::select(m1, v.y, v.z))
+}
+
+impl TriRay8 {
+    #[inline]
+    pub fn new(o: Vec3x8, d: Vec3x8) -> Self {
+        let (ax, ay, az) = (d.x.abs(), d.y.abs(), d.z.abs());
+        let z0 = simd::and(simd::ge(ax, ay), simd::ge(ax, az));
+        let z1 = simd::and_not(simd::ge(ay, az), z0);
+        let z2 = simd::and_not(simd::and_not(simd::mask_all(), z0), z1);
+        let dz = pick(z0, z1, d);
+        let neg = simd::lt(dz, simd::splat(0.0));
+        let pos = simd::and_not(simd::mask_all(), neg);
+        // Unswapped: kz = 0 → (kx, ky) = (1, 2); kz = 1 → (2, 0); kz = 2 → (0, 1).
+        let kx0 = simd::or(simd::and(z2, pos), simd::and(z1, neg));
+        let kx1 = simd::or(simd::and(z0, pos), simd::and(z2, neg));
+        let ky0 = simd::or(simd::and(z1, pos), simd::and(z2, neg));
+        let ky1 = simd::or(simd::and(z2, pos), simd::and(z0, neg));
+        let one = simd::splat(1.0);
+        TriRay8 {
+            kx0,
+            kx1,
+            ky0,
+            ky1,
+            kz0: z0,
+            kz1: z1,
+            sx: pick(kx0, kx1, d) / dz,
+            sy: pick(ky0, ky1, d) / dz,
+            sz: one / dz,
+            ox: pick(kx0, kx1, o),
+            oy: pick(ky0, ky1, o),
+            oz: pick(z0, z1, o),
+        }
+    }
+}
+
+/// The 8-wide `edges1` for the broadcast triangle `p`.
+#[inline]
+fn edges8(pre: &TriRay8, p: [[f32; 3]; 3]) -> (F8, F8, F8, F8, F8) {
+    // (P − O)[k] is P[k] − O[k]: the same rounding as the scalar form.
+    let rel = |v: [f32; 3]| {
+        let v = Vec3x8::splat(v);
+        (
+            pick(pre.kx0, pre.kx1, v) - pre.ox,
+            pick(pre.ky0, pre.ky1, v) - pre.oy,
+            pick(pre.kz0, pre.kz1, v) - pre.oz,
+        )
+    };
+    let (ax, ay, az) = rel(p[0]);
+    let (bx, by, bz) = rel(p[1]);
+    let (cx, cy, cz) = rel(p[2]);
+    let ax = ax - pre.sx * az;
+    let ay = ay - pre.sy * az;
+    let bx = bx - pre.sx * bz;
+    let by = by - pre.sy * bz;
+    let cx = cx - pre.sx * cz;
+    let cy = cy - pre.sy * cz;
+    let u = cx * by - cy * bx;
+    let v = ax * cy - ay * cx;
+    let w = bx * ay - by * ax;
+    let det = u + v + w;
+    let t = u * (pre.sz * az) + v * (pre.sz * bz) + w * (pre.sz * cz);
+    (u, v, w, det, t)
+}
+
+/// The 8-wide `triangle_t1`: `t` and the lanes whose line meets the triangle.
+#[inline]
+pub fn triangle_t8(pre: &TriRay8, tris: &Triangles, i: usize) -> (F8, Mask8) {
+    let (u, v, w, det, t) = edges8(pre, tris.corners(i));
+    let z = simd::splat(0.0);
+    let any_neg = simd::or(simd::or(simd::lt(u, z), simd::lt(v, z)), simd::lt(w, z));
+    let any_pos = simd::or(simd::or(simd::gt(u, z), simd::gt(v, z)), simd::gt(w, z));
+    let inside = simd::and_not(simd::mask_all(), simd::and(any_neg, any_pos));
+    let valid = simd::and(inside, simd::or(simd::lt(det, z), simd::gt(det, z)));
+    if simd::none(valid) {
+        return (z, valid);
+    }
+    (t / det, valid)
+}
+
+/// Closest hit of eight rays against triangle `i` (broadcast). Inactive lanes are never changed.
+#[inline]
+pub fn intersect8(p: &RayPacket8, pre: &TriRay8, tris: &Triangles, i: usize, hit: &mut Hit8) {
+    let (t, valid) = triangle_t8(pre, tris, i);
+    let closer = simd::and(
+        simd::and(p.active, valid),
+        simd::and(simd::gt(t, simd::splat(0.0)), simd::lt(t, hit.t)),
+    );
+    if simd::any(closer) {
+        hit.t = simd::select(closer, t, hit.t);
+        hit.prim = simd::select_u(
+            closer,
+            simd::u_splat(prim_id::TRIANGLE | i as u32),
+            hit.prim,
+        );
+    }
+}
+
+/// The lanes of `p` that triangle `i` blocks in `(0, tmax)`, among the active ones.
+#[inline]
+pub fn occluded8(p: &RayPacket8, pre: &TriRay8, tris: &Triangles, i: usize) -> Mask8 {
+    let (t, valid) = triangle_t8(pre, tris, i);
+    simd::and(
+        simd::and(p.active, valid),
+        simd::and(simd::gt(t, simd::splat(0.0)), simd::lt(t, p.tmax)),
+    )
+}
+
+// ----- shading terms ---------------------------------------------------------------------------
+// Shading rebuilds everything from (ray, t, prim id), as sphere shading rebuilds (P − C)/r. The
+// packet path calls these scalar f32 forms lane by lane for its triangle lanes, so both paths
+// shade triangles with the same operations.
+
+/// The barycentric weights of vertices `v0, v1, v2` of triangle `i` where `ray` meets it.
+#[inline]
+pub fn barycentrics1<R: Real>(ray: &Ray1<R>, tris: &Triangles, i: usize) -> [R; 3] {
+    let pre = TriRay1::<R>::new(ray.dir);
+    let (u, v, w, det, _) = edges1(ray.origin, &pre, corners1::<R>(tris, i));
+    [u / det, v / det, w / det]
+}
+
+/// The unit geometric normal `normalize((p1 − p0) × (p2 − p0))` of triangle `i` (unoriented).
+#[inline]
+pub fn geometric_normal1<R: Real>(tris: &Triangles, i: usize) -> R::V {
+    let p = corners1::<R>(tris, i);
+    R::normalize(R::cross(p[1] - p[0], p[2] - p[0]))
+}
+
+/// `normalize(b0·n0 + b1·n1 + b2·n2)` for triangle `i`, or `None` when the interpolated normal
+/// has no length (opposing vertex normals) and cannot be normalized.
+#[inline]
+pub fn interpolated_normal1<R: Real>(tris: &Triangles, i: usize, b: [R; 3]) -> Option<R::V> {
+    let n0 = R::v_f32(tris.normal(tris.v0[i]));
+    let n1 = R::v_f32(tris.normal(tris.v1[i]));
+    let n2 = R::v_f32(tris.normal(tris.v2[i]));
+    let n = n0 * b[0] + n1 * b[1] + n2 * b[2];
+    let len2 = R::dot(n, n);
+    if len2 > R::ZERO && len2.is_finite() {
+        Some(R::normalize(n))
+    } else {
+        None
+    }
+}
+
+/// The shading normal and the geometric normal of a hit on triangle `i`, both flipped to face
+/// the ray (to the side it came from). The shading normal is the interpolated one for a smooth
+/// mesh and the geometric one for a flat mesh (or where interpolation has no length).
+#[inline]
+pub fn normals1<R: Real>(ray: &Ray1<R>, tris: &Triangles, i: usize) -> (R::V, R::V) {
+    let face = |n: R::V| {
+        if R::dot(n, ray.dir) > R::ZERO { -n } else { n }
+    };
+    let geo = face(geometric_normal1::<R>(tris, i));
+    let shading = match tris.shading(i) {
+        Shading::Flat => geo,
+        Shading::Smooth => {
+            let b = barycentrics1(ray, tris, i);
+            interpolated_normal1(tris, i, b).map_or(geo, face)
+        }
+    };
+    (shading, geo)
+}
+
+/// The error scale of triangle `i` for the secondary-ray offset: the largest vertex coordinate
+/// magnitude, the scale at which its kernel forms `P − O`.
+#[inline]
+pub fn scale1<R: Real>(tris: &Triangles, i: usize) -> R {
+    let mut m = R::ZERO;
+    for p in corners1::<R>(tris, i) {
+        m = m.max(p.x().abs()).max(p.y().abs()).max(p.z().abs());
+    }
+    m
+}
