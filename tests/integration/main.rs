@@ -4,6 +4,7 @@ mod bvh;
 mod cli;
 mod common;
 mod equivalence;
+mod mesh;
 mod model;
 mod props;
 mod reliability;
