@@ -87,7 +87,9 @@ pub fn sphere_bounds(scene: &Scene) -> Vec<Aabb> {
 /// slab test rounds its distances, so a box that exactly touches a vertex or an axis-aligned face
 /// (a box of zero thickness) can be missed by a ray the watertight triangle test would hit; the
 /// pad keeps the BVH from reopening the leaks that test closes (Ize, "Robust BVH Ray Traversal",
-/// JCGT 2013, widens the distances instead).
+/// JCGT 2013, widens the distances instead). Measured: with no pad, 11 of 7354 axis-aligned rays
+/// at the vertices of an untransformed icosphere fell through the BVH
+/// (tests/integration/mesh.rs `axis_aligned_rays_at_vertices_*`); 4 ε leaves none.
 pub const TRIANGLE_BOX_PAD_ULPS: f32 = 4.0;
 
 /// The (padded) box of every triangle, in the scene's current face order.

@@ -147,12 +147,10 @@ fn assert_no_leaks(label: &str, accel: &Accel, rays: &[Ray1<f32>]) {
     );
 }
 
-#[test]
-fn rays_at_shared_edges_and_vertices_of_closed_icosphere_never_leak() {
-    let a = accel(icosphere_scene(2, "smooth"));
+/// Rays from a grid of origins (axes and diagonals around `center`, so every dominant axis and
+/// sign is used) at the shared edges and vertices of `a`'s closed mesh.
+fn grid_rays(a: &Accel, center: Vec3A) -> Vec<Ray1<f32>> {
     let points = edge_points(&a.scene, 8);
-    let center = Vec3A::new(0.3, 0.7, 0.2);
-    // Origins outside along the axes and diagonals, so every dominant axis and sign is used.
     let mut origins = Vec::new();
     for x in [-1.0f32, 0.0, 1.0] {
         for y in [-1.0f32, 0.0, 1.0] {
@@ -163,18 +161,49 @@ fn rays_at_shared_edges_and_vertices_of_closed_icosphere_never_leak() {
             }
         }
     }
-    let rays: Vec<Ray1<f32>> = origins
+    let s = &a.scene;
+    origins
         .iter()
         .flat_map(|&o| {
-            let s = &a.scene;
             points
                 .iter()
                 .filter(move |(_, faces)| seen_from_front(s, faces, o))
                 .map(move |(p, _)| aimed(o, *p))
         })
-        .collect();
+        .collect()
+}
+
+#[test]
+fn rays_at_shared_edges_and_vertices_of_closed_icosphere_never_leak() {
+    let a = accel(icosphere_scene(2, "smooth"));
+    let rays = grid_rays(&a, Vec3A::new(0.3, 0.7, 0.2));
     assert!(rays.len() > 20_000, "{} rays", rays.len());
-    assert_no_leaks("grid of origins", &a, &rays);
+    assert_no_leaks("moved and rotated icosphere", &a, &rays);
+}
+
+#[test]
+fn axis_aligned_rays_at_vertices_of_untransformed_icosphere_never_leak() {
+    // At the origin and unrotated, the icosahedron's vertices have zero coordinates and rays from
+    // the axes meet them with edge functions that round to exactly 0: the case the paper's
+    // double-precision fallback is for (not implemented; zeros count as inside).
+    let a = accel(scene_from(&format!(
+        "{HEADER}\n[[meshes]]\nkind = \"icosphere\"\nsubdivisions = 1\nmaterial = 0\n"
+    )));
+    let mut rays = grid_rays(&a, Vec3A::ZERO);
+    for (p, _) in edge_points(&a.scene, 1) {
+        for k in 0..3 {
+            let mut o = p;
+            o[k] = if p[k] >= 0.0 { 5.0 } else { -5.0 };
+            let mut d = Vec3A::ZERO;
+            d[k] = if p[k] >= 0.0 { -1.0 } else { 1.0 };
+            rays.push(Ray1 {
+                origin: o,
+                dir: d,
+                tmax: f32::INFINITY,
+            });
+        }
+    }
+    assert_no_leaks("untransformed icosphere", &a, &rays);
 }
 
 #[test]
