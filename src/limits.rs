@@ -21,6 +21,23 @@ use crate::scene::{Scene, prim_id};
 /// between a 1 M and a 4 M field, below this figure.
 pub const BYTES_PER_SPHERE: u64 = 20 + 24 + 64 + 64 + 4; // 176 bytes per sphere
 
+/// Peak bytes one triangle costs a render, conservatively, in the manner of
+/// [`BYTES_PER_SPHERE`]:
+/// - 16 B of faces (`v0, v1, v2` and the mesh id as u32);
+/// - 48 B of vertices: a closed mesh has about half a vertex per face, at 24 B of position and
+///   normal each, and the loader holds an f64 copy (48 B per vertex) while it builds them;
+/// - 24 B of box, 64 + 64 B of build and compacted nodes, 4 B of permutation, as for spheres.
+///
+/// Not measured yet; an estimate from the data layout.
+pub const BYTES_PER_TRIANGLE: u64 = 16 + 48 + 24 + 64 + 64 + 4; // 220 bytes per triangle
+
+/// Before an OBJ file is read, its triangles are estimated as its size over this: a face line
+/// (`f 1 2 3`) and half a vertex line (`v x y z`) take at least this many bytes in practice.
+pub const OBJ_BYTES_PER_TRIANGLE: u64 = 16;
+
+/// The most triangles a fuzz input may ask to generate.
+pub const MAX_FUZZ_TRIANGLES: u64 = 100_000;
+
 /// Bytes per pixel of the heaviest command, `compare`: two linear f32 RGB framebuffers (24 B), the
 /// two primary-hit id buffers of the mismatch count (8 B), the 8-bit heatmap (3 B), and its PNG
 /// encoding (at most about 1 B per pixel beyond the raw 3 B after filtering, rounded up to 1 B).
@@ -46,6 +63,8 @@ pub struct Estimate {
     pub spheres: u64,
     /// Bytes of sphere-list text, held while it is parsed.
     pub list_bytes: u64,
+    /// Triangles: generated exactly, and (before loading) estimated from OBJ file sizes.
+    pub triangles: u64,
     pub pixels: u64,
 }
 
@@ -55,6 +74,7 @@ impl Estimate {
         Estimate {
             spheres: scene.spheres.len() as u64,
             list_bytes: 0,
+            triangles: scene.triangles.len() as u64,
             pixels: scene.camera.width as u64 * scene.camera.height as u64,
         }
     }
@@ -62,6 +82,7 @@ impl Estimate {
     pub fn bytes(&self) -> u64 {
         estimate_sphere_bytes(self.spheres)
             .saturating_add(self.list_bytes)
+            .saturating_add(self.triangles.saturating_mul(BYTES_PER_TRIANGLE))
             .saturating_add(self.pixels.saturating_mul(BYTES_PER_PIXEL))
     }
 
@@ -71,6 +92,12 @@ impl Estimate {
             parts.push(format!(
                 "{} of sphere-list text",
                 format_bytes(self.list_bytes)
+            ));
+        }
+        if self.triangles > 0 {
+            parts.push(format!(
+                "{} triangles × {BYTES_PER_TRIANGLE} B",
+                self.triangles
             ));
         }
         parts.push(format!("{} pixels × {BYTES_PER_PIXEL} B", self.pixels));
@@ -118,6 +145,42 @@ fn planned_spheres(t: &toml::Table) -> u64 {
     n
 }
 
+/// Triangles the procedural `[[meshes]]` of `t` ask for (values the loader rejects count as
+/// nothing), and the `obj` paths, as written.
+fn planned_meshes(t: &toml::Table) -> (u64, Vec<PathBuf>) {
+    let mut n = 0u64;
+    let mut objs = Vec::new();
+    for m in array(t, "meshes") {
+        let Some(m) = m.as_table() else { continue };
+        if let Some(p) = m.get("obj").and_then(|p| p.as_str()) {
+            objs.push(PathBuf::from(p));
+        }
+        let int_or = |k: &str, d: u64| m.get(k).map_or(d, |v| non_negative_int(Some(v)));
+        let count = match m.get("kind").and_then(|k| k.as_str()) {
+            Some("icosphere") => {
+                let s = int_or("subdivisions", 0);
+                if s <= crate::scene::mesh::MAX_ICOSPHERE_SUBDIVISIONS as u64 {
+                    20 << (2 * s)
+                } else {
+                    0
+                }
+            }
+            Some("torus") => 2u64
+                .saturating_mul(int_or("segments", 32))
+                .saturating_mul(int_or("rings", 16)),
+            _ => 0,
+        };
+        n = n.saturating_add(count);
+    }
+    (n, objs)
+}
+
+/// Whether `p` stays inside the base directory (no root, no `..`).
+fn is_inside(p: &Path) -> bool {
+    p.components()
+        .all(|c| matches!(c, Component::Normal(_) | Component::CurDir))
+}
+
 /// The `path` of every `[[sphere_lists]]` entry, as written.
 fn sphere_list_paths(t: &toml::Table) -> Vec<PathBuf> {
     array(t, "sphere_lists")
@@ -136,9 +199,15 @@ pub fn estimate_scene_text(text: &str, base_dir: &Path) -> Option<Estimate> {
         .fold(0u64, |sum, m| sum.saturating_add(m.len()));
     let camera = t.get("camera").and_then(|c| c.as_table());
     let side = |k: &str| non_negative_int(camera.and_then(|c| c.get(k)));
+    let (generated, objs) = planned_meshes(&t);
+    let obj_bytes = objs
+        .iter()
+        .filter_map(|p| std::fs::metadata(base_dir.join(p)).ok())
+        .fold(0u64, |sum, m| sum.saturating_add(m.len()));
     Some(Estimate {
         spheres: planned_spheres(&t).saturating_add(list_bytes / SPHERE_LIST_BYTES_PER_LINE),
         list_bytes,
+        triangles: generated.saturating_add(obj_bytes / OBJ_BYTES_PER_TRIANGLE),
         pixels: side("width").saturating_mul(side("height")),
     })
 }
@@ -153,10 +222,11 @@ pub fn fuzz_input_is_bounded(text: &str) -> bool {
     if n > MAX_FUZZ_SPHERES && n <= prim_id::MAX_INDEX as u64 {
         return false;
     }
-    sphere_list_paths(&t).iter().all(|p| {
-        p.components()
-            .all(|c| matches!(c, Component::Normal(_) | Component::CurDir))
-    })
+    let (triangles, objs) = planned_meshes(&t);
+    if triangles > MAX_FUZZ_TRIANGLES {
+        return false;
+    }
+    sphere_list_paths(&t).iter().all(|p| is_inside(p)) && objs.iter().all(|p| is_inside(p))
 }
 
 /// Binary units, as `--max-memory` reads them.
@@ -345,6 +415,7 @@ count = -5
         let e = Estimate {
             spheres: 10_000_000,
             list_bytes: 0,
+            triangles: 0,
             pixels: 1280 * 720,
         };
         let msg = check_memory("s.toml", &e, Some(512 << 20))
@@ -366,5 +437,23 @@ count = -5
         assert!(fuzz_input_is_bounded(&list("particles.txt")));
         assert!(!fuzz_input_is_bounded(&list("/dev/zero")));
         assert!(!fuzz_input_is_bounded(&list("../../dev/zero")));
+    }
+
+    #[test]
+    fn estimate_counts_procedural_triangles_and_fuzz_bound_limits_meshes() {
+        let mesh = |body: &str| format!("[camera]\nwidth = 10\nheight = 10\n[[meshes]]\n{body}\n");
+        let ico = mesh("kind = \"icosphere\"\nsubdivisions = 3");
+        let e = estimate_scene_text(&ico, Path::new("/nonexistent")).unwrap();
+        assert_eq!(e.triangles, 20 * 64);
+        assert_eq!(e.bytes(), 1280 * BYTES_PER_TRIANGLE + 100 * BYTES_PER_PIXEL);
+        let torus = mesh("kind = \"torus\"\nsegments = 10\nrings = 5");
+        let e = estimate_scene_text(&torus, Path::new("/nonexistent")).unwrap();
+        assert_eq!(e.triangles, 100);
+        assert!(fuzz_input_is_bounded(&ico));
+        assert!(!fuzz_input_is_bounded(&mesh(
+            "kind = \"icosphere\"\nsubdivisions = 8"
+        )));
+        assert!(!fuzz_input_is_bounded(&mesh("obj = \"/dev/zero\"")));
+        assert!(fuzz_input_is_bounded(&mesh("obj = \"m.obj\"")));
     }
 }

@@ -490,3 +490,44 @@ fn cli_render_with_missing_obj_exits_2_naming_the_path() {
     assert!(!out_png.exists(), "no output on bad input");
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+#[test]
+fn triangle_kernels_leave_inactive_nan_lanes_untouched() {
+    use wavetrace::geometry::Hit8;
+    use wavetrace::simd;
+    let a = accel(icosphere_scene(1, "smooth"));
+    let t = &a.scene.triangles;
+    let good = aimed(Vec3A::new(0.3, 0.7, -5.0), Vec3A::new(0.3, 0.7, 0.2));
+    let nan = Ray1 {
+        origin: Vec3A::splat(f32::NAN),
+        dir: Vec3A::splat(f32::NAN),
+        tmax: f32::NAN,
+    };
+    let rays: [Ray1<f32>; 8] = std::array::from_fn(|k| if k % 2 == 0 { good } else { nan });
+    let p = RayPacket8::from_rays(&rays, 0b0101_0101);
+    let pre = triangle::TriRay8::new(p.origin, p.dir);
+    let start_t = simd::from_array([7.0, -3.0, 7.0, -3.0, 7.0, -3.0, 7.0, -3.0]);
+    let mut hit = Hit8::miss(start_t);
+    let mut blocked = simd::mask_none();
+    for i in 0..t.len() {
+        triangle::intersect8(&p, &pre, t, i, &mut hit);
+        blocked = simd::or(blocked, triangle::occluded8(&p, &pre, t, i));
+    }
+    for lane in 0..8 {
+        let h = hit.lane(lane);
+        if lane % 2 == 1 {
+            assert_eq!((h.t, h.prim), (-3.0, prim_id::MISS), "inactive lane {lane}");
+            assert_eq!(
+                simd::mask_bits(blocked) & (1 << lane),
+                0,
+                "inactive lane {lane}"
+            );
+        } else {
+            assert_ne!(
+                h.prim,
+                prim_id::MISS,
+                "active lane {lane} hits the icosphere"
+            );
+        }
+    }
+}
