@@ -531,3 +531,34 @@ fn triangle_kernels_leave_inactive_nan_lanes_untouched() {
         }
     }
 }
+
+#[test]
+fn packet_queries_match_scalar_on_the_mesh_scene() {
+    let a = crate::equivalence::shipped("meshes.toml");
+    let mut rng = Rng::new(0x6d31);
+    let (lo, hi) = (Vec3A::new(-4.0, -0.5, -5.0), Vec3A::new(4.0, 3.5, 4.0));
+    let mut rays = Vec::new();
+    for _ in 0..4096 {
+        let tmax = if rng.unit() < 0.5 {
+            f32::INFINITY
+        } else {
+            rng.range(0.1, 6.0)
+        };
+        rays.push(Ray1 {
+            origin: rng.point_in(lo, hi),
+            dir: rng.direction(),
+            tmax,
+        });
+    }
+    // Rays aimed at the triangles' vertices and edges, from random points.
+    let t = &a.scene.triangles;
+    for _ in 0..4096 {
+        let i = rng.below(t.len());
+        let c = t.corners(i);
+        let f = rng.unit();
+        let target = v(c[0]) + (v(c[1]) - v(c[0])) * f;
+        rays.push(aimed(rng.point_in(lo, hi), target));
+    }
+    let tally = crate::equivalence::compare_queries(a, &rays).unwrap_or_else(|e| panic!("{e}"));
+    assert!(tally.hits > 1000 && tally.occluded > 100, "{tally:?}");
+}
