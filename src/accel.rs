@@ -17,13 +17,13 @@ use crate::real::Real;
 use crate::scene::{Scene, prim_id};
 use crate::simd::{self, Mask8};
 
-/// How spheres are searched.
+/// How spheres (and triangles, which have a BVH of their own) are searched.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
 pub enum SphereSearch {
-    /// Through a binned-SAH BVH (the default).
+    /// Through a binned-SAH BVH per primitive kind (the default).
     #[default]
     Bvh,
-    /// Every sphere for every ray: the baseline the BVH is tested against.
+    /// Every sphere and triangle for every ray: the baseline the BVHs are tested against.
     BruteForce,
 }
 
