@@ -342,8 +342,12 @@ pub fn ms(d: Duration) -> f64 {
 }
 
 fn counts_line(scene: &Scene) -> String {
+    let triangles = match scene.triangles.len() {
+        0 => String::new(),
+        n => format!(", {n} triangles"),
+    };
     format!(
-        "{} spheres, {} planes, {} materials, {} lights",
+        "{} spheres, {} planes{triangles}, {} materials, {} lights",
         scene.spheres.len(),
         scene.planes.len(),
         scene.materials.len(),
@@ -430,6 +434,21 @@ fn cmd_info(a: &InfoArgs) -> Result<()> {
         by_kind[1][0],
         by_kind[1][1]
     );
+    if !scene.triangles.is_empty() {
+        let t = &scene.triangles;
+        let smooth = t
+            .meshes
+            .iter()
+            .filter(|m| m.shading == crate::scene::Shading::Smooth)
+            .count();
+        println!(
+            "meshes: {} ({smooth} smooth, {} flat), {} triangles, {} vertices",
+            t.meshes.len(),
+            t.meshes.len() - smooth,
+            t.len(),
+            t.vertex_count()
+        );
+    }
     println!("materials: {}", scene.materials.len());
     for (i, m) in scene.materials.iter().enumerate() {
         println!("  [{i}] {:?} {:?}", m.kind, m.color);
@@ -472,6 +491,15 @@ fn cmd_info(a: &InfoArgs) -> Result<()> {
             String::new()
         }
     );
+    if let Some(b) = &accel.triangle_bvh {
+        // Its bytes are in the total above (and so in the per-sphere figure of a mixed scene).
+        println!(
+            "triangle BVH: {} bytes ({} nodes, depth {})",
+            b.bytes(),
+            b.node_count(),
+            b.depth
+        );
+    }
     println!(
         "time: load {:.1} ms, BVH build {:.1} ms",
         ms(load_time),

@@ -562,3 +562,78 @@ fn packet_queries_match_scalar_on_the_mesh_scene() {
     let tally = crate::equivalence::compare_queries(a, &rays).unwrap_or_else(|e| panic!("{e}"));
     assert!(tally.hits > 1000 && tally.occluded > 100, "{tally:?}");
 }
+
+#[test]
+fn mesh_parameter_errors_name_the_mesh_and_the_key() {
+    let cases = [
+        (
+            "kind = \"icosphere\"\nsubdivisions = 9",
+            "subdivisions must be at most 8",
+        ),
+        (
+            "kind = \"icosphere\"\nradius = -1.0",
+            "radius must be positive",
+        ),
+        (
+            "kind = \"icosphere\"\nsegments = 8",
+            "`segments` does not apply to an icosphere",
+        ),
+        ("kind = \"torus\"\nrings = 2", "rings must be 3 to 4096"),
+        ("kind = \"torus\"\nscale = 0.0", "scale must be positive"),
+        (
+            "kind = \"torus\"\ntranslate = [0.0, nan, 0.0]",
+            "translate[1] must be finite",
+        ),
+        ("kind = \"cube\"", "unknown variant"),
+        ("kind = \"torus\"\nshading = \"phong\"", "unknown variant"),
+        ("kind = \"torus\"\ncolour = 1", "unknown field"),
+        ("radius = 1.0", "expected `obj"),
+    ];
+    for (body, needle) in cases {
+        let text = format!("{HEADER}\n[[meshes]]\nmaterial = 0\n{body}\n");
+        let e = scene::load_str(&text, "t.toml", std::path::Path::new("/nonexistent"))
+            .expect_err(body)
+            .to_string();
+        assert!(e.starts_with("t.toml:"), "{body}: {e}");
+        assert!(e.contains(needle), "{body}: {needle:?} not in {e}");
+    }
+}
+
+#[test]
+fn secondary_rays_off_a_far_translated_smooth_mesh_do_not_rehit_it() {
+    // Convex mesh: a ray leaving a face outwards can only be blocked by that face itself (acne).
+    use wavetrace::geometry::offset::offset1;
+    use wavetrace::scene::OffsetMode;
+    let s = scene_from(&format!(
+        "{HEADER}\n[[meshes]]\nkind = \"icosphere\"\nsubdivisions = 2\nradius = 0.5\ntranslate = [1000.0, -700.0, 300.0]\nmaterial = 0\n"
+    ));
+    let a = accel(s);
+    let center = Vec3A::new(1000.0, -700.0, 300.0);
+    let mut rng = Rng::new(99);
+    let mut stats = QueryStats::default();
+    let mut tested = 0;
+    for _ in 0..4000 {
+        let r = aimed(
+            center + rng.direction() * 3.0,
+            center + rng.direction() * 0.1,
+        );
+        let hit = a.closest1(&r, &mut stats);
+        assert_ne!(hit.prim, prim_id::MISS);
+        let i = (hit.prim & prim_id::INDEX_MASK) as usize;
+        let p = r.origin + r.dir * hit.t;
+        let (_, geo) = triangle::normals1(&r, &a.scene.triangles, i);
+        let dir = rng.direction();
+        if dir.dot(geo) <= 0.05 {
+            continue;
+        }
+        let origin = offset1::<f32>(p, geo, a.hit_scale1(&r, &hit), OffsetMode::Scaled);
+        let out = Ray1 {
+            origin,
+            dir,
+            tmax: 10.0f32,
+        };
+        assert!(!a.occluded1(&out, &mut stats), "re-hit from face {i}");
+        tested += 1;
+    }
+    assert!(tested > 1000);
+}
