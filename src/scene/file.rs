@@ -31,7 +31,7 @@ pub const DEFAULT_EPSILON: f32 = 1e-4;
 /// ~13 good bits, below it the basis degenerates into rounding noise.
 const PARALLEL_SINE: f64 = 1e-3;
 
-/// Reads and loads the scene at `path`; sphere-list paths resolve against its directory.
+/// Reads and loads the scene at `path`; sphere-list and OBJ paths resolve against its directory.
 pub fn load(path: &Path) -> Result<Scene> {
     let text = std::fs::read_to_string(path)
         .map_err(|e| Error::input(format!("cannot read scene file {}: {e}", path.display())))?;

@@ -637,3 +637,22 @@ fn secondary_rays_off_a_far_translated_smooth_mesh_do_not_rehit_it() {
     }
     assert!(tested > 1000);
 }
+
+#[test]
+fn smooth_obj_uses_the_files_normals_normalized_and_rotated() {
+    let dir = temp_dir("normals");
+    let obj = "v 0 0 0\nv 1 0 0\nv 0 1 0\nvn 0 0 2\nvn 0 3 3\nvn 1 0 1\nf 1//1 2//2 3//3\n";
+    std::fs::write(dir.join("m.obj"), obj).unwrap();
+    let text =
+        format!("{HEADER}\n[[meshes]]\nobj = \"m.obj\"\nrotate = [0.0, 0.0, 90.0]\nmaterial = 0\n");
+    let s = scene::load_str(&text, "t.toml", &dir).unwrap();
+    let t = &s.triangles;
+    let h = std::f32::consts::FRAC_1_SQRT_2;
+    // Rz(90) maps (x, y, z) to (−y, x, z).
+    let want = [[0.0, 0.0, 1.0], [-h, 0.0, h], [0.0, h, h]];
+    for (k, w) in want.iter().enumerate() {
+        let n = v(t.normal(k as u32));
+        assert!((n - v(*w)).length() < 1e-6, "vertex {k}: {n} vs {w:?}");
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+}
