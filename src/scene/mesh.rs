@@ -185,18 +185,32 @@ pub fn torus(major_radius: f64, minor_radius: f64, segments: u32, rings: u32) ->
 /// Reads a Wavefront OBJ file, triangulating polygons. Every object in the file becomes part of
 /// the one mesh. Materials (`mtllib`) are ignored: the scene file gives the material.
 pub fn load_obj(path: &Path) -> Result<MeshData, String> {
-    let file = std::fs::File::open(path)
+    // Only regular files: a FIFO or a device such as /dev/zero would be read forever.
+    let meta = std::fs::metadata(path)
         .map_err(|e| format!("cannot read OBJ file {}: {e}", path.display()))?;
+    if !meta.is_file() {
+        return Err(format!(
+            "cannot read OBJ file {}: not a regular file",
+            path.display()
+        ));
+    }
+    let bytes =
+        std::fs::read(path).map_err(|e| format!("cannot read OBJ file {}: {e}", path.display()))?;
+    parse_obj(&bytes, &path.display().to_string())
+}
+
+/// Parses OBJ text (what `load_obj` reads); `name` is used in messages. Fuzzed by `fuzz/obj`.
+pub fn parse_obj(bytes: &[u8], name: &str) -> Result<MeshData, String> {
     let options = tobj::LoadOptions {
         triangulate: true,
         single_index: true,
         ..Default::default()
     };
     let (models, _materials) =
-        tobj::load_obj_buf(&mut std::io::BufReader::new(file), &options, |_| {
+        tobj::load_obj_buf(&mut std::io::Cursor::new(bytes), &options, |_| {
             Err(tobj::LoadError::OpenFileFailed)
         })
-        .map_err(|e| format!("malformed OBJ file {}: {e}", path.display()))?;
+        .map_err(|e| format!("malformed OBJ file {}: {e}", name))?;
     let mut out = MeshData::default();
     let mut normals = Vec::new();
     let mut all_have_normals = true;
@@ -220,7 +234,7 @@ pub fn load_obj(path: &Path) -> Result<MeshData, String> {
             if tri.len() != 3 {
                 return Err(format!(
                     "OBJ file {}: object \"{}\" has a face with {} vertices after triangulation",
-                    path.display(),
+                    name,
                     m.name,
                     tri.len()
                 ));
@@ -230,7 +244,7 @@ pub fn load_obj(path: &Path) -> Result<MeshData, String> {
                 if v as usize >= count {
                     return Err(format!(
                         "OBJ file {}: face {f} of object \"{}\" uses vertex {} but the object has {count}",
-                        path.display(),
+                        name,
                         m.name,
                         v as u64 + 1,
                     ));
@@ -241,7 +255,7 @@ pub fn load_obj(path: &Path) -> Result<MeshData, String> {
         }
     }
     if out.faces.is_empty() {
-        return Err(format!("OBJ file {} has no faces", path.display()));
+        return Err(format!("OBJ file {} has no faces", name));
     }
     if all_have_normals {
         out.normals = Some(normals);

@@ -117,6 +117,37 @@ fn fuzz_regressions_sphere_list_return_without_panic() {
     });
 }
 
+/// As above for `obj`: the OBJ parser returns a mesh whose faces index its vertices, or an error.
+/// `index_out_of_range.obj` must be an error.
+#[test]
+fn fuzz_regressions_obj_return_without_panic() {
+    assert_no_panics("obj", |bytes| {
+        if let Ok(mesh) = scene::mesh::parse_obj(bytes, "fuzz.obj") {
+            let n = mesh.positions.len();
+            assert!(
+                mesh.faces
+                    .iter()
+                    .all(|f| f.iter().all(|&v| (v as usize) < n))
+            );
+        }
+    });
+    let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/fuzz_regressions/obj");
+    let bad = "index_out_of_range.obj";
+    let bytes = std::fs::read(dir.join(bad)).unwrap();
+    assert!(
+        scene::mesh::parse_obj(&bytes, bad).is_err(),
+        "{bad} must be refused"
+    );
+    let ok = std::fs::read(dir.join("triangle.obj")).unwrap();
+    assert_eq!(
+        scene::mesh::parse_obj(&ok, "triangle.obj")
+            .unwrap()
+            .faces
+            .len(),
+        1
+    );
+}
+
 /// As above for `scene_render`: a scene that loads builds a valid BVH and renders an 8×8 image
 /// in both paths without a panic.
 #[test]
