@@ -125,6 +125,8 @@ pub fn sphere_t8(
             let disc = simd::select(simd::le(cc, zero), inside, outside);
             let valid = simd::ge(disc, zero);
             // Embree-style: mask, then leave early when no lane's line meets the sphere.
+            // (Dropping the early-out measured no different: million_spheres, 1 thread,
+            // 109–121 ms per frame either way.)
             if simd::none(valid) {
                 return (zero, valid);
             }
