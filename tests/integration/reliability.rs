@@ -8,38 +8,10 @@ use std::time::{Duration, Instant};
 use wavetrace::render::{self, Framebuffer, Mode, Stats};
 use wavetrace::scene::{self, Spheres};
 
-use crate::common::{accel, scenes_dir, shipped_scene};
+use crate::common::{TempDir, accel, scenes_dir, shipped_scene};
 
 fn bin() -> Command {
     Command::new(env!("CARGO_BIN_EXE_wavetrace"))
-}
-
-/// A fresh, empty directory under the target dir, removed when dropped.
-struct TempDir(PathBuf);
-
-impl TempDir {
-    fn new(test: &str) -> TempDir {
-        let p = Path::new(env!("CARGO_TARGET_TMPDIR"))
-            .join(format!("reliability-{test}-{}", std::process::id()));
-        let _ = std::fs::remove_dir_all(&p);
-        std::fs::create_dir_all(&p).unwrap();
-        TempDir(p)
-    }
-
-    fn entries(&self) -> Vec<String> {
-        let mut v: Vec<String> = std::fs::read_dir(&self.0)
-            .unwrap()
-            .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
-            .collect();
-        v.sort();
-        v
-    }
-}
-
-impl Drop for TempDir {
-    fn drop(&mut self) {
-        let _ = std::fs::remove_dir_all(&self.0);
-    }
 }
 
 fn million() -> String {
