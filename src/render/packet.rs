@@ -218,8 +218,9 @@ impl Ctx<'_> {
                     s.material[i]
                 }
                 prim_id::TRIANGLE => {
-                    // Triangle lanes are shaded by the scalar f32 formulas, lane by lane (the
-                    // gathers dominate anyway), so they match the reference bit for bit.
+                    // Triangle lanes are shaded by the scalar f32 formulas, lane by lane, so
+                    // they match the reference bit for bit. Not yet 8-wide; its cost against
+                    // an 8-wide form has not been measured.
                     tri_bits |= 1 << lane;
                     let ray = p.lane(lane);
                     let (n, g) = crate::geometry::triangle::normals1(&ray, &scene.triangles, i);
