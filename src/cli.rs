@@ -35,9 +35,9 @@ pub enum Command {
     /// Render with the packet path and a reference, and report how far apart they are.
     Compare(CompareArgs),
     /// Time frames of a scene (or, with --scaling, the field generator at several sizes).
-    Bench(crate::bench::BenchArgs),
+    Bench(crate::report::bench::BenchArgs),
     /// Measure speed against error for each speed/accuracy knob, against the f64 reference.
-    Accuracy(crate::accuracy::AccuracyArgs),
+    Accuracy(crate::report::accuracy::AccuracyArgs),
 }
 
 /// Settings a command line can override in a scene file.
@@ -79,7 +79,7 @@ pub struct SceneOverrides {
     pub bvh_max_leaf: Option<usize>,
     /// Refuse a scene whose estimated memory exceeds this: bytes, or with a binary suffix
     /// (512M, 2G). The memory the machine has available is always a limit.
-    #[arg(long, value_name = "SIZE", value_parser = crate::limits::parse_size)]
+    #[arg(long, value_name = "SIZE", value_parser = crate::scene::budget::parse_size)]
     pub max_memory: Option<u64>,
     /// Trace packets with at most this many active lanes one ray at a time (tuning).
     #[arg(long, hide = true)]
@@ -286,8 +286,8 @@ pub fn run(cli: Cli) -> Result<()> {
         Command::Render(a) => with_threads(a.threads, || cmd_render(&a)),
         Command::Info(a) => cmd_info(&a),
         Command::Compare(a) => with_threads(a.threads, || cmd_compare(&a)),
-        Command::Bench(a) => crate::bench::run(&a),
-        Command::Accuracy(a) => crate::accuracy::run(&a),
+        Command::Bench(a) => crate::report::bench::run(&a),
+        Command::Accuracy(a) => crate::report::accuracy::run(&a),
     }
 }
 
@@ -315,10 +315,10 @@ pub fn threads_in_use() -> usize {
 /// Loads a scene and applies the command-line overrides, timing the load.
 pub fn load_scene(path: &Path, overrides: &SceneOverrides) -> Result<(Scene, Duration)> {
     let start = Instant::now();
-    crate::limits::preflight_scene_file(path, overrides.max_memory)?;
+    crate::scene::budget::preflight_scene_file(path, overrides.max_memory)?;
     let mut scene = scene::load(path)?;
     overrides.apply(&mut scene)?;
-    crate::limits::check_loaded_scene(path, &scene, overrides.max_memory)?;
+    crate::scene::budget::check_loaded_scene(path, &scene, overrides.max_memory)?;
     Ok((scene, start.elapsed()))
 }
 
@@ -357,8 +357,8 @@ fn counts_line(scene: &Scene) -> String {
 }
 
 fn cmd_render(a: &RenderArgs) -> Result<()> {
-    crate::image_io::check_writable(&a.out)?;
-    crate::interrupt::install(Some(&a.out));
+    crate::output::image::check_writable(&a.out)?;
+    crate::output::interrupt::install(Some(&a.out));
     let (scene, load_time) = load_scene(&a.scene, &a.overrides)?;
     let (w, h) = (scene.camera.width, scene.camera.height);
     let say = |s: String| {
@@ -385,7 +385,9 @@ fn cmd_render(a: &RenderArgs) -> Result<()> {
     let render_time = start.elapsed();
     bar.finish_and_clear();
     let start = Instant::now();
-    crate::interrupt::write_guarded(|| crate::image_io::write_framebuffer(&a.out, &fb))?;
+    crate::output::interrupt::write_guarded(|| {
+        crate::output::image::write_framebuffer(&a.out, &fb)
+    })?;
     let write_time = start.elapsed();
     say(format!(
         "time: load {:.1} ms, build {:.1} ms, render {:.1} ms, write {:.1} ms",
@@ -518,9 +520,9 @@ pub fn timed_render(accel: &Accel, mode: Mode) -> (Framebuffer, Stats, Duration)
 
 fn cmd_compare(a: &CompareArgs) -> Result<()> {
     if let Some(out) = &a.out {
-        crate::image_io::check_writable(out)?;
+        crate::output::image::check_writable(out)?;
     }
-    crate::interrupt::install(a.out.as_deref());
+    crate::output::interrupt::install(a.out.as_deref());
     if let Some(m) = a.max_error
         && !(m >= 0.0)
     {
@@ -534,7 +536,7 @@ fn cmd_compare(a: &CompareArgs) -> Result<()> {
     };
     let (pfb, pstats, ptime) = timed_render(&accel, Mode::Packet);
     let (rfb, rstats, rtime) = timed_render(&accel, reference_mode);
-    let err = crate::metrics::compare(&pfb, &rfb);
+    let err = crate::output::metrics::compare(&pfb, &rfb);
     let mismatches = render::primary_mismatches(&accel, reference_mode);
     println!(
         "scene: {} at {}x{}, {} threads",
@@ -580,14 +582,14 @@ fn cmd_compare(a: &CompareArgs) -> Result<()> {
         println!("non-finite pixels in the packet image: {}", err.non_finite);
     }
     if let Some(out) = &a.out {
-        let heat = crate::metrics::heatmap(&pfb, &rfb);
-        let png = crate::image_io::encode_png(pfb.width, pfb.height, &heat)?;
-        crate::interrupt::write_guarded(|| crate::image_io::write_atomic(out, &png))?;
+        let heat = crate::output::metrics::heatmap(&pfb, &rfb);
+        let png = crate::output::image::encode_png(pfb.width, pfb.height, &heat)?;
+        crate::output::interrupt::write_guarded(|| crate::output::image::write_atomic(out, &png))?;
         println!(
             "wrote heatmap {}: per-pixel max channel |difference|, log scale: black <= {:.0e}, blue, magenta, red, yellow, white >= {:.0e}",
             out.display(),
-            crate::metrics::HEAT_MIN,
-            crate::metrics::HEAT_MAX
+            crate::output::metrics::HEAT_MIN,
+            crate::output::metrics::HEAT_MAX
         );
     }
     if let Some(max) = a.max_error

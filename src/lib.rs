@@ -1,25 +1,30 @@
 //! wavetrace: a data-oriented Whitted ray tracer with an 8-wide packet path and a scalar reference.
 //!
-//! The crate is split by responsibility: `scene` owns the SoA scene and its file format, `simd` is
-//! the only module that names `wide`, `geometry` holds the ray/primitive kernels (scalar and 8-wide
-//! side by side), `bvh` the acceleration structure, `render` the two renderers, `image_io` output,
-//! and `metrics` the comparison of two framebuffers.
+//! The modules, in the order the data flows through them:
+//! - `scene`: the file format, the one loading path, the memory budget and the SoA `Scene`;
+//! - `simd` (the only module that names `wide`) and `real` (f32/f64 for the reference);
+//! - `geometry`: ray/primitive kernels, scalar and 8-wide side by side, and the ray offset;
+//! - `bvh` and `accel`: the acceleration structures and the closest/any-hit queries;
+//! - `render`: the knobs (`policy`), the camera, the packet wavefront, the scalar reference;
+//! - `output`: image files written atomically, framebuffer metrics, interruption;
+//! - `report`: `bench`, scaling and accuracy reports, tables and plots, built on the above;
+//! - `cli`: arguments and dispatch.
+
+pub mod scene;
+
+pub mod real;
+pub mod simd;
+
+pub mod geometry;
 
 pub mod accel;
-pub mod accuracy;
-pub mod bench;
-pub mod bench_scaling;
 pub mod bvh;
+
+pub mod render;
+
+pub mod output;
+
+pub mod report;
+
 pub mod cli;
 pub mod error;
-pub mod geometry;
-pub mod image_io;
-pub mod interrupt;
-pub mod limits;
-pub mod metrics;
-pub mod plot;
-pub mod real;
-pub mod render;
-pub mod scene;
-pub mod simd;
-pub mod tolerance;

@@ -125,6 +125,3 @@ impl KernelConfig {
         }
     }
 }
-
-#[cfg(test)]
-mod tests;

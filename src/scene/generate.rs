@@ -10,7 +10,7 @@ use rayon::prelude::*;
 use super::{Spheres, prim_id};
 
 // The per-sphere memory figure has one source, `limits`, which also checks whole renders.
-pub use crate::limits::{BYTES_PER_SPHERE, estimate_sphere_bytes};
+pub use crate::scene::budget::{BYTES_PER_SPHERE, estimate_sphere_bytes};
 
 /// `MemAvailable` from `/proc/meminfo`, in bytes; `None` where it cannot be read (not Linux).
 pub fn available_memory_bytes() -> Option<u64> {

@@ -4,6 +4,7 @@
 //! (plain-text particle files). Everything here is already validated: finite, positive radii,
 //! material indices in range, unit plane normals.
 
+pub mod budget;
 pub mod file;
 pub mod generate;
 pub mod mesh;

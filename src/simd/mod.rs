@@ -415,6 +415,3 @@ pub fn load_packet(src: &[f32], start: usize, fill: f32) -> (F8, Mask8) {
     a[..n].copy_from_slice(&src[start.min(src.len())..][..n]);
     (F8::new(a), mask_from_bits((1u32 << n) - 1))
 }
-
-#[cfg(test)]
-mod tests;

@@ -11,9 +11,10 @@ use wavetrace::real::Real;
 use wavetrace::scene::{Scene, Spheres, prim_id};
 use wavetrace::simd::{self, LANES};
 
+use crate::common::Rng;
 use crate::common::{accel, brute};
 use crate::equivalence::{
-    Rng, describe_prim, describe_ray, describe_t, nan_ray, random_sphere_scene, ray, ray_sets,
+    describe_prim, describe_ray, describe_t, nan_ray, random_sphere_scene, ray, ray_sets,
     shipped_accels, sphere_extent,
 };
 

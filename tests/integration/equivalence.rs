@@ -1,16 +1,17 @@
 //! The packet path against the f32 scalar reference, on the same `Accel` (same BVH, same leaf
 //! order) and the same rays: primary ids and `t` bit for bit, images and ray counts on every
 //! shipped scene, random and adversarial query rays, inactive lanes, and the counters that show a
-//! scene pays only for what it has. Every allowed difference is a constant of `wavetrace::tolerance`.
+//! scene pays only for what it has. Every allowed difference is a constant of `tolerance` (tests/integration/tolerance.rs).
 
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::sync::OnceLock;
 
+use crate::tolerance as tol;
 use glam::Vec3A;
 use wavetrace::accel::{Accel, QueryStats};
 use wavetrace::geometry::offset::offset1;
 use wavetrace::geometry::{Hit1, Ray1, RayPacket8};
-use wavetrace::metrics;
+use wavetrace::output::metrics;
 use wavetrace::render::camera::CameraBasis;
 use wavetrace::render::{self, Framebuffer, Mode, SHADOW_TMAX_SCALE, Stats, packet, reference};
 use wavetrace::scene::{
@@ -18,82 +19,10 @@ use wavetrace::scene::{
     prim_id,
 };
 use wavetrace::simd::{self, LANES};
-use wavetrace::tolerance as tol;
 
-use crate::common::{accel, brute, scenes_dir};
+use crate::common::{Rng, accel, brute, scenes_dir, shipped_scene_paths};
 
 // ----- shared fixtures (also used by `bvh`) ------------------------------------------------------
-
-/// A small deterministic generator (SplitMix64), so the tests need no `rand` dependency.
-pub struct Rng(u64);
-
-impl Rng {
-    pub fn new(seed: u64) -> Self {
-        Rng(seed)
-    }
-
-    pub fn next_u64(&mut self) -> u64 {
-        self.0 = self.0.wrapping_add(0x9e37_79b9_7f4a_7c15);
-        let mut z = self.0;
-        z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
-        z ^ (z >> 31)
-    }
-
-    /// Uniform in `[0, 1)`.
-    pub fn unit(&mut self) -> f32 {
-        (self.next_u64() >> 40) as f32 / (1u64 << 24) as f32
-    }
-
-    pub fn range(&mut self, lo: f32, hi: f32) -> f32 {
-        lo + (hi - lo) * self.unit()
-    }
-
-    pub fn below(&mut self, n: usize) -> usize {
-        (self.next_u64() % n as u64) as usize
-    }
-
-    /// A random unit direction (rejection-sampled in the unit ball).
-    pub fn direction(&mut self) -> Vec3A {
-        loop {
-            let v = Vec3A::new(
-                self.range(-1.0, 1.0),
-                self.range(-1.0, 1.0),
-                self.range(-1.0, 1.0),
-            );
-            let l2 = v.length_squared();
-            if l2 > 1e-4 && l2 <= 1.0 {
-                return v.normalize();
-            }
-        }
-    }
-
-    pub fn point_in(&mut self, lo: Vec3A, hi: Vec3A) -> Vec3A {
-        Vec3A::new(
-            self.range(lo.x, hi.x),
-            self.range(lo.y, hi.y),
-            self.range(lo.z, hi.z),
-        )
-    }
-}
-
-/// Every `*.toml` under `scenes/` and its subdirectories (examples, stability cases), sorted.
-pub fn shipped_scene_paths() -> Vec<PathBuf> {
-    fn walk(dir: &Path, out: &mut Vec<PathBuf>) {
-        for entry in std::fs::read_dir(dir).expect("scenes/ must be readable") {
-            let path = entry.expect("directory entry").path();
-            if path.is_dir() {
-                walk(&path, out);
-            } else if path.extension().is_some_and(|e| e == "toml") {
-                out.push(path);
-            }
-        }
-    }
-    let mut out = Vec::new();
-    walk(&scenes_dir(), &mut out);
-    out.sort();
-    out
-}
 
 /// The resolution a shipped scene is tested at: small, so that the million-sphere build (not the
 /// render) dominates.

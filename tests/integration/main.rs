@@ -1,10 +1,15 @@
-//! The integration tests, one binary with one module per area.
+//! The integration tests, one binary with one module per area. Every shared helper (scene
+//! loading, `Rng`, `TempDir`, the walk over `scenes/`) is defined once, in `common`.
 
 mod bvh;
 mod cli;
 mod common;
 mod equivalence;
+mod kernels;
 mod mesh;
 mod model;
 mod props;
 mod reliability;
+mod simd;
+mod stability;
+mod tolerance;

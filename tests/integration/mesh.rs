@@ -2,7 +2,6 @@
 //! and flat normals, "no triangle work without triangles", the triangle BVH, and OBJ errors.
 
 use std::collections::HashMap;
-use std::path::PathBuf;
 use std::process::Command;
 
 use glam::Vec3A;
@@ -13,8 +12,8 @@ use wavetrace::geometry::{Ray1, RayPacket8};
 use wavetrace::render::{packet, reference};
 use wavetrace::scene::{self, Scene, prim_id};
 
+use crate::common::{Rng, TempDir};
 use crate::common::{accel, scene_from};
-use crate::equivalence::Rng;
 
 const HEADER: &str = r#"
 [camera]
@@ -386,20 +385,14 @@ shading = \"flat\"
 
 // ----- errors ----------------------------------------------------------------------------------
 
-fn temp_dir(test: &str) -> PathBuf {
-    let dir = std::env::temp_dir().join(format!("wavetrace-mesh-{}-{test}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
-    std::fs::create_dir_all(&dir).unwrap();
-    dir
-}
-
 fn obj_scene(obj: &str) -> String {
     format!("{HEADER}\n[[meshes]]\nobj = \"{obj}\"\nmaterial = 0\n")
 }
 
 #[track_caller]
 fn expect_obj_error(test: &str, obj_text: Option<&str>, needles: &[&str]) {
-    let dir = temp_dir(test);
+    let tmp = TempDir::new(test);
+    let dir = tmp.0.clone();
     if let Some(text) = obj_text {
         std::fs::write(dir.join("m.obj"), text).unwrap();
     }
@@ -413,7 +406,6 @@ fn expect_obj_error(test: &str, obj_text: Option<&str>, needles: &[&str]) {
     for n in needles {
         assert!(msg.contains(n), "{n:?} not in: {msg}");
     }
-    let _ = std::fs::remove_dir_all(&dir);
 }
 
 #[test]
@@ -455,7 +447,8 @@ fn obj_without_faces_is_an_error() {
 
 #[test]
 fn degenerate_obj_faces_load_without_nan_normals() {
-    let dir = temp_dir("degenerate");
+    let tmp = TempDir::new("degenerate");
+    let dir = tmp.0.clone();
     // Face 2 is collinear; vertex 4 only belongs to it.
     let obj = "v 0 0 0\nv 1 0 0\nv 0 1 0\nv 2 0 0\nf 1 2 3\nf 1 2 4\n";
     std::fs::write(dir.join("m.obj"), obj).unwrap();
@@ -463,7 +456,6 @@ fn degenerate_obj_faces_load_without_nan_normals() {
     let t = &s.triangles;
     assert!(t.nx.iter().chain(&t.ny).chain(&t.nz).all(|c| c.is_finite()));
     assert_eq!(t.normal(0), [0.0, 0.0, 1.0]);
-    let _ = std::fs::remove_dir_all(&dir);
 }
 
 #[test]
@@ -475,7 +467,8 @@ fn mesh_with_both_obj_and_kind_is_an_error() {
 
 #[test]
 fn cli_render_with_missing_obj_exits_2_naming_the_path() {
-    let dir = temp_dir("cli");
+    let tmp = TempDir::new("cli");
+    let dir = tmp.0.clone();
     let scene_path = dir.join("s.toml");
     std::fs::write(&scene_path, obj_scene("no_such_mesh.obj")).unwrap();
     let out_png = dir.join("out.png");
@@ -488,7 +481,6 @@ fn cli_render_with_missing_obj_exits_2_naming_the_path() {
     assert_eq!(out.status.code(), Some(2), "{stderr}");
     assert!(stderr.contains("no_such_mesh.obj"), "{stderr}");
     assert!(!out_png.exists(), "no output on bad input");
-    let _ = std::fs::remove_dir_all(&dir);
 }
 
 #[test]
@@ -640,7 +632,8 @@ fn secondary_rays_off_a_far_translated_smooth_mesh_do_not_rehit_it() {
 
 #[test]
 fn smooth_obj_uses_the_files_normals_normalized_and_rotated() {
-    let dir = temp_dir("normals");
+    let tmp = TempDir::new("normals");
+    let dir = tmp.0.clone();
     let obj = "v 0 0 0\nv 1 0 0\nv 0 1 0\nvn 0 0 2\nvn 0 3 3\nvn 1 0 1\nf 1//1 2//2 3//3\n";
     std::fs::write(dir.join("m.obj"), obj).unwrap();
     let text =
@@ -654,5 +647,4 @@ fn smooth_obj_uses_the_files_normals_normalized_and_rotated() {
         let n = v(t.normal(k as u32));
         assert!((n - v(*w)).length() < 1e-6, "vertex {k}: {n} vs {w:?}");
     }
-    let _ = std::fs::remove_dir_all(&dir);
 }

@@ -200,8 +200,8 @@ pub fn render_rgb(plot: &Plot) -> Result<Vec<u8>> {
 /// Renders the plot and writes it to `path` as PNG, atomically.
 pub fn write_png(path: &Path, plot: &Plot) -> Result<()> {
     let rgb = render_rgb(plot)?;
-    let png = crate::image_io::encode_png(plot.width, plot.height, &rgb)?;
-    crate::image_io::write_atomic(path, &png)
+    let png = crate::output::image::encode_png(plot.width, plot.height, &rgb)?;
+    crate::output::image::write_atomic(path, &png)
 }
 
 type DrawResult<'a> = std::result::Result<(), Box<dyn std::error::Error + 'a>>;

@@ -7,10 +7,10 @@ use std::path::{Path, PathBuf};
 use serde::Serialize;
 
 use crate::accel::Accel;
-use crate::bench::{BenchArgs, field_scene_with_count, median, time_frames};
 use crate::cli::{ms, with_threads};
 use crate::error::{Error, Result};
-use crate::plot::{Line, Marker, Plot, Series};
+use crate::report::bench::{BenchArgs, field_scene_with_count, median, time_frames};
+use crate::report::plot::{Line, Marker, Plot, Series};
 
 /// Sphere counts of the study: the decades up to the headline million.
 pub const COUNTS: [u64; 4] = [1_000, 10_000, 100_000, 1_000_000];
@@ -245,7 +245,7 @@ pub fn run(a: &BenchArgs) -> Result<()> {
     for &n in &COUNTS {
         let mut scene = field_scene_with_count(&path, n)?;
         a.overrides.apply(&mut scene)?;
-        crate::limits::check_render_memory(&scene, a.overrides.max_memory)?;
+        crate::scene::budget::check_render_memory(&scene, a.overrides.max_memory)?;
         for &t in &threads {
             let row = with_threads(Some(t), || Ok(measure(&scene, a)))?;
             eprintln!(
@@ -265,9 +265,9 @@ pub fn run(a: &BenchArgs) -> Result<()> {
         rows,
     };
     let md = markdown(&report);
-    crate::image_io::write_atomic(&a.out.join("scaling.md"), md.as_bytes())?;
-    crate::image_io::write_atomic(&a.out.join("scaling.csv"), csv(&report).as_bytes())?;
-    crate::plot::write_png(&a.out.join("scaling.png"), &plot(&report))?;
+    crate::output::image::write_atomic(&a.out.join("scaling.md"), md.as_bytes())?;
+    crate::output::image::write_atomic(&a.out.join("scaling.csv"), csv(&report).as_bytes())?;
+    crate::report::plot::write_png(&a.out.join("scaling.png"), &plot(&report))?;
     if a.json {
         println!(
             "{}",

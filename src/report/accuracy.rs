@@ -10,13 +10,13 @@ use clap::Args;
 use serde::Serialize;
 
 use crate::accel::{Accel, SphereSearch};
-use crate::bench::median;
 use crate::bvh::BuildParams;
 use crate::cli::{SceneOverrides, ms, with_threads};
 use crate::error::{Error, Result};
-use crate::metrics::ImageError;
-use crate::plot::{Line, Marker, Plot, Series};
+use crate::output::metrics::ImageError;
 use crate::render::{self, Framebuffer, Mode, Stats};
+use crate::report::bench::median;
+use crate::report::plot::{Line, Marker, Plot, Series};
 use crate::scene::{ApproxMath, OffsetMode, Scene, Settings, SphereFormula};
 
 #[derive(Args, Debug)]
@@ -344,7 +344,7 @@ fn measure_scene(path: &Path, a: &AccuracyArgs) -> Result<SceneReport> {
         ..Default::default()
     }
     .apply(&mut scene)?;
-    crate::limits::check_render_memory(&scene, None)?;
+    crate::scene::budget::check_render_memory(&scene, None)?;
     let name = path.display().to_string();
     let reset_knobs = knobs_away_from_default(&scene.settings);
     let base = accurate(&scene.settings);
@@ -357,7 +357,7 @@ fn measure_scene(path: &Path, a: &AccuracyArgs) -> Result<SceneReport> {
     let truth = accel_of(truth_scene);
     let (truth_fb, truth_stats, truth_first) = render_once(&truth, Mode::Reference64);
     let truth_ids = primary_ids(&truth, Mode::Reference64);
-    let truth_err = crate::metrics::compare(&truth_fb, &truth_fb);
+    let truth_err = crate::output::metrics::compare(&truth_fb, &truth_fb);
     let mut rows = vec![Row {
         truth: true,
         ..row(
@@ -386,7 +386,7 @@ fn measure_scene(path: &Path, a: &AccuracyArgs) -> Result<SceneReport> {
         let same_as_default = s.knob != Knob::Base && s.mode == Mode::Packet && sc.settings == base;
         let accel = accel_of(sc);
         let (fb, stats, first) = render_once(&accel, s.mode);
-        let err = crate::metrics::compare(&fb, &truth_fb);
+        let err = crate::output::metrics::compare(&fb, &truth_fb);
         drop(fb);
         let mismatches = primary_mismatches_against(&accel, s.mode, &truth, &truth_ids);
         rows.push(Row {
@@ -675,8 +675,8 @@ pub fn run(a: &AccuracyArgs) -> Result<()> {
         }
         .apply(&mut scene)?;
     }
-    crate::bench_scaling::prepare_out_dir(&a.out)?;
-    let machine = crate::bench_scaling::machine_name();
+    crate::report::scaling::prepare_out_dir(&a.out)?;
+    let machine = crate::report::scaling::machine_name();
     let (reports, threads) = with_threads(a.threads, || {
         let reports = a
             .scenes
@@ -686,9 +686,9 @@ pub fn run(a: &AccuracyArgs) -> Result<()> {
         Ok((reports, rayon::current_num_threads()))
     })?;
     let md = markdown(&reports, &machine, threads);
-    crate::image_io::write_atomic(&a.out.join("accuracy.md"), md.as_bytes())?;
-    crate::image_io::write_atomic(&a.out.join("accuracy.csv"), csv(&reports).as_bytes())?;
-    crate::plot::write_png(
+    crate::output::image::write_atomic(&a.out.join("accuracy.md"), md.as_bytes())?;
+    crate::output::image::write_atomic(&a.out.join("accuracy.csv"), csv(&reports).as_bytes())?;
+    crate::report::plot::write_png(
         &a.out.join("accuracy.png"),
         &plot(&reports, &machine, threads),
     )?;

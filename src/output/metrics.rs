@@ -1,7 +1,7 @@
 //! How far one framebuffer is from another: linear-RGB max and mean absolute error, PSNR, the
 //! 8-bit sRGB pixels that differ, non-finite pixels; and the difference heatmap.
 
-use crate::image_io::to_srgb8;
+use crate::output::image::to_srgb8;
 use crate::render::Framebuffer;
 
 #[derive(Clone, Copy, Debug, Default, PartialEq)]

@@ -6,11 +6,10 @@
 //! the very same checks under the naive sphere formula or a fixed epsilon offset and assert that
 //! they report failures: a check that can only pass is a defect (STYLE.md).
 
-use std::path::{Path, PathBuf};
+use crate::common::{Rng, accel, resized, scenes_dir, shipped_scene_paths};
 
 use glam::{DVec3, Vec3A};
-use wavetrace::accel::{Accel, QueryStats, SphereSearch};
-use wavetrace::bvh::BuildParams;
+use wavetrace::accel::{Accel, QueryStats};
 use wavetrace::geometry::offset::{offset1, offset8};
 use wavetrace::geometry::{Hit1, Hit8, Ray1, RayPacket8, sphere};
 use wavetrace::real::{Real, Vec3R};
@@ -106,10 +105,6 @@ fn scene_of(spheres: &[Sphere], planes: &[([f32; 3], f32)], settings: Settings) 
         },
         settings,
     }
-}
-
-fn accel(scene: Scene) -> Accel {
-    Accel::new(scene, SphereSearch::Bvh, BuildParams::default())
 }
 
 fn ray32(o: [f32; 3], d: [f32; 3], tmax: f32) -> Ray1<f32> {
@@ -209,36 +204,6 @@ fn line_distance(r: &Ray1<f32>, c: [f32; 3]) -> f64 {
     let f = r.origin.as_dvec3() - Vec3A::from_array(c).as_dvec3();
     let d = r.dir.as_dvec3();
     f.cross(d).length() / d.length()
-}
-
-/// splitmix64: a small deterministic generator, so every run tests the same rays.
-struct Rng(u64);
-
-impl Rng {
-    fn next_u64(&mut self) -> u64 {
-        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
-        let mut z = self.0;
-        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-        z ^ (z >> 31)
-    }
-
-    /// Uniform in [0, 1).
-    fn f64(&mut self) -> f64 {
-        (self.next_u64() >> 11) as f64 / (1u64 << 53) as f64
-    }
-
-    fn range(&mut self, lo: f64, hi: f64) -> f64 {
-        lo + (hi - lo) * self.f64()
-    }
-
-    /// Uniform on the unit sphere.
-    fn unit(&mut self) -> DVec3 {
-        let z = self.range(-1.0, 1.0);
-        let phi = self.range(0.0, std::f64::consts::TAU);
-        let s = (1.0 - z * z).sqrt();
-        DVec3::new(s * phi.cos(), s * phi.sin(), z)
-    }
 }
 
 // ---------------------------------------------------------------------------------------------
@@ -634,7 +599,7 @@ impl Reintersect {
 /// A direction on the outward hemisphere of `n` at precision `R`: uniform on the sphere, flipped
 /// when the rounded direction points inwards.
 fn outward<R: Real>(rng: &mut Rng, n: R::V) -> R::V {
-    let w = R::v_f32(unit32(rng.unit()));
+    let w = R::v_f32(unit32(rng.direction_f64()));
     if R::dot(w, n) > R::ZERO { w } else { -w }
 }
 
@@ -708,36 +673,36 @@ fn reintersect8(
 /// rays from outside, each hit spawning `directions` outward rays.
 fn reintersection_check(scale: f64, settings: Settings, trials: usize) -> Reintersect {
     const DIRECTIONS: usize = 8;
-    let mut rng = Rng(0x5EED ^ scale.to_bits());
+    let mut rng = Rng::new(0x5EED ^ scale.to_bits());
     let mut r = Reintersect::default();
     for _ in 0..trials {
         let c = DVec3::new(
-            rng.range(-1.0, 1.0),
-            rng.range(-1.0, 1.0),
-            rng.range(-1.0, 1.0),
+            rng.range_f64(-1.0, 1.0),
+            rng.range_f64(-1.0, 1.0),
+            rng.range_f64(-1.0, 1.0),
         ) * scale;
-        let radius = scale * rng.range(0.05, 1.0);
+        let radius = scale * rng.range_f64(0.05, 1.0);
         let (c32, r32) = (a3(c.as_vec3a()), radius as f32);
         let accel = accel(scene_of(&[(c32, r32)], &[], settings));
         let c = Vec3A::from_array(c32).as_dvec3();
         let rays: Vec<Ray1<f32>> = (0..LANES)
             .map(|_| {
-                let o = c + rng.unit() * (r32 as f64 * rng.range(1.2, 4.0));
-                let target = c + rng.unit() * (r32 as f64 * 0.95 * rng.f64());
+                let o = c + rng.direction_f64() * (r32 as f64 * rng.range_f64(1.2, 4.0));
+                let target = c + rng.direction_f64() * (r32 as f64 * 0.95 * rng.f64());
                 ray32(a3(o.as_vec3a()), unit32(target - o), f32::INFINITY)
             })
             .collect();
         // Each path draws its own directions from the same stream.
         let seed = rng.next_u64();
-        let mut dirs = Rng(seed);
+        let mut dirs = Rng::new(seed);
         for ray in &rays {
             reintersect1::<f64>(&accel, &ray64(ray), &mut dirs, DIRECTIONS, &mut r, F64);
         }
-        let mut dirs = Rng(seed);
+        let mut dirs = Rng::new(seed);
         for ray in &rays {
             reintersect1::<f32>(&accel, ray, &mut dirs, DIRECTIONS, &mut r, F32);
         }
-        let mut dirs = Rng(seed);
+        let mut dirs = Rng::new(seed);
         for_packets(&rays, |_, p| {
             reintersect8(&accel, p, &mut dirs, DIRECTIONS, &mut r)
         });
@@ -886,18 +851,8 @@ fn grid_toward(o: [f32; 3], target: [f64; 3], half: f64, n: usize) -> Vec<Ray1<f
 // ---------------------------------------------------------------------------------------------
 // Images: whole renders in each path.
 
-fn scenes_dir() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("scenes")
-}
-
 fn load(rel: &str) -> Scene {
     scene::load(&scenes_dir().join(rel)).expect("stability scene must load")
-}
-
-fn resized(mut s: Scene, w: u32, h: u32) -> Scene {
-    s.camera.width = w;
-    s.camera.height = h;
-    s
 }
 
 fn render3(scene: Scene) -> [(Framebuffer, Stats); 3] {
@@ -1138,7 +1093,7 @@ fn grazing_rays_agree_with_f64_outside_a_named_band() {
 
 #[test]
 fn ray_starting_inside_a_sphere_hits_the_far_side() {
-    let mut rng = Rng(7);
+    let mut rng = Rng::new(7);
     for (c, r) in [
         ([0.0, 0.0, 0.0], 1.0),
         ([3.0, -2.0, 7.0], 0.25),
@@ -1152,9 +1107,13 @@ fn ray_starting_inside_a_sphere_hits_the_far_side() {
             let o = if k < 8 {
                 c64
             } else {
-                c64 + rng.unit() * (r as f64 * 0.99 * rng.f64())
+                c64 + rng.direction_f64() * (r as f64 * 0.99 * rng.f64())
             };
-            rays.push(ray32(a3(o.as_vec3a()), unit32(rng.unit()), f32::INFINITY));
+            rays.push(ray32(
+                a3(o.as_vec3a()),
+                unit32(rng.direction_f64()),
+                f32::INFINITY,
+            ));
         }
         let ch = choice_check(&a, &rays, 0.0);
         eprintln!("inside c={c:?} r={r}: {ch:?}");
@@ -1192,7 +1151,7 @@ struct OnSurface {
 /// Rays from the exact surface points of `ON_SURFACE` toward random directions with
 /// `min_cos ≤ |w·n| ≤ max_cos`, plus eight tangent directions; `tol(w·n)` bounds t's error.
 fn on_surface_check(min_cos: f64, max_cos: f64, tol: impl Fn(f64) -> f64) -> OnSurface {
-    let mut rng = Rng(11);
+    let mut rng = Rng::new(11);
     let mut out = OnSurface::default();
     for (c, r, o) in ON_SURFACE {
         let a = accel(scene_of(&[(c, r)], &[], robust()));
@@ -1202,7 +1161,7 @@ fn on_surface_check(min_cos: f64, max_cos: f64, tol: impl Fn(f64) -> f64) -> OnS
         // (expected hit, w·n)
         let mut expect = vec![];
         while rays.len() < 256 {
-            let w = rng.unit();
+            let w = rng.direction_f64();
             let cos = w.dot(n).abs();
             if cos < min_cos || cos > max_cos {
                 continue;
@@ -1472,7 +1431,7 @@ const ORIGIN_SHARE_OFF_BY_MORE_THAN_1: f64 = 0.005;
 
 /// Renders translation.toml and its translation by 1e5; returns the error against the
 /// untranslated f64 image of: f32 and packet at the origin, then f64, f32 and packet at 1e5.
-fn translation_errors() -> [wavetrace::metrics::ImageError; 5] {
+fn translation_errors() -> [wavetrace::output::metrics::ImageError; 5] {
     let (w, h) = (160, 90);
     let base = resized(load("stability/translation.toml"), w, h);
     let moved = translated(base.clone(), [1e5; 3]);
@@ -1483,7 +1442,7 @@ fn translation_errors() -> [wavetrace::metrics::ImageError; 5] {
     );
     let [o64, o32, o8] = render3(base);
     let [t64, t32, t8] = render3(moved);
-    let err = |fb: &Framebuffer| wavetrace::metrics::compare(fb, &o64.0);
+    let err = |fb: &Framebuffer| wavetrace::output::metrics::compare(fb, &o64.0);
     let e = [
         err(&o32.0),
         err(&o8.0),
@@ -1508,7 +1467,7 @@ fn translation_errors() -> [wavetrace::metrics::ImageError; 5] {
     e
 }
 
-fn share_off(e: &wavetrace::metrics::ImageError) -> f64 {
+fn share_off(e: &wavetrace::output::metrics::ImageError) -> f64 {
     e.pixels_8bit_off_by_more_than_1 as f64 / e.pixel_count as f64
 }
 
@@ -1606,7 +1565,7 @@ fn mirror_chain_runs_to_the_cap() {
             PATHS[path]
         );
     }
-    let e = wavetrace::metrics::compare(&full[PACKET].0, &full[F64].0);
+    let e = wavetrace::output::metrics::compare(&full[PACKET].0, &full[F64].0);
     assert!(e.max_abs <= 1e-4, "{e:?}");
     // One bounce less: the 16th mirror hit is at the cap and returns black.
     let mut s = load("stability/mirror_chain.toml");
@@ -1622,22 +1581,9 @@ fn mirror_chain_runs_to_the_cap() {
     }
 }
 
-fn toml_files(dir: &Path, out: &mut Vec<PathBuf>) {
-    for entry in std::fs::read_dir(dir).expect("scenes/ is readable") {
-        let path = entry.expect("directory entry").path();
-        if path.is_dir() {
-            toml_files(&path, out);
-        } else if path.extension().is_some_and(|e| e == "toml") {
-            out.push(path);
-        }
-    }
-}
-
 #[test]
 fn no_nan_or_inf_pixel_in_any_scene_in_either_path() {
-    let mut files = vec![];
-    toml_files(&scenes_dir(), &mut files);
-    files.sort();
+    let files = shipped_scene_paths();
     assert!(files.len() >= 15, "{files:?}");
     for file in &files {
         let scene = resized(scene::load(file).expect("shipped scene loads"), 64, 36);

@@ -1,66 +1,39 @@
 //! Every helper of `simd` checked lane by lane against its scalar form, over ±0, ±inf, NaN (with
 //! payloads), `f32::MAX`, `f32::MIN_POSITIVE`, subnormals and deterministic random values.
 
-use super::*;
-use crate::real::Real;
+use wavetrace::real::Real;
+use wavetrace::simd::*;
+
+use crate::common::Rng;
 use glam::Vec3A;
 use std::hint::black_box;
 
 // ----- test inputs -------------------------------------------------------------------------------
 
-/// xorshift64* (Vigna): small, deterministic, and good enough to spread test inputs.
-struct Rng(u64);
-
-impl Rng {
-    fn new(seed: u64) -> Self {
-        Rng(seed.wrapping_mul(0x9E37_79B9_7F4A_7C15) | 1)
-    }
-
-    fn next_u64(&mut self) -> u64 {
-        self.0 ^= self.0 >> 12;
-        self.0 ^= self.0 << 25;
-        self.0 ^= self.0 >> 27;
-        self.0.wrapping_mul(0x2545_F491_4F6C_DD1D)
-    }
-
-    fn next_u32(&mut self) -> u32 {
-        (self.next_u64() >> 32) as u32
-    }
-
-    /// Uniform in `[0, 1)`.
-    fn unit(&mut self) -> f32 {
-        (self.next_u32() >> 8) as f32 * (1.0 / 16_777_216.0)
-    }
-
-    fn range(&mut self, lo: f32, hi: f32) -> f32 {
-        lo + (hi - lo) * self.unit()
-    }
-
-    /// A value of a random kind: raw bits (any class, NaN payloads included), a special value, a
-    /// value of ordinary size, or one of a random magnitude between 2⁻¹⁴⁹ and 2¹²⁷.
-    fn any_f32(&mut self) -> f32 {
-        match self.next_u32() % 4 {
-            0 => f32::from_bits(self.next_u32()),
-            1 => SPECIALS[self.next_u32() as usize % SPECIALS.len()],
-            2 => self.range(-100.0, 100.0),
-            _ => {
-                let m = 1.0 + self.unit();
-                let e = (self.next_u32() % 276) as i32 - 149;
-                let v = m * 2f32.powi(e);
-                if self.next_u32() & 1 == 0 { v } else { -v }
-            }
+/// A value of a random kind: raw bits (any class, NaN payloads included), a special value, a
+/// value of ordinary size, or one of a random magnitude between 2⁻¹⁴⁹ and 2¹²⁷.
+fn any_f32(rng: &mut Rng) -> f32 {
+    match rng.next_u32() % 4 {
+        0 => f32::from_bits(rng.next_u32()),
+        1 => SPECIALS[rng.next_u32() as usize % SPECIALS.len()],
+        2 => rng.range(-100.0, 100.0),
+        _ => {
+            let m = 1.0 + rng.unit();
+            let e = (rng.next_u32() % 276) as i32 - 149;
+            let v = m * 2f32.powi(e);
+            if rng.next_u32() & 1 == 0 { v } else { -v }
         }
     }
+}
 
-    /// A normal (not subnormal, zero, inf or NaN) value of either sign with `|x| < 2^limit_exp`.
-    fn normal_f32(&mut self, limit_exp: i32) -> f32 {
-        loop {
-            let m = 1.0 + self.unit();
-            let e = (self.next_u32() % (126 + limit_exp as u32)) as i32 - 126;
-            let v = m * 2f32.powi(e);
-            if v.is_normal() && v.abs() < 2f32.powi(limit_exp) {
-                return if self.next_u32() & 1 == 0 { v } else { -v };
-            }
+/// A normal (not subnormal, zero, inf or NaN) value of either sign with `|x| < 2^limit_exp`.
+fn normal_f32(rng: &mut Rng, limit_exp: i32) -> f32 {
+    loop {
+        let m = 1.0 + rng.unit();
+        let e = (rng.next_u32() % (126 + limit_exp as u32)) as i32 - 126;
+        let v = m * 2f32.powi(e);
+        if v.is_normal() && v.abs() < 2f32.powi(limit_exp) {
+            return if rng.next_u32() & 1 == 0 { v } else { -v };
         }
     }
 }
@@ -101,7 +74,7 @@ const SPECIALS: [f32; 24] = [
 fn samples(seed: u64, n: usize) -> Vec<f32> {
     let mut rng = Rng::new(seed);
     let mut v = SPECIALS.to_vec();
-    v.extend((0..n).map(|_| rng.any_f32()));
+    v.extend((0..n).map(|_| any_f32(&mut rng)));
     v
 }
 
@@ -114,7 +87,7 @@ fn pairs(seed: u64, n: usize) -> Vec<(f32, f32)> {
             v.push((a, b));
         }
     }
-    v.extend((0..n).map(|_| (rng.any_f32(), rng.any_f32())));
+    v.extend((0..n).map(|_| (any_f32(&mut rng), any_f32(&mut rng))));
     v
 }
 
@@ -507,7 +480,7 @@ fn safe_rcp_is_finite_and_signed_for_finite_or_zero_input() {
 fn safe_divisor1_leaves_normal_values_alone() {
     let mut rng = Rng::new(17);
     for _ in 0..10_000 {
-        let x = rng.normal_f32(128);
+        let x = normal_f32(&mut rng, 128);
         assert_eq!(safe_divisor1(x).to_bits(), x.to_bits(), "{}", fmt(x));
     }
 }
@@ -534,7 +507,7 @@ fn rcp_inputs(seed: u64) -> Vec<f32> {
         2f32.powi(125),
         0.1,
     ];
-    v.extend((0..40_000).map(|_| rng.normal_f32(126)));
+    v.extend((0..40_000).map(|_| normal_f32(&mut rng, 126)));
     v.extend((0..10_000).map(|_| rng.range(0.5, 2.0)));
     v
 }
@@ -612,7 +585,7 @@ fn check_rsqrt_bound(name: &str, f8: fn(F8) -> F8, bound: f64) {
         1.0e-30,
         1.0e30,
     ];
-    inputs.extend((0..40_000).map(|_| rng.normal_f32(128).abs()));
+    inputs.extend((0..40_000).map(|_| normal_f32(&mut rng, 128).abs()));
     inputs.extend((0..10_000).map(|_| rng.range(0.5, 4.0)));
     let mut worst = 0.0f64;
     for a in chunks8(&inputs) {
@@ -659,7 +632,7 @@ fn rsqrt_estimate_special_values() {
 /// A random vector: mostly ordinary components, sometimes a special one.
 fn rand_vec(rng: &mut Rng) -> [f32; 3] {
     std::array::from_fn(|_| match rng.next_u32() % 8 {
-        0 => rng.any_f32(),
+        0 => any_f32(rng),
         1 => SPECIALS[rng.next_u32() as usize % SPECIALS.len()],
         2 => rng.range(-1.0e4, 1.0e4),
         3 => rng.range(-1.0e-3, 1.0e-3),
@@ -873,9 +846,9 @@ fn compact_into_appends_selected_lanes_in_order() {
         let v: [f32; LANES] = std::array::from_fn(|i| match i % 3 {
             0 => f32::from_bits(QNAN_PAYLOAD + i as u32),
             1 => -0.0,
-            _ => rng.any_f32(),
+            _ => any_f32(&mut rng),
         });
-        let prefix: Vec<f32> = (0..(bits % 5)).map(|_| rng.any_f32()).collect();
+        let prefix: Vec<f32> = (0..(bits % 5)).map(|_| any_f32(&mut rng)).collect();
         let mut out = prefix.clone();
         let n = compact_into(from_array(v), bits, &mut out);
         assert_eq!(

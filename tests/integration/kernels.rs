@@ -1,13 +1,15 @@
 //! The 8-wide kernels checked lane by lane against their scalar `*1::<f32>` twins (bit for bit),
 //! the active-mask contract, and a few hits whose distances are worked out by hand.
 
-use super::aabb::{Aabb, SlabRay1, SlabRay8, slab1, slab8};
-use super::offset::{OFFSET_ERROR_ULPS, offset1, offset8};
-use super::{Hit1, Hit8, Ray1, RayPacket8, plane, sphere};
-use crate::real::Real;
-use crate::scene::{ApproxMath, OffsetMode, Planes, SphereFormula, Spheres, prim_id};
-use crate::simd::{self, F8, LANES, Vec3x8};
 use glam::Vec3A;
+use wavetrace::geometry::aabb::{Aabb, SlabRay1, SlabRay8, slab1, slab8};
+use wavetrace::geometry::offset::{OFFSET_ERROR_ULPS, offset1, offset8};
+use wavetrace::geometry::{Hit1, Hit8, Ray1, RayPacket8, plane, sphere};
+use wavetrace::real::Real;
+use wavetrace::scene::{ApproxMath, OffsetMode, Planes, SphereFormula, Spheres, prim_id};
+use wavetrace::simd::{self, F8, LANES, Vec3x8};
+
+use crate::common::Rng;
 
 const FORMULAS: [SphereFormula; 2] = [SphereFormula::Robust, SphereFormula::Naive];
 
@@ -15,59 +17,6 @@ const FORMULAS: [SphereFormula; 2] = [SphereFormula::Robust, SphereFormula::Naiv
 const PACKETS: usize = 3000;
 
 // ----- deterministic inputs ----------------------------------------------------------------------
-
-/// xorshift64* (Vigna): small and deterministic.
-struct Rng(u64);
-
-impl Rng {
-    fn new(seed: u64) -> Self {
-        Rng(seed.wrapping_mul(0x9E37_79B9_7F4A_7C15) | 1)
-    }
-
-    fn next_u32(&mut self) -> u32 {
-        self.0 ^= self.0 >> 12;
-        self.0 ^= self.0 << 25;
-        self.0 ^= self.0 >> 27;
-        (self.0.wrapping_mul(0x2545_F491_4F6C_DD1D) >> 32) as u32
-    }
-
-    fn below(&mut self, n: usize) -> usize {
-        self.next_u32() as usize % n
-    }
-
-    fn coin(&mut self) -> bool {
-        self.next_u32() & 1 == 0
-    }
-
-    /// Uniform in `[0, 1)`.
-    fn unit(&mut self) -> f32 {
-        (self.next_u32() >> 8) as f32 * (1.0 / 16_777_216.0)
-    }
-
-    fn range(&mut self, lo: f32, hi: f32) -> f32 {
-        lo + (hi - lo) * self.unit()
-    }
-
-    fn vec(&mut self, lo: f32, hi: f32) -> Vec3A {
-        Vec3A::new(self.range(lo, hi), self.range(lo, hi), self.range(lo, hi))
-    }
-
-    /// A unit vector (normalized the way the renderer does it).
-    fn dir(&mut self) -> Vec3A {
-        loop {
-            let v = self.vec(-1.0, 1.0);
-            let l2 = f32::dot(v, v);
-            if l2 > 1e-4 && l2 <= 1.0 {
-                return f32::normalize(v);
-            }
-        }
-    }
-
-    /// `+0.0` or `-0.0`.
-    fn zero(&mut self) -> f32 {
-        if self.coin() { 0.0 } else { -0.0 }
-    }
-}
 
 fn center(s: &Spheres, i: usize) -> Vec3A {
     Vec3A::new(s.cx[i], s.cy[i], s.cz[i])
@@ -95,7 +44,7 @@ fn test_planes(rng: &mut Rng) -> Planes {
     p.push([0.0, 0.0, -1.0], 20.0, 0); // z = 20
     p.push([1.0, 0.0, 0.0], -0.0, 0); // x = 0, with a -0 offset
     for _ in 0..5 {
-        let n = rng.dir();
+        let n = rng.direction();
         p.push([n.x, n.y, n.z], rng.range(-10.0, 10.0), 0);
     }
     p
@@ -107,7 +56,7 @@ fn adversarial_ray(rng: &mut Rng, s: &Spheres) -> Ray1<f32> {
     let (c, r) = (center(s, k), s.r[k]);
     let (origin, dir) = match rng.below(11) {
         // Anywhere, any direction.
-        0 => (rng.vec(-20.0, 20.0), rng.dir()),
+        0 => (rng.vec(-20.0, 20.0), rng.direction()),
         // Axis-aligned, the other components ±0, lined up with a sphere centre half of the time.
         1 => {
             let axis = rng.below(3);
@@ -133,42 +82,45 @@ fn adversarial_ray(rng: &mut Rng, s: &Spheres) -> Ray1<f32> {
             (Vec3A::from_array(o), f32::normalize(Vec3A::from_array(d)))
         }
         // Starting inside a sphere.
-        3 => (c + rng.dir() * (r * rng.range(0.0, 0.99)), rng.dir()),
+        3 => (
+            c + rng.direction() * (r * rng.range(0.0, 0.99)),
+            rng.direction(),
+        ),
         // Tangent to a sphere: through a surface point, perpendicular to its normal.
         4 => {
-            let u = rng.dir();
-            let w = f32::normalize(f32::cross(u, rng.dir()));
+            let u = rng.direction();
+            let w = f32::normalize(f32::cross(u, rng.direction()));
             let p = c + u * r;
             let back = rng.range(0.1, 20.0);
             (p - w * back, w * rng.range(0.5, 2.0))
         }
         // From far away, aimed at a centre (the small far sphere among them).
         5 => {
-            let o = c + rng.dir() * rng.range(10.0, 5000.0);
+            let o = c + rng.direction() * rng.range(10.0, 5000.0);
             (o, f32::normalize(c - o))
         }
         // Starting on a surface, either hemisphere (what a secondary ray sees without offset).
-        6 => (c + rng.dir() * r, rng.dir()),
+        6 => (c + rng.direction() * r, rng.direction()),
         // Unnormalized directions.
         7 => (
             rng.vec(-20.0, 20.0),
-            rng.dir() * 10f32.powf(rng.range(-3.0, 3.0)),
+            rng.direction() * 10f32.powf(rng.range(-3.0, 3.0)),
         ),
         // Large coordinates.
-        8 => (rng.vec(-1.0e4, 1.0e4), rng.dir()),
+        8 => (rng.vec(-1.0e4, 1.0e4), rng.direction()),
         // Axis-aligned and perpendicular to `O − C`, so `b = −f·d` is exactly ±0: the branch of
         // `q = b ± √disc` is decided by the sign rule alone. Mostly from inside the sphere.
         9 => {
             let axis = rng.below(3);
             let mut d = [rng.zero(), rng.zero(), rng.zero()];
             d[axis] = if rng.coin() { 1.0 } else { -1.0 };
-            let mut o = (c + rng.dir() * (r * rng.range(0.0, 1.2))).to_array();
+            let mut o = (c + rng.direction() * (r * rng.range(0.0, 1.2))).to_array();
             o[axis] = c[axis];
             (Vec3A::from_array(o), Vec3A::from_array(d))
         }
         // Aimed at a centre through a random point of the sphere, from nearby.
         _ => {
-            let target = c + rng.dir() * (r * rng.unit());
+            let target = c + rng.direction() * (r * rng.unit());
             let o = rng.vec(-20.0, 20.0);
             (o, f32::normalize(target - o))
         }
@@ -264,10 +216,10 @@ fn inactive_lanes_are_untouched() {
         // Every ray is aimed into the unit sphere from outside (and crosses y = -1 or x = 0 often),
         // so that dropping the mask would change inactive lanes.
         let mut rays: [Ray1<f32>; LANES] = std::array::from_fn(|_| {
-            let o = rng.dir() * rng.range(3.0, 8.0);
+            let o = rng.direction() * rng.range(3.0, 8.0);
             Ray1 {
                 origin: o,
-                dir: f32::normalize(rng.dir() * 0.5 - o),
+                dir: f32::normalize(rng.direction() * 0.5 - o),
                 tmax: f32::INFINITY,
             }
         });
@@ -434,11 +386,11 @@ fn plane_ray(rng: &mut Rng, s: &Spheres, pl: &Planes) -> Ray1<f32> {
     match rng.below(5) {
         0 => {
             // Parallel to plane i (N·d = 0 exactly when the plane is axis-aligned).
-            r.dir = f32::normalize(f32::cross(n, rng.dir()));
+            r.dir = f32::normalize(f32::cross(n, rng.direction()));
         }
         1 => {
             // Starting on plane i: O = -D·N.
-            r.origin = n * -pl.d[i] + f32::cross(n, rng.dir()) * rng.range(0.0, 10.0);
+            r.origin = n * -pl.d[i] + f32::cross(n, rng.direction()) * rng.range(0.0, 10.0);
         }
         _ => {}
     }
@@ -533,7 +485,7 @@ fn slab_ray(rng: &mut Rng, bx: &Aabb) -> (Vec3A, Vec3A, f32) {
         _ => {}
     }
     let mut d = match rng.below(3) {
-        0 => rng.dir().to_array(),
+        0 => rng.direction().to_array(),
         1 => {
             // At a point of the box.
             let t: [f32; 3] = std::array::from_fn(|k| rng.range(bx.min[k], bx.max[k]));
@@ -641,7 +593,7 @@ fn offset_inputs(rng: &mut Rng) -> ([f32; 3], [f32; 3], f32) {
             n[rng.below(3)] = if rng.coin() { 1.0 } else { -1.0 };
             n
         }
-        _ => rng.dir().to_array(),
+        _ => rng.direction().to_array(),
     };
     let scale = match rng.below(3) {
         0 => 0.0,
@@ -687,7 +639,7 @@ fn sphere_normal8_matches_normal1() {
         let idx: [usize; LANES] = std::array::from_fn(|_| rng.below(s.len()));
         let pts: [[f32; 3]; LANES] = std::array::from_fn(|l| {
             let i = idx[l];
-            (center(&s, i) + rng.dir() * (s.r[i] * rng.range(0.999, 1.001))).to_array()
+            (center(&s, i) + rng.direction() * (s.r[i] * rng.range(0.999, 1.001))).to_array()
         });
         let c = Vec3x8::from_lanes(idx.map(|i| s.center(i)));
         let r: F8 = simd::from_array(idx.map(|i| s.r[i]));

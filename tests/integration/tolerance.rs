@@ -32,19 +32,20 @@ pub const PIXELS_8BIT_DIFFER_PACKET_VS_F32: usize = 0;
 
 /// A scene is "near the origin" when every camera coordinate is within this many units; the
 /// f32-versus-f64 tolerances below differ by that. The f32 ulp, and with it the scaled offset of
-/// `geometry::offset` (256·|n| ulps per coordinate), grows with coordinate magnitude: at 64 it is
-/// 7.6e-6 and 2e-3, at million_spheres' |z| ≈ 450 it is 3e-5 and 7.8e-3 world units.
+/// `geometry::offset` (`OFFSET_ERROR_ULPS` = 4 ε of the hit's magnitude), grows with coordinate
+/// magnitude: at 64 the ulp is 7.6e-6 and the offset 3.1e-5; at million_spheres' |z| ≈ 450 they
+/// are 3.1e-5 and 2.1e-4 world units.
 pub const NEAR_ORIGIN_EXTENT: f32 = 64.0;
 
 /// Largest linear channel difference f32 vs f64, near the origin. f32 hit points are off by about
 /// one ulp of their coordinates, normals by the same relative amount, and mirror chains amplify
-/// that at every bounce; the two precisions' offsets also differ (256 f32 ulps against 256 f64
-/// ulps). Measured: 2.4e-3 (hundred_spheres), 5.7e-4 (particles), 8.9e-5 (whitted); at 320×180
+/// that at every bounce; the two precisions' offsets also differ (4 f32 ε against 4 f64 ε of the
+/// same magnitude). Measured: 2.4e-3 (hundred_spheres), 5.7e-4 (particles), 8.9e-5 (whitted); at 320×180
 /// at most 9.4e-4.
 pub const IMAGE_MAX_ABS_F32_VS_F64: f64 = 5e-3;
 
-/// Largest linear channel difference f32 vs f64, far from the origin. There the f32 offset moves
-/// a secondary origin by up to 7.8e-3 (2–4% of a 0.2–0.4 radius), so mirror chains between
+/// Largest linear channel difference f32 vs f64, far from the origin. There f32 hit points and
+/// offset origins are off by ulps of ~3e-5 world units, so mirror chains between
 /// neighbouring spheres diverge and a shadow ray or reflection target flips: the pixel changes by
 /// its whole radiance. This bound only catches blow-ups (NaN, infinities, energy gain).
 /// Measured: 0.57 (million_spheres, 96×54), 0.65 at 320×180.

@@ -285,7 +285,7 @@ fn print_report(r: &BenchReport) {
 
 pub fn run(a: &BenchArgs) -> Result<()> {
     if a.scaling {
-        return crate::bench_scaling::run(a);
+        return crate::report::scaling::run(a);
     }
     let path = a
         .scene
