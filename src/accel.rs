@@ -148,7 +148,7 @@ impl Accel {
             }
             _ => None,
         };
-        let kernels = KernelConfig::from_settings(&scene.settings);
+        let kernels = scene.settings.kernels();
         Accel {
             scene,
             sphere_bvh,
@@ -320,7 +320,7 @@ impl Accel {
         };
         let blocked = match &self.triangle_bvh {
             Some(bvh) => {
-                let slab = SlabRay8::new(p.origin, p.dir, self.kernels.approx_math);
+                let slab = SlabRay8::new(p.origin, p.dir, &self.kernels);
                 bvh.occluded8(&slab, open, p.tmax, &mut stats.occluded, leaf)
             }
             None => leaf(0, tris.len(), open),
@@ -367,7 +367,7 @@ impl Accel {
         let pre = SphereRay8::new(p.dir);
         match &self.sphere_bvh {
             Some(bvh) => {
-                let slab = SlabRay8::new(p.origin, p.dir, self.kernels.approx_math);
+                let slab = SlabRay8::new(p.origin, p.dir, &self.kernels);
                 bvh.closest8(
                     &slab,
                     p.active,
@@ -398,7 +398,7 @@ impl Accel {
             };
             match &self.triangle_bvh {
                 Some(bvh) => {
-                    let slab = SlabRay8::new(p.origin, p.dir, self.kernels.approx_math);
+                    let slab = SlabRay8::new(p.origin, p.dir, &self.kernels);
                     bvh.closest8(&slab, p.active, &mut hit, &mut stats.closest, leaf)
                 }
                 None => leaf(0, tris.len(), &mut hit),
@@ -432,7 +432,7 @@ impl Accel {
         let pre = SphereRay8::new(p.dir);
         let by_spheres = match &self.sphere_bvh {
             Some(bvh) => {
-                let slab = SlabRay8::new(p.origin, p.dir, self.kernels.approx_math);
+                let slab = SlabRay8::new(p.origin, p.dir, &self.kernels);
                 bvh.occluded8(
                     &slab,
                     open,

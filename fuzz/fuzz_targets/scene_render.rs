@@ -15,7 +15,7 @@ fuzz_target!(|data: &[u8]| {
     let Ok(text) = std::str::from_utf8(data) else {
         return;
     };
-    if !wavetrace::scene::budget::fuzz_input_is_bounded(text) {
+    if !wavetrace::scene::load::fuzz_input_is_bounded(text) {
         return;
     }
     let Ok(mut scene) =

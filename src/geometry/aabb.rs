@@ -142,16 +142,14 @@ pub struct SlabRay8 {
 
 impl SlabRay8 {
     #[inline]
-    pub fn new(origin: Vec3x8, dir: Vec3x8, approx: crate::scene::ApproxMath) -> Self {
-        use crate::scene::ApproxMath;
-        let rcp = match approx {
-            ApproxMath::Exact => simd::safe_rcp,
-            ApproxMath::Estimate => simd::safe_rcp_estimate,
-            ApproxMath::EstimateNewton => simd::safe_rcp_newton,
-        };
+    pub fn new(origin: Vec3x8, dir: Vec3x8, kernels: &crate::geometry::KernelConfig) -> Self {
         SlabRay8 {
             origin,
-            inv_dir: Vec3x8::new(rcp(dir.x), rcp(dir.y), rcp(dir.z)),
+            inv_dir: Vec3x8::new(
+                kernels.rcp8(dir.x),
+                kernels.rcp8(dir.y),
+                kernels.rcp8(dir.z),
+            ),
         }
     }
 }

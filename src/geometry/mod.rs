@@ -12,7 +12,7 @@ pub mod sphere;
 pub mod triangle;
 
 use crate::real::Real;
-use crate::scene::{ApproxMath, SphereFormula, prim_id};
+use crate::scene::prim_id;
 use crate::simd::{F8, LANES, Mask8, U8, Vec3x8};
 
 /// One ray. Hits are accepted for `0 < t < tmax`: secondary origins are already offset off the
@@ -108,20 +108,5 @@ impl RayPacket8 {
     }
 }
 
-/// The kernel-level knobs, resolved once per render from `Settings`.
-#[derive(Clone, Copy, Debug, Default, PartialEq)]
-pub struct KernelConfig {
-    pub sphere_formula: SphereFormula,
-    /// Packet path only (slab-test reciprocals, primary-ray and light-vector normalization); the
-    /// scalar reference is always exact.
-    pub approx_math: ApproxMath,
-}
-
-impl KernelConfig {
-    pub fn from_settings(s: &crate::scene::Settings) -> Self {
-        KernelConfig {
-            sphere_formula: s.sphere_formula,
-            approx_math: s.approx_math,
-        }
-    }
-}
+// The kernel knobs are resolved once, in `render::policy`; every kernel reads them from there.
+pub use crate::render::policy::KernelConfig;

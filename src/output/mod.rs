@@ -4,3 +4,5 @@
 pub mod image;
 pub mod interrupt;
 pub mod metrics;
+pub mod progress;
+pub mod render_file;

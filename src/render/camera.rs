@@ -3,8 +3,9 @@
 //! The basis and scale factors are computed once in the renderer's precision; both forms then use
 //! the same operations, so the f32 scalar and packet paths shoot bit-identical primary rays.
 
+use crate::geometry::KernelConfig;
 use crate::real::{Real, Vec3R};
-use crate::scene::{ApproxMath, Camera};
+use crate::scene::Camera;
 use crate::simd::{self, F8, Vec3x8};
 
 /// The camera reduced to what ray generation needs, in precision `R`.
@@ -56,15 +57,11 @@ impl<R: Real> CameraBasis<R> {
 }
 
 impl CameraBasis<f32> {
-    /// `dir8`, normalized with the hardware rsqrt estimate (and one Newton step if asked) when
-    /// `approx` is not `Exact`: the speed-against-error knob; `Exact` is `dir8`.
+    /// `dir8`, normalized as `kernels` says (`KernelConfig::normalize8`: with approximate math,
+    /// the speed-against-error knob); exact math gives `dir8`.
     #[inline]
-    pub fn dir8_with(&self, x: F8, y: F8, approx: ApproxMath) -> Vec3x8 {
-        match approx {
-            ApproxMath::Exact => self.dir8(x, y),
-            ApproxMath::Estimate => self.unnormalized8(x, y).normalize_approx(false),
-            ApproxMath::EstimateNewton => self.unnormalized8(x, y).normalize_approx(true),
-        }
+    pub fn dir8_with(&self, x: F8, y: F8, kernels: &KernelConfig) -> Vec3x8 {
+        kernels.normalize8(self.unnormalized8(x, y))
     }
 
     /// `dir1` for eight pixels at once; lane for lane bit-identical to it.

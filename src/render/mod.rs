@@ -1,12 +1,15 @@
 //! The two renderers and what they share: the framebuffer, the shading constants, the modes.
 //!
-//! `reference` is the scalar oracle (f32 or f64), `packet` the 8-wide wavefront product. Both
+//! `policy` holds every knob, `camera` the primary rays; `reference` is the scalar oracle (f32 or
+//! f64), `packet` the 8-wide wavefront product and `wave` its reflection queue. Both renderers
 //! take an `Accel` and return a linear-RGB `Framebuffer` and `Stats`.
 
 pub mod camera;
 pub mod packet;
+pub mod policy;
 pub mod reference;
 pub mod stats;
+pub mod wave;
 
 use crate::accel::Accel;
 pub use stats::Stats;
@@ -86,4 +89,27 @@ pub fn primary_mismatches(accel: &Accel, reference: Mode) -> usize {
         Mode::Packet => packet::primary_ids(accel),
     };
     packet.iter().zip(&other).filter(|(a, b)| a != b).count()
+}
+
+/// Runs `f` on a rayon pool of `threads` workers (or the global pool).
+pub fn with_threads<T: Send>(
+    threads: Option<usize>,
+    f: impl FnOnce() -> crate::error::Result<T> + Send,
+) -> crate::error::Result<T> {
+    use crate::error::Error;
+    match threads {
+        None => f(),
+        Some(0) => Err(Error::input("--threads 0: need at least one thread")),
+        Some(n) if n > 1024 => Err(Error::input(format!("--threads {n}: at most 1024"))),
+        Some(n) => rayon::ThreadPoolBuilder::new()
+            .num_threads(n)
+            .build()
+            .map_err(|e| Error::input(format!("cannot start {n} threads: {e}")))?
+            .install(f),
+    }
+}
+
+/// Worker threads of the pool the caller runs on.
+pub fn threads_in_use() -> usize {
+    rayon::current_num_threads()
 }

@@ -11,140 +11,17 @@
 
 use super::camera::CameraBasis;
 use super::stats::Stats;
+use super::wave::WaveQueue;
 use super::{Framebuffer, SHADOW_TMAX_SCALE, TILE};
 use crate::accel::Accel;
-use crate::geometry::offset::offset8;
 use crate::geometry::{Hit8, RayPacket8};
-use crate::scene::{ApproxMath, MaterialKind, prim_id};
+use crate::scene::{MaterialKind, prim_id};
 use crate::simd::{self, F8, LANES, Mask8, Vec3x8};
 use rayon::prelude::*;
 
 /// Primary packet footprint: 4 columns × 2 rows. (2×4 measured the same on million_spheres.)
 const PACKET_W: usize = 4;
 const PACKET_H: usize = 2;
-
-/// One wave of reflection rays, structure-of-arrays, reused across tiles.
-#[derive(Default)]
-struct WaveQueue {
-    origin: [Vec<f32>; 3],
-    dir: [Vec<f32>; 3],
-    weight: [Vec<f32>; 3],
-    /// Index of the pixel (in the band) that the ray's radiance goes to.
-    pixel: Vec<u32>,
-}
-
-impl WaveQueue {
-    fn with_capacity(n: usize) -> Self {
-        let v = || Vec::with_capacity(n);
-        WaveQueue {
-            origin: [v(), v(), v()],
-            dir: [v(), v(), v()],
-            weight: [v(), v(), v()],
-            pixel: Vec::with_capacity(n),
-        }
-    }
-
-    fn len(&self) -> usize {
-        self.pixel.len()
-    }
-
-    fn clear(&mut self) {
-        for k in 0..3 {
-            self.origin[k].clear();
-            self.dir[k].clear();
-            self.weight[k].clear();
-        }
-        self.pixel.clear();
-    }
-
-    /// Appends the lanes in `bits`, lowest lane first (stable compaction).
-    fn push(
-        &mut self,
-        bits: u32,
-        origin: &Vec3x8,
-        dir: &Vec3x8,
-        weight: &Vec3x8,
-        pixel: &[u32; LANES],
-    ) {
-        let comps = |v: &Vec3x8| {
-            [
-                simd::to_array(v.x),
-                simd::to_array(v.y),
-                simd::to_array(v.z),
-            ]
-        };
-        let (o, d, w) = (comps(origin), comps(dir), comps(weight));
-        simd::for_each_lane(bits, |lane| {
-            for k in 0..3 {
-                self.origin[k].push(o[k][lane]);
-                self.dir[k].push(d[k][lane]);
-                self.weight[k].push(w[k][lane]);
-            }
-            self.pixel.push(pixel[lane]);
-        });
-    }
-
-    /// Regroups the queue by direction octant (stable counting sort, so pixel order is kept
-    /// inside each octant), using `out` as the destination; then swaps it in. An experiment in
-    /// wave coherence: see `SORT_WAVES`.
-    fn sort_by_octant(&mut self, out: &mut WaveQueue) {
-        let octant = |i: usize| {
-            (self.dir[0][i].is_sign_negative() as usize)
-                | (self.dir[1][i].is_sign_negative() as usize) << 1
-                | (self.dir[2][i].is_sign_negative() as usize) << 2
-        };
-        let mut start = [0usize; 9];
-        for i in 0..self.len() {
-            start[octant(i) + 1] += 1;
-        }
-        for o in 0..8 {
-            start[o + 1] += start[o];
-        }
-        out.clear();
-        let n = self.len();
-        for k in 0..3 {
-            out.origin[k].resize(n, 0.0);
-            out.dir[k].resize(n, 0.0);
-            out.weight[k].resize(n, 0.0);
-        }
-        out.pixel.resize(n, 0);
-        for i in 0..n {
-            let o = octant(i);
-            let j = start[o];
-            start[o] += 1;
-            for k in 0..3 {
-                out.origin[k][j] = self.origin[k][i];
-                out.dir[k][j] = self.dir[k][i];
-                out.weight[k][j] = self.weight[k][i];
-            }
-            out.pixel[j] = self.pixel[i];
-        }
-        std::mem::swap(self, out);
-    }
-
-    /// The packet of entries `start..start + 8`; past the end lanes are inactive.
-    fn load(&self, start: usize) -> (RayPacket8, Vec3x8, [u32; LANES]) {
-        let v3 = |c: &[Vec<f32>; 3], fill: f32| {
-            let (x, m) = simd::load_packet(&c[0], start, fill);
-            let (y, _) = simd::load_packet(&c[1], start, fill);
-            let (z, _) = simd::load_packet(&c[2], start, fill);
-            (Vec3x8::new(x, y, z), m)
-        };
-        let (origin, active) = v3(&self.origin, 0.0);
-        let (dir, _) = v3(&self.dir, 1.0);
-        let (weight, _) = v3(&self.weight, 0.0);
-        let mut pixel = [0u32; LANES];
-        let n = (self.len() - start).min(LANES);
-        pixel[..n].copy_from_slice(&self.pixel[start..start + n]);
-        let packet = RayPacket8 {
-            origin,
-            dir,
-            tmax: simd::splat(f32::INFINITY),
-            active,
-        };
-        (packet, weight, pixel)
-    }
-}
 
 /// Per-worker buffers, allocated once per rayon job and reused for every tile.
 struct Buffers {
@@ -280,6 +157,7 @@ impl Ctx<'_> {
     ) {
         let scene = &self.accel.scene;
         let settings = &scene.settings;
+        let kernels = &self.accel.kernels;
         let zero = simd::splat(0.0);
         let prim = simd::u_to_array(hit.prim);
         let active_bits = simd::mask_bits(p.active);
@@ -308,21 +186,7 @@ impl Ctx<'_> {
             for light in &scene.lights {
                 let to_light = Vec3x8::splat(light.position) - point;
                 let d2 = to_light.dot(to_light);
-                let (d, l) = match self.accel.kernels.approx_math {
-                    ApproxMath::Exact => {
-                        let d = simd::sqrt(d2);
-                        (d, to_light.div_s(d))
-                    }
-                    // The knob: 1/d from the rsqrt estimate, then d = d²·(1/d) and L = v·(1/d).
-                    approx => {
-                        let inv = if approx == ApproxMath::Estimate {
-                            simd::rsqrt_estimate(d2)
-                        } else {
-                            simd::rsqrt_newton(d2)
-                        };
-                        (d2 * inv, to_light * inv)
-                    }
-                };
+                let (d, l) = kernels.length_and_unit8(to_light, d2);
                 let ndl = surf.normal.dot(l);
                 // Only lanes with N·L > 0 cast a shadow ray, as in the lecture.
                 let lit = simd::and(diffuse, simd::gt(ndl, zero));
@@ -336,7 +200,7 @@ impl Ctx<'_> {
                 let behind = simd::lt(surf.geo.dot(l), zero);
                 let out = Vec3x8::select(behind, -surf.geo, surf.geo);
                 let shadow = RayPacket8 {
-                    origin: offset8(point, out, surf.scale, settings.offset),
+                    origin: kernels.offset8(point, out, surf.scale),
                     dir: l,
                     tmax: d * simd::splat(SHADOW_TMAX_SCALE),
                     active: lit,
@@ -372,7 +236,7 @@ impl Ctx<'_> {
         }
         let dn = p.dir.dot(surf.normal);
         let facing = Vec3x8::select(simd::gt(p.dir.dot(surf.geo), zero), -surf.geo, surf.geo);
-        let origin = offset8(point, facing, surf.scale, settings.offset);
+        let origin = kernels.offset8(point, facing, surf.scale);
         let dir = p.dir - surf.normal * (simd::splat(2.0) * dn);
         next.push(keep, &origin, &dir, &new_weight, pixel);
     }
@@ -412,7 +276,7 @@ impl Ctx<'_> {
                 let ys = simd::splat((y0 + yb) as f32) + lane_dy;
                 let packet = RayPacket8 {
                     origin,
-                    dir: self.cam.dir8_with(xs, ys, self.accel.kernels.approx_math),
+                    dir: self.cam.dir8_with(xs, ys, &self.accel.kernels),
                     tmax: simd::splat(f32::INFINITY),
                     active: simd::mask_from_bits(bits),
                 };
@@ -427,7 +291,7 @@ impl Ctx<'_> {
             stats.wave_nanos[0] += t.elapsed().as_nanos() as u64;
             *t = std::time::Instant::now();
         }
-        while buf.next.len() > 0 && depth < self.accel.scene.settings.max_depth as usize {
+        while !buf.next.is_empty() && depth < self.accel.scene.settings.max_depth as usize {
             depth += 1;
             std::mem::swap(&mut buf.current, &mut buf.next);
             buf.next.clear();
@@ -533,7 +397,7 @@ pub fn primary_ids(accel: &Accel) -> Vec<u32> {
                 }));
                 let packet = RayPacket8 {
                     origin,
-                    dir: basis.dir8_with(xs, ys, accel.kernels.approx_math),
+                    dir: basis.dir8_with(xs, ys, &accel.kernels),
                     tmax: simd::splat(f32::INFINITY),
                     active: simd::mask_from_bits(bits),
                 };

@@ -10,7 +10,6 @@ use super::camera::CameraBasis;
 use super::stats::Stats;
 use super::{Framebuffer, SHADOW_TMAX_SCALE, TILE};
 use crate::accel::Accel;
-use crate::geometry::offset::offset1;
 use crate::geometry::{Ray1, plane, sphere, triangle};
 use crate::real::{Real, Vec3R};
 use crate::scene::{MaterialKind, prim_id};
@@ -107,7 +106,7 @@ pub fn trace1_logged<R: Real>(
                     // Off the side of the geometric surface the shadow ray leaves by.
                     let out = if R::dot(geo, l) < R::ZERO { -geo } else { geo };
                     let shadow = Ray1 {
-                        origin: offset1::<R>(p, out, scale, settings.offset),
+                        origin: accel.kernels.offset1::<R>(p, out, scale),
                         dir: l,
                         tmax: d * R::from_f32(SHADOW_TMAX_SCALE),
                     };
@@ -134,7 +133,7 @@ pub fn trace1_logged<R: Real>(
                     geo
                 };
                 ray = Ray1 {
-                    origin: offset1::<R>(p, facing, scale, settings.offset),
+                    origin: accel.kernels.offset1::<R>(p, facing, scale),
                     dir: ray.dir - normal * (R::from_f32(2.0) * dn),
                     tmax: R::INFINITY,
                 };

@@ -4,7 +4,7 @@
 use crate::accel::QueryStats;
 
 /// Bounces a `Stats` can hold: depth 0 (primary) to 64, the largest accepted `max_depth`.
-pub const MAX_WAVES: usize = 65;
+pub const MAX_WAVES: usize = super::policy::MAX_DEPTH_LIMIT as usize + 1;
 
 #[derive(Clone, Debug, PartialEq)]
 pub struct Stats {

@@ -11,12 +11,14 @@ use serde::Serialize;
 
 use crate::accel::{Accel, SphereSearch};
 use crate::bvh::BuildParams;
-use crate::cli::{SceneOverrides, ms, with_threads};
 use crate::error::{Error, Result};
 use crate::output::metrics::ImageError;
+use crate::render::policy::SceneOverrides;
+use crate::render::with_threads;
 use crate::render::{self, Framebuffer, Mode, Stats};
-use crate::report::bench::median;
 use crate::report::plot::{Line, Marker, Plot, Series};
+use crate::report::table::{self, Align};
+use crate::report::timing::{median, ms};
 use crate::scene::{ApproxMath, OffsetMode, Scene, Settings, SphereFormula};
 
 #[derive(Args, Debug)]
@@ -242,9 +244,8 @@ const MAX_REPS: usize = 50;
 
 /// One untimed frame: the image, its stats and a first time in ms.
 fn render_once(accel: &Accel, mode: Mode) -> (Framebuffer, Stats, f64) {
-    let start = std::time::Instant::now();
-    let (fb, stats) = render::render(accel, mode, &|| {});
-    (fb, stats, ms(start.elapsed()))
+    let (fb, stats, time) = crate::report::timing::timed_render(accel, mode);
+    (fb, stats, ms(time))
 }
 
 /// The median frame time of each job, timed in interleaved rounds (every job a few frames per
@@ -344,7 +345,7 @@ fn measure_scene(path: &Path, a: &AccuracyArgs) -> Result<SceneReport> {
         ..Default::default()
     }
     .apply(&mut scene)?;
-    crate::scene::budget::check_render_memory(&scene, None)?;
+    crate::scene::budget::check_scene_memory("scene", &scene, None)?;
     let name = path.display().to_string();
     let reset_knobs = knobs_away_from_default(&scene.settings);
     let base = accurate(&scene.settings);
@@ -488,84 +489,99 @@ pub fn markdown(reports: &[SceneReport], machine: &str, threads: usize) -> Strin
                 String::new()
             }
         );
-        let _ = writeln!(
-            s,
-            "| setting | depth | frame ms | Mrays/s | max abs | mean abs | PSNR dB | 8-bit > 1 | primary | NaN/inf | Pareto |"
-        );
-        let _ = writeln!(
-            s,
-            "| --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | :---: |"
-        );
-        for row in &r.rows {
-            let _ = writeln!(
-                s,
-                "| {} | {} | {:.2} | {:.2} | {:.2e} | {:.2e} | {} | {} | {} | {} | {} |",
-                row.setting,
-                row.max_depth,
-                row.frame_ms,
-                row.mrays_per_s,
-                row.max_abs,
-                row.mean_abs,
-                fmt_psnr(row.psnr),
-                row.pixels_off_by_more_than_1,
-                row.primary_mismatches,
-                if row.non_finite > 0 {
-                    format!("**{}**", row.non_finite)
-                } else {
-                    "0".into()
-                },
-                if row.truth {
-                    "–"
-                } else if row.same_as_default {
-                    "= defaults"
-                } else if row.pareto {
-                    "yes"
-                } else {
-                    ""
-                }
-            );
-        }
+        let columns = [
+            ("setting", Align::Left),
+            ("depth", Align::Right),
+            ("frame ms", Align::Right),
+            ("Mrays/s", Align::Right),
+            ("max abs", Align::Right),
+            ("mean abs", Align::Right),
+            ("PSNR dB", Align::Right),
+            ("8-bit > 1", Align::Right),
+            ("primary", Align::Right),
+            ("NaN/inf", Align::Right),
+            ("Pareto", Align::Center),
+        ];
+        let rows: Vec<Vec<String>> = r
+            .rows
+            .iter()
+            .map(|row| {
+                vec![
+                    row.setting.clone(),
+                    row.max_depth.to_string(),
+                    format!("{:.2}", row.frame_ms),
+                    format!("{:.2}", row.mrays_per_s),
+                    format!("{:.2e}", row.max_abs),
+                    format!("{:.2e}", row.mean_abs),
+                    fmt_psnr(row.psnr),
+                    row.pixels_off_by_more_than_1.to_string(),
+                    row.primary_mismatches.to_string(),
+                    if row.non_finite > 0 {
+                        format!("**{}**", row.non_finite)
+                    } else {
+                        "0".into()
+                    },
+                    if row.truth {
+                        "–"
+                    } else if row.same_as_default {
+                        "= defaults"
+                    } else if row.pareto {
+                        "yes"
+                    } else {
+                        ""
+                    }
+                    .to_string(),
+                ]
+            })
+            .collect();
+        s.push_str(&table::markdown(&columns, &rows));
         let _ = writeln!(s);
     }
     s
 }
 
-fn csv_field(s: &str) -> String {
-    if s.contains([',', '"', '\n']) {
-        format!("\"{}\"", s.replace('"', "\"\""))
-    } else {
-        s.to_string()
-    }
-}
-
 pub fn csv(reports: &[SceneReport]) -> String {
-    let mut s = String::from(
-        "scene,setting,mode,max_depth,frame_ms,rays,mrays_per_s,max_abs,mean_abs,psnr_db,pixels_8bit_off_by_more_than_1,primary_mismatches,non_finite,pareto,ground_truth\n",
-    );
-    for r in reports {
-        for row in &r.rows {
-            let _ = writeln!(
-                s,
-                "{},{},{},{},{:.4},{},{:.4},{:e},{:e},{},{},{},{},{},{}",
-                csv_field(&row.scene),
-                csv_field(&row.setting),
-                row.mode,
-                row.max_depth,
-                row.frame_ms,
-                row.rays,
-                row.mrays_per_s,
-                row.max_abs,
-                row.mean_abs,
+    let columns = [
+        "scene",
+        "setting",
+        "mode",
+        "max_depth",
+        "frame_ms",
+        "rays",
+        "mrays_per_s",
+        "max_abs",
+        "mean_abs",
+        "psnr_db",
+        "pixels_8bit_off_by_more_than_1",
+        "primary_mismatches",
+        "non_finite",
+        "pareto",
+        "ground_truth",
+    ];
+    let rows: Vec<Vec<String>> = reports
+        .iter()
+        .flat_map(|r| &r.rows)
+        .map(|row| {
+            vec![
+                row.scene.clone(),
+                row.setting.clone(),
+                row.mode.to_string(),
+                row.max_depth.to_string(),
+                format!("{:.4}", row.frame_ms),
+                row.rays.to_string(),
+                format!("{:.4}", row.mrays_per_s),
+                format!("{:e}", row.max_abs),
+                format!("{:e}", row.mean_abs),
                 fmt_psnr(row.psnr),
-                row.pixels_off_by_more_than_1,
-                row.primary_mismatches,
-                row.non_finite,
-                row.pareto,
-                row.truth
-            );
-        }
-    }
-    s
+                row.pixels_off_by_more_than_1.to_string(),
+                row.primary_mismatches.to_string(),
+                row.non_finite.to_string(),
+                row.pareto.to_string(),
+                row.truth.to_string(),
+            ]
+        })
+        .collect();
+    table::csv(&columns, &rows)
 }
 
 /// Mean errors of exactly 0 cannot sit on a log axis: they are drawn a decade below the smallest
@@ -675,8 +691,8 @@ pub fn run(a: &AccuracyArgs) -> Result<()> {
         }
         .apply(&mut scene)?;
     }
-    crate::report::scaling::prepare_out_dir(&a.out)?;
-    let machine = crate::report::scaling::machine_name();
+    crate::report::prepare_out_dir(&a.out)?;
+    let machine = crate::report::machine_name();
     let (reports, threads) = with_threads(a.threads, || {
         let reports = a
             .scenes

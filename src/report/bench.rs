@@ -5,16 +5,16 @@
 //! the timed frames themselves carry no timer overhead.
 
 use std::path::{Path, PathBuf};
-use std::time::{Duration, Instant};
 
 use clap::Args;
 use serde::Serialize;
 
-use crate::accel::{Accel, SphereSearch};
-use crate::bvh::BuildParams;
-use crate::cli::{SceneOverrides, load_scene, ms, with_threads};
+use crate::accel::Accel;
 use crate::error::{Error, Result};
-use crate::render::{self, Mode, Stats};
+use crate::render::policy::SceneOverrides;
+use crate::render::with_threads;
+use crate::render::{self, Mode};
+use crate::report::timing::{median, ms, time_frames};
 use crate::scene::Scene;
 
 #[derive(Args, Debug)]
@@ -89,64 +89,17 @@ pub struct BenchReport {
     pub bytes_per_sphere: f64,
 }
 
-pub fn median(v: &[f64]) -> f64 {
-    let mut s = v.to_vec();
-    s.sort_by(f64::total_cmp);
-    if s.is_empty() {
-        return f64::NAN;
-    }
-    let m = s.len() / 2;
-    if s.len() % 2 == 1 {
-        s[m]
-    } else {
-        0.5 * (s[m - 1] + s[m])
-    }
-}
-
-/// Builds the accelerator `builds` times; returns the last one and every build time.
-fn timed_builds(
-    scene: &Scene,
-    builds: usize,
-    search: SphereSearch,
-    params: BuildParams,
-) -> (Accel, Vec<f64>) {
+/// Builds the accelerator `builds` times with the overrides' build and traversal settings;
+/// returns the last one and every build time.
+pub fn timed_builds(scene: &Scene, builds: usize, overrides: &SceneOverrides) -> (Accel, Vec<f64>) {
     let mut times = Vec::new();
     let mut accel = None;
     for _ in 0..builds.max(1) {
-        let a = Accel::new(scene.clone(), search, params);
+        let a = overrides.accel(scene.clone());
         times.push(ms(a.build_time));
         accel = Some(a);
     }
     (accel.expect("at least one build"), times)
-}
-
-/// CPU time this process has used (user + system), from /proc/self/stat; `None` elsewhere.
-/// On a shared machine wall time includes the time other processes took; CPU time does not.
-pub fn process_cpu_time() -> Option<Duration> {
-    let stat = std::fs::read_to_string("/proc/self/stat").ok()?;
-    // Fields after the parenthesised command name; utime and stime are fields 14 and 15.
-    let rest = &stat[stat.rfind(')')? + 2..];
-    let f: Vec<&str> = rest.split_whitespace().collect();
-    let ticks: u64 = f.get(11)?.parse::<u64>().ok()? + f.get(12)?.parse::<u64>().ok()?;
-    // The kernel reports in USER_HZ, which is 100 on every Linux target Rust supports.
-    Some(Duration::from_millis(ticks * 10))
-}
-
-/// Times `frames` frames after a warm-up; returns per-frame wall times, the CPU time per frame
-/// (all threads, averaged over the frames) and the stats of one frame.
-pub fn time_frames(accel: &Accel, mode: Mode, frames: usize) -> (Vec<f64>, Option<f64>, Stats) {
-    let (_, stats) = render::render(accel, mode, &|| {});
-    let mut times = Vec::new();
-    let cpu_start = process_cpu_time();
-    for _ in 0..frames.max(1) {
-        let start = Instant::now();
-        let _ = render::render(accel, mode, &|| {});
-        times.push(ms(start.elapsed()));
-    }
-    let cpu = cpu_start
-        .zip(process_cpu_time())
-        .map(|(a, b)| ms(b.saturating_sub(a)) / times.len() as f64);
-    (times, cpu, stats)
 }
 
 fn report(name: &str, scene: Scene, a: &BenchArgs) -> BenchReport {
@@ -156,14 +109,8 @@ fn report(name: &str, scene: Scene, a: &BenchArgs) -> BenchReport {
         scene.camera.height,
         scene.settings.max_depth,
     );
-    let (mut accel, build_times) = timed_builds(
-        &scene,
-        a.builds,
-        a.overrides.search(),
-        a.overrides.build_params(),
-    );
+    let (accel, build_times) = timed_builds(&scene, a.builds, &a.overrides);
     drop(scene);
-    a.overrides.apply_policy(&mut accel);
     let (frame_times, cpu_ms_per_frame, stats) = time_frames(&accel, a.mode, a.frames);
     let timed =
         (a.mode == Mode::Packet).then(|| render::packet::render_with(&accel, &|| {}, true).1);
@@ -284,9 +231,6 @@ fn print_report(r: &BenchReport) {
 }
 
 pub fn run(a: &BenchArgs) -> Result<()> {
-    if a.scaling {
-        return crate::report::scaling::run(a);
-    }
     let path = a
         .scene
         .as_ref()
@@ -297,7 +241,7 @@ pub fn run(a: &BenchArgs) -> Result<()> {
             a.frames
         )));
     }
-    let (scene, _) = load_scene(path, &a.overrides)?;
+    let scene = a.overrides.load(path)?;
     let r = with_threads(a.threads, || {
         Ok(report(&path.display().to_string(), scene, a))
     })?;
@@ -341,8 +285,4 @@ pub fn field_scene_with_count(path: &Path, count: u64) -> Result<Scene> {
     );
     let base = path.parent().unwrap_or(Path::new("."));
     crate::scene::load_str(&table.to_string(), &path.display().to_string(), base)
-}
-
-pub fn duration_ms(d: Duration) -> f64 {
-    ms(d)
 }

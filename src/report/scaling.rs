@@ -2,15 +2,17 @@
 //! written as a markdown table, a CSV and a log-log plot into the `--out` directory.
 
 use std::fmt::Write as _;
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 
 use serde::Serialize;
 
-use crate::accel::Accel;
-use crate::cli::{ms, with_threads};
 use crate::error::{Error, Result};
-use crate::report::bench::{BenchArgs, field_scene_with_count, median, time_frames};
+use crate::render::with_threads;
+use crate::report::bench::{BenchArgs, field_scene_with_count, timed_builds};
 use crate::report::plot::{Line, Marker, Plot, Series};
+use crate::report::table::{self, Align};
+use crate::report::timing::{median, time_frames};
+use crate::report::{machine_name, prepare_out_dir};
 
 /// Sphere counts of the study: the decades up to the headline million.
 pub const COUNTS: [u64; 4] = [1_000, 10_000, 100_000, 1_000_000];
@@ -52,49 +54,8 @@ fn thread_counts(threads: Option<usize>) -> Vec<usize> {
     t
 }
 
-/// Creates `dir` and proves a file can be created in it, before minutes of measuring.
-pub fn prepare_out_dir(dir: &Path) -> Result<()> {
-    std::fs::create_dir_all(dir).map_err(|e| {
-        Error::input(format!(
-            "{}: cannot create output directory: {e}",
-            dir.display()
-        ))
-    })?;
-    let probe = dir.join(format!(".wavetrace-probe.{}", std::process::id()));
-    std::fs::File::create(&probe)
-        .map_err(|e| Error::input(format!("{}: cannot write output: {e}", dir.display())))?;
-    let _ = std::fs::remove_file(&probe);
-    Ok(())
-}
-
-/// "Intel(R) Xeon(R) ... (2 cores)" from /proc/cpuinfo, or what little the platform tells.
-pub fn machine_name() -> String {
-    let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
-    let model = std::fs::read_to_string("/proc/cpuinfo").ok().and_then(|s| {
-        s.lines()
-            .find(|l| l.starts_with("model name"))
-            .and_then(|l| l.split_once(':'))
-            .map(|(_, v)| v.trim().to_string())
-    });
-    format!(
-        "{} ({cores} cores)",
-        model.unwrap_or_else(|| std::env::consts::ARCH.to_string())
-    )
-}
-
 fn measure(scene: &crate::scene::Scene, a: &BenchArgs) -> ScalingRow {
-    let mut build_times = Vec::new();
-    let mut accel = None;
-    for _ in 0..a.builds.max(1) {
-        let acc = Accel::new(
-            scene.clone(),
-            a.overrides.search(),
-            a.overrides.build_params(),
-        );
-        build_times.push(ms(acc.build_time));
-        accel = Some(acc);
-    }
-    let accel = accel.expect("at least one build");
+    let (accel, build_times) = timed_builds(scene, a.builds, &a.overrides);
     let (frame_times, _cpu_ms, stats) = time_frames(&accel, a.mode, a.frames);
     let frame = median(&frame_times);
     ScalingRow {
@@ -121,54 +82,71 @@ pub fn markdown(r: &ScalingReport) -> String {
          Build: median of the builds; frame: median of the timed frames after one warm-up.\n",
         r.scene, r.width, r.height, r.max_depth, r.mode, r.machine
     );
-    let _ = writeln!(
-        s,
-        "| spheres | threads | build ms | frame ms (median) | frame ms (min–max) | rays/frame | Mrays/s | bytes/sphere |"
-    );
-    let _ = writeln!(
-        s,
-        "| ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: |"
-    );
-    for row in &r.rows {
-        let _ = writeln!(
-            s,
-            "| {} | {} | {:.1} | {:.1} | {:.1}–{:.1} | {} | {:.1} | {:.1} |",
-            row.spheres,
-            row.threads,
-            row.build_ms_median,
-            row.frame_ms_median,
-            row.frame_ms_min,
-            row.frame_ms_max,
-            row.rays_per_frame,
-            row.mrays_per_s,
-            row.bytes_per_sphere
-        );
-    }
+    let columns = [
+        "spheres",
+        "threads",
+        "build ms",
+        "frame ms (median)",
+        "frame ms (min–max)",
+        "rays/frame",
+        "Mrays/s",
+        "bytes/sphere",
+    ]
+    .map(|c| (c, Align::Right));
+    let rows: Vec<Vec<String>> = r
+        .rows
+        .iter()
+        .map(|row| {
+            vec![
+                row.spheres.to_string(),
+                row.threads.to_string(),
+                format!("{:.1}", row.build_ms_median),
+                format!("{:.1}", row.frame_ms_median),
+                format!("{:.1}–{:.1}", row.frame_ms_min, row.frame_ms_max),
+                row.rays_per_frame.to_string(),
+                format!("{:.1}", row.mrays_per_s),
+                format!("{:.1}", row.bytes_per_sphere),
+            ]
+        })
+        .collect();
+    s.push_str(&table::markdown(&columns, &rows));
     s
 }
 
 pub fn csv(r: &ScalingReport) -> String {
-    let mut s = String::from(
-        "spheres,threads,build_ms_median,builds,frame_ms_median,frame_ms_min,frame_ms_max,frames,rays_per_frame,mrays_per_s,bytes_per_sphere\n",
-    );
-    for row in &r.rows {
-        let _ = writeln!(
-            s,
-            "{},{},{:.3},{},{:.3},{:.3},{:.3},{},{},{:.3},{:.2}",
-            row.spheres,
-            row.threads,
-            row.build_ms_median,
-            row.builds,
-            row.frame_ms_median,
-            row.frame_ms_min,
-            row.frame_ms_max,
-            row.frames,
-            row.rays_per_frame,
-            row.mrays_per_s,
-            row.bytes_per_sphere
-        );
-    }
-    s
+    let columns = [
+        "spheres",
+        "threads",
+        "build_ms_median",
+        "builds",
+        "frame_ms_median",
+        "frame_ms_min",
+        "frame_ms_max",
+        "frames",
+        "rays_per_frame",
+        "mrays_per_s",
+        "bytes_per_sphere",
+    ];
+    let rows: Vec<Vec<String>> = r
+        .rows
+        .iter()
+        .map(|row| {
+            vec![
+                row.spheres.to_string(),
+                row.threads.to_string(),
+                format!("{:.3}", row.build_ms_median),
+                row.builds.to_string(),
+                format!("{:.3}", row.frame_ms_median),
+                format!("{:.3}", row.frame_ms_min),
+                format!("{:.3}", row.frame_ms_max),
+                row.frames.to_string(),
+                row.rays_per_frame.to_string(),
+                format!("{:.3}", row.mrays_per_s),
+                format!("{:.2}", row.bytes_per_sphere),
+            ]
+        })
+        .collect();
+    table::csv(&columns, &rows)
 }
 
 /// Build time (dashed, squares) and frame time (solid, circles) against N, one colour per
@@ -245,7 +223,7 @@ pub fn run(a: &BenchArgs) -> Result<()> {
     for &n in &COUNTS {
         let mut scene = field_scene_with_count(&path, n)?;
         a.overrides.apply(&mut scene)?;
-        crate::scene::budget::check_render_memory(&scene, a.overrides.max_memory)?;
+        crate::scene::budget::check_scene_memory("scene", &scene, a.overrides.max_memory)?;
         for &t in &threads {
             let row = with_threads(Some(t), || Ok(measure(&scene, a)))?;
             eprintln!(
@@ -286,6 +264,7 @@ pub fn run(a: &BenchArgs) -> Result<()> {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use std::path::Path;
 
     fn default_scene() -> PathBuf {
         Path::new(env!("CARGO_MANIFEST_DIR")).join(DEFAULT_SCENE)

@@ -2,10 +2,7 @@
 //! need, estimated from the scene text before loading and counted exactly after, against the
 //! memory available and the `--max-memory` cap. The one per-sphere figure lives here.
 
-use std::path::{Component, Path, PathBuf};
-
 use crate::error::{Error, Result};
-use crate::scene::generate::available_memory_bytes;
 use crate::scene::{Scene, prim_id};
 
 /// Peak bytes one sphere costs a render, conservatively; the peak is during the BVH build:
@@ -86,7 +83,7 @@ impl Estimate {
             .saturating_add(self.pixels.saturating_mul(BYTES_PER_PIXEL))
     }
 
-    fn describe(&self) -> String {
+    pub fn describe(&self) -> String {
         let mut parts = vec![format!("{} spheres × {BYTES_PER_SPHERE} B", self.spheres)];
         if self.list_bytes > 0 {
             parts.push(format!(
@@ -103,149 +100,6 @@ impl Estimate {
         parts.push(format!("{} pixels × {BYTES_PER_PIXEL} B", self.pixels));
         parts.join(" + ")
     }
-}
-
-/// The scene text as a generic TOML table, or `None` when it does not parse (the loader will then
-/// report the syntax error with its location).
-fn table(text: &str) -> Option<toml::Table> {
-    text.parse::<toml::Table>().ok()
-}
-
-fn array<'a>(t: &'a toml::Table, key: &str) -> &'a [toml::Value] {
-    t.get(key)
-        .and_then(|v| v.as_array())
-        .map_or(&[], |a| a.as_slice())
-}
-
-fn non_negative_int(v: Option<&toml::Value>) -> u64 {
-    v.and_then(|v| v.as_integer())
-        .map_or(0, |i| u64::try_from(i).unwrap_or(0))
-}
-
-/// Spheres the generators and inline spheres of `t` ask for. Values the loader will reject count
-/// as nothing: this only has to be right for scenes that load.
-fn planned_spheres(t: &toml::Table) -> u64 {
-    let mut n = array(t, "spheres").len() as u64;
-    for g in array(t, "generators") {
-        let Some(g) = g.as_table() else { continue };
-        let count = match g.get("kind").and_then(|k| k.as_str()) {
-            Some("field") => non_negative_int(g.get("count")),
-            Some("grid") => {
-                let counts = g.get("counts").and_then(|c| c.as_array());
-                counts.map_or(0, |c| {
-                    c.iter()
-                        .map(|v| non_negative_int(Some(v)))
-                        .fold(1u64, u64::saturating_mul)
-                })
-            }
-            _ => 0,
-        };
-        n = n.saturating_add(count);
-    }
-    n
-}
-
-/// The generator with the largest sphere count, named as the loader names it
-/// (`generators[0] (field)`), for messages.
-fn largest_generator(t: &toml::Table) -> Option<(String, u64)> {
-    let mut best: Option<(String, u64)> = None;
-    for (i, g) in array(t, "generators").iter().enumerate() {
-        let Some(g) = g.as_table() else { continue };
-        let kind = g.get("kind").and_then(|k| k.as_str()).unwrap_or("?");
-        let single = toml::Table::from_iter([(
-            "generators".to_string(),
-            toml::Value::Array(vec![toml::Value::Table(g.clone())]),
-        )]);
-        let n = planned_spheres(&single);
-        if best.as_ref().is_none_or(|(_, b)| n > *b) {
-            best = Some((format!("generators[{i}] ({kind}): count {n}"), n));
-        }
-    }
-    best
-}
-
-/// Triangles the procedural `[[meshes]]` of `t` ask for (values the loader rejects count as
-/// nothing), and the `obj` paths, as written.
-fn planned_meshes(t: &toml::Table) -> (u64, Vec<PathBuf>) {
-    let mut n = 0u64;
-    let mut objs = Vec::new();
-    for m in array(t, "meshes") {
-        let Some(m) = m.as_table() else { continue };
-        if let Some(p) = m.get("obj").and_then(|p| p.as_str()) {
-            objs.push(PathBuf::from(p));
-        }
-        let int_or = |k: &str, d: u64| m.get(k).map_or(d, |v| non_negative_int(Some(v)));
-        let count = match m.get("kind").and_then(|k| k.as_str()) {
-            Some("icosphere") => {
-                let s = int_or("subdivisions", 0);
-                if s <= crate::scene::mesh::MAX_ICOSPHERE_SUBDIVISIONS as u64 {
-                    20 << (2 * s)
-                } else {
-                    0
-                }
-            }
-            Some("torus") => 2u64
-                .saturating_mul(int_or("segments", 32))
-                .saturating_mul(int_or("rings", 16)),
-            _ => 0,
-        };
-        n = n.saturating_add(count);
-    }
-    (n, objs)
-}
-
-/// Whether `p` stays inside the base directory (no root, no `..`).
-fn is_inside(p: &Path) -> bool {
-    p.components()
-        .all(|c| matches!(c, Component::Normal(_) | Component::CurDir))
-}
-
-/// The `path` of every `[[sphere_lists]]` entry, as written.
-fn sphere_list_paths(t: &toml::Table) -> Vec<PathBuf> {
-    array(t, "sphere_lists")
-        .iter()
-        .filter_map(|l| l.as_table()?.get("path")?.as_str().map(PathBuf::from))
-        .collect()
-}
-
-/// Estimates a scene's cost from its text before anything is generated or read: inline and
-/// generated spheres exactly, sphere lists from their file sizes. `None` when the text is not TOML.
-pub fn estimate_scene_text(text: &str, base_dir: &Path) -> Option<Estimate> {
-    let t = table(text)?;
-    let list_bytes = sphere_list_paths(&t)
-        .iter()
-        .filter_map(|p| std::fs::metadata(base_dir.join(p)).ok())
-        .fold(0u64, |sum, m| sum.saturating_add(m.len()));
-    let camera = t.get("camera").and_then(|c| c.as_table());
-    let side = |k: &str| non_negative_int(camera.and_then(|c| c.get(k)));
-    let (generated, objs) = planned_meshes(&t);
-    let obj_bytes = objs
-        .iter()
-        .filter_map(|p| std::fs::metadata(base_dir.join(p)).ok())
-        .fold(0u64, |sum, m| sum.saturating_add(m.len()));
-    Some(Estimate {
-        spheres: planned_spheres(&t).saturating_add(list_bytes / SPHERE_LIST_BYTES_PER_LINE),
-        list_bytes,
-        triangles: generated.saturating_add(obj_bytes / OBJ_BYTES_PER_TRIANGLE),
-        pixels: side("width").saturating_mul(side("height")),
-    })
-}
-
-/// Whether a fuzz input is safe to load quickly: it generates at most [`MAX_FUZZ_SPHERES`]
-/// spheres unless it asks for more than a primitive id can name (which the loader must refuse
-/// before allocating), and it names no sphere list outside the base directory (so the fuzzer
-/// cannot read `/dev/zero` or the machine's files). Used by `fuzz/` and its regression test.
-pub fn fuzz_input_is_bounded(text: &str) -> bool {
-    let Some(t) = table(text) else { return true };
-    let n = planned_spheres(&t);
-    if n > MAX_FUZZ_SPHERES && n <= prim_id::MAX_INDEX as u64 {
-        return false;
-    }
-    let (triangles, objs) = planned_meshes(&t);
-    if triangles > MAX_FUZZ_TRIANGLES {
-        return false;
-    }
-    sphere_list_paths(&t).iter().all(|p| is_inside(p)) && objs.iter().all(|p| is_inside(p))
 }
 
 /// Binary units, as `--max-memory` reads them.
@@ -333,52 +187,62 @@ pub fn check_memory(what: &str, estimate: &Estimate, max_memory: Option<u64>) ->
     Ok(())
 }
 
-/// Before loading: estimates the scene at `path` from its text and refuses it if it cannot fit.
-/// A file that cannot be read or parsed passes, so the loader reports it with a location.
-pub fn preflight_scene_file(path: &Path, max_memory: Option<u64>) -> Result<()> {
-    // A scene file is read whole; refuse one larger than the budget before reading it.
-    // Only regular files: a device such as /dev/zero has no size and never ends (the loader's
-    // own read of such a path is unbounded; that is `scene::load`'s to refuse).
-    let Ok(m) = std::fs::metadata(path) else {
-        return Ok(());
+/// After loading, before the BVH and the framebuffers: the exact count against the budget;
+/// `what` names the scene in the message.
+pub fn check_scene_memory(what: &str, scene: &Scene, max_memory: Option<u64>) -> Result<()> {
+    check_memory(what, &Estimate::of_scene(scene), max_memory)
+}
+
+// The per-sphere memory figure has one source, `limits`, which also checks whole renders.
+
+/// `MemAvailable` from `/proc/meminfo`, in bytes; `None` where it cannot be read (not Linux).
+pub fn available_memory_bytes() -> Option<u64> {
+    let text = std::fs::read_to_string("/proc/meminfo").ok()?;
+    parse_mem_available(&text)
+}
+
+fn parse_mem_available(meminfo: &str) -> Option<u64> {
+    let line = meminfo.lines().find(|l| l.starts_with("MemAvailable:"))?;
+    let mut fields = line["MemAvailable:".len()..].split_ascii_whitespace();
+    let value: u64 = fields.next()?.parse().ok()?;
+    let scale = match fields.next() {
+        Some("kB") | Some("KB") => 1024,
+        None => 1,
+        Some(_) => return None,
     };
-    if !m.is_file() {
-        return Ok(());
-    }
-    let file = Estimate {
-        list_bytes: m.len(),
-        ..Estimate::default()
+    value.checked_mul(scale)
+}
+
+fn gigabytes(bytes: u64) -> String {
+    format!("{:.1} GB", bytes as f64 / 1e9)
+}
+
+/// Checks that `count` more spheres on top of `existing` ones fit a primitive id and the memory
+/// available now. The message names no location: the caller prefixes the item.
+pub fn check_sphere_budget(count: u64, existing: usize) -> std::result::Result<(), String> {
+    let total = count.saturating_add(existing as u64);
+    let with = if existing > 0 {
+        format!(" (with the {existing} spheres before it)")
+    } else {
+        String::new()
     };
-    check_memory(&path.display().to_string(), &file, max_memory)?;
-    let Ok(text) = std::fs::read_to_string(path) else {
-        return Ok(());
-    };
-    let base_dir = path.parent().unwrap_or(Path::new(""));
-    let Some(e) = estimate_scene_text(&text, base_dir) else {
-        return Ok(());
-    };
-    // Name the item when one generator holds most of the spheres, as the loader would.
-    let mut what = path.display().to_string();
-    if let Some((name, n)) = table(&text).as_ref().and_then(largest_generator)
-        && n >= e.spheres / 2
+    let need = estimate_sphere_bytes(total);
+    if let Some(avail) = available_memory_bytes()
+        && need > avail
     {
-        what = format!("{what}: {name}");
+        return Err(format!(
+            "count {count} would need about {}{with}, but only {} is available",
+            gigabytes(need),
+            gigabytes(avail)
+        ));
     }
-    check_memory(&what, &e, max_memory)
-}
-
-/// After loading, before the BVH and the framebuffers: the exact count against the budget.
-pub fn check_render_memory(scene: &Scene, max_memory: Option<u64>) -> Result<()> {
-    check_memory("scene", &Estimate::of_scene(scene), max_memory)
-}
-
-/// [`check_render_memory`] for the scene loaded from `path`, which the message names.
-pub fn check_loaded_scene(path: &Path, scene: &Scene, max_memory: Option<u64>) -> Result<()> {
-    check_memory(
-        &path.display().to_string(),
-        &Estimate::of_scene(scene),
-        max_memory,
-    )
+    if total > prim_id::MAX_INDEX as u64 {
+        return Err(format!(
+            "count {count}{with} is more than the {} spheres a primitive id can name",
+            prim_id::MAX_INDEX
+        ));
+    }
+    Ok(())
 }
 
 #[cfg(test)]
@@ -412,31 +276,6 @@ mod tests {
     }
 
     #[test]
-    fn estimate_counts_generators_and_inline_spheres() {
-        let text = r#"
-[camera]
-width = 100
-height = 50
-[[spheres]]
-center = [0, 0, 0]
-[[generators]]
-kind = "field"
-count = 1000
-[[generators]]
-kind = "grid"
-counts = [2, 3, 4]
-[[generators]]
-kind = "field"
-count = -5
-"#;
-        let e = estimate_scene_text(text, Path::new("/nonexistent")).unwrap();
-        assert_eq!(e.spheres, 1 + 1000 + 24);
-        assert_eq!(e.pixels, 5000);
-        assert_eq!(e.bytes(), 1025 * BYTES_PER_SPHERE + 5000 * BYTES_PER_PIXEL);
-        assert!(estimate_scene_text("not = [toml", Path::new("")).is_none());
-    }
-
-    #[test]
     fn max_memory_refusal_names_both_numbers() {
         let e = Estimate {
             spheres: 10_000_000,
@@ -453,33 +292,26 @@ count = -5
     }
 
     #[test]
-    fn fuzz_bound_rejects_slow_counts_and_outside_paths() {
-        let field = |n: u64| format!("[[generators]]\nkind = \"field\"\ncount = {n}\n");
-        assert!(fuzz_input_is_bounded(&field(1000)));
-        assert!(!fuzz_input_is_bounded(&field(10_000_000)));
-        // Beyond a primitive id: the loader refuses without allocating, so it is worth fuzzing.
-        assert!(fuzz_input_is_bounded(&field(u32::MAX as u64)));
-        let list = |p: &str| format!("[[sphere_lists]]\npath = \"{p}\"\n");
-        assert!(fuzz_input_is_bounded(&list("particles.txt")));
-        assert!(!fuzz_input_is_bounded(&list("/dev/zero")));
-        assert!(!fuzz_input_is_bounded(&list("../../dev/zero")));
+    fn budget_names_both_numbers() {
+        // More than any machine has: 1e9 spheres is 176 GB by the estimate in `limits`, but the index
+        // limit catches it on small machines too. Either way the count is named.
+        let err = check_sphere_budget(prim_id::MAX_INDEX as u64 + 1, 0).unwrap_err();
+        assert!(err.contains("count 1073741824"), "{err}");
+        if let Some(avail) = available_memory_bytes() {
+            let too_many = avail / BYTES_PER_SPHERE + 1;
+            let err = check_sphere_budget(too_many, 0).unwrap_err();
+            assert!(
+                err.contains("would need about") && err.contains("is available"),
+                "{err}"
+            );
+        }
+        assert!(check_sphere_budget(1000, 10).is_ok());
     }
 
     #[test]
-    fn estimate_counts_procedural_triangles_and_fuzz_bound_limits_meshes() {
-        let mesh = |body: &str| format!("[camera]\nwidth = 10\nheight = 10\n[[meshes]]\n{body}\n");
-        let ico = mesh("kind = \"icosphere\"\nsubdivisions = 3");
-        let e = estimate_scene_text(&ico, Path::new("/nonexistent")).unwrap();
-        assert_eq!(e.triangles, 20 * 64);
-        assert_eq!(e.bytes(), 1280 * BYTES_PER_TRIANGLE + 100 * BYTES_PER_PIXEL);
-        let torus = mesh("kind = \"torus\"\nsegments = 10\nrings = 5");
-        let e = estimate_scene_text(&torus, Path::new("/nonexistent")).unwrap();
-        assert_eq!(e.triangles, 100);
-        assert!(fuzz_input_is_bounded(&ico));
-        assert!(!fuzz_input_is_bounded(&mesh(
-            "kind = \"icosphere\"\nsubdivisions = 8"
-        )));
-        assert!(!fuzz_input_is_bounded(&mesh("obj = \"/dev/zero\"")));
-        assert!(fuzz_input_is_bounded(&mesh("obj = \"m.obj\"")));
+    fn meminfo_is_parsed_in_kilobytes() {
+        let text = "MemTotal:       32000000 kB\nMemFree:  1 kB\nMemAvailable:   24418512 kB\n";
+        assert_eq!(parse_mem_available(text), Some(24418512 * 1024));
+        assert_eq!(parse_mem_available("MemTotal: 5 kB\n"), None);
     }
 }

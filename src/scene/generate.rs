@@ -1,5 +1,5 @@
 //! Procedural sphere sets: the `field` of non-overlapping spheres resting on y = 0, and a regular
-//! `grid`. Also the memory budget every large sphere source is checked against before it allocates.
+//! `grid`. Each checks the memory budget (`budget::check_sphere_budget`) before it allocates.
 //!
 //! Generation is counter-based: every random number is splitmix64 evaluated at counter
 //! `8k + stream` for sphere `k`, so a sphere is a pure function of `(seed, k)`. Chunks therefore run
@@ -7,60 +7,9 @@
 
 use rayon::prelude::*;
 
-use super::{Spheres, prim_id};
+use super::Spheres;
 
-// The per-sphere memory figure has one source, `limits`, which also checks whole renders.
-pub use crate::scene::budget::{BYTES_PER_SPHERE, estimate_sphere_bytes};
-
-/// `MemAvailable` from `/proc/meminfo`, in bytes; `None` where it cannot be read (not Linux).
-pub fn available_memory_bytes() -> Option<u64> {
-    let text = std::fs::read_to_string("/proc/meminfo").ok()?;
-    parse_mem_available(&text)
-}
-
-fn parse_mem_available(meminfo: &str) -> Option<u64> {
-    let line = meminfo.lines().find(|l| l.starts_with("MemAvailable:"))?;
-    let mut fields = line["MemAvailable:".len()..].split_ascii_whitespace();
-    let value: u64 = fields.next()?.parse().ok()?;
-    let scale = match fields.next() {
-        Some("kB") | Some("KB") => 1024,
-        None => 1,
-        Some(_) => return None,
-    };
-    value.checked_mul(scale)
-}
-
-fn gigabytes(bytes: u64) -> String {
-    format!("{:.1} GB", bytes as f64 / 1e9)
-}
-
-/// Checks that `count` more spheres on top of `existing` ones fit a primitive id and the memory
-/// available now. The message names no location: the caller prefixes the item.
-pub fn check_sphere_budget(count: u64, existing: usize) -> Result<(), String> {
-    let total = count.saturating_add(existing as u64);
-    let with = if existing > 0 {
-        format!(" (with the {existing} spheres before it)")
-    } else {
-        String::new()
-    };
-    let need = estimate_sphere_bytes(total);
-    if let Some(avail) = available_memory_bytes()
-        && need > avail
-    {
-        return Err(format!(
-            "count {count} would need about {}{with}, but only {} is available",
-            gigabytes(need),
-            gigabytes(avail)
-        ));
-    }
-    if total > prim_id::MAX_INDEX as u64 {
-        return Err(format!(
-            "count {count}{with} is more than the {} spheres a primitive id can name",
-            prim_id::MAX_INDEX
-        ));
-    }
-    Ok(())
-}
+use crate::scene::budget::check_sphere_budget;
 
 // ---------------------------------------------------------------------------------------------
 // Counter-based random numbers.
@@ -665,30 +614,6 @@ mod tests {
             let err = field(&p, &mut Spheres::default()).unwrap_err();
             assert!(err.contains(needle), "{needle:?} not in {err:?}");
         }
-    }
-
-    #[test]
-    fn budget_names_both_numbers() {
-        // More than any machine has: 1e9 spheres is 176 GB by the estimate in `limits`, but the index
-        // limit catches it on small machines too. Either way the count is named.
-        let err = check_sphere_budget(prim_id::MAX_INDEX as u64 + 1, 0).unwrap_err();
-        assert!(err.contains("count 1073741824"), "{err}");
-        if let Some(avail) = available_memory_bytes() {
-            let too_many = avail / BYTES_PER_SPHERE + 1;
-            let err = check_sphere_budget(too_many, 0).unwrap_err();
-            assert!(
-                err.contains("would need about") && err.contains("is available"),
-                "{err}"
-            );
-        }
-        assert!(check_sphere_budget(1000, 10).is_ok());
-    }
-
-    #[test]
-    fn meminfo_is_parsed_in_kilobytes() {
-        let text = "MemTotal:       32000000 kB\nMemFree:  1 kB\nMemAvailable:   24418512 kB\n";
-        assert_eq!(parse_mem_available(text), Some(24418512 * 1024));
-        assert_eq!(parse_mem_available("MemTotal: 5 kB\n"), None);
     }
 
     #[test]

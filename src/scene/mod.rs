@@ -1,16 +1,22 @@
 //! The in-memory scene: SoA geometry, materials, lights, camera and render settings.
 //!
-//! Loading and validation live in `file` (TOML), `generate` (procedural sets) and `sphere_list`
-//! (plain-text particle files). Everything here is already validated: finite, positive radii,
+//! `load` is the one loading path: it reads and parses a file once (`file`: the TOML shapes and
+//! their builder), checks the memory `budget`, and builds with `generate` (procedural sets),
+//! `sphere_list` (plain-text particle files) and `mesh`. Everything here is already validated: finite, positive radii,
 //! material indices in range, unit plane normals.
 
 pub mod budget;
+pub(crate) mod check;
 pub mod file;
 pub mod generate;
+pub mod load;
 pub mod mesh;
 pub mod sphere_list;
 
-pub use file::{load, load_str};
+pub use file::load_str;
+pub use load::load;
+// A scene carries its render settings; the knobs themselves are defined in `render::policy`.
+pub use crate::render::policy::{ApproxMath, OffsetMode, Settings, SphereFormula};
 
 /// Reads a whole input file, refusing anything that is not a regular file (a FIFO or a device
 /// such as /dev/zero would otherwise be read forever). `what` names the file in messages.
@@ -321,64 +327,6 @@ pub struct Camera {
     pub vfov_deg: f32,
     pub width: u32,
     pub height: u32,
-}
-
-/// Ray/sphere formula: a speed-against-error knob.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
-pub enum SphereFormula {
-    /// `b² − c` and `(−b ± √disc)`: cancels for small spheres far away and near huge spheres.
-    Naive,
-    /// Hearn & Baker discriminant and the `q`, `c/q` roots (Ray Tracing Gems, ch. 7).
-    #[default]
-    Robust,
-}
-
-/// How secondary-ray origins are pushed off the surface.
-#[derive(Debug, Clone, Copy, PartialEq, Default)]
-pub enum OffsetMode {
-    /// A fixed distance along the normal, in world units.
-    Epsilon(f32),
-    /// Proportional to coordinate magnitude (Wächter & Binder, Ray Tracing Gems, ch. 6).
-    #[default]
-    Scaled,
-}
-
-/// Exact or estimated reciprocal and square root in the packet kernels.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
-pub enum ApproxMath {
-    #[default]
-    Exact,
-    /// The hardware estimate (about 12 bits) as it comes.
-    Estimate,
-    /// The estimate refined by one Newton–Raphson step (about 22 bits).
-    EstimateNewton,
-}
-
-/// Render settings, including the speed-against-error knobs. The defaults are the accurate ones.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct Settings {
-    /// The deepest reflection ray traced; primary rays are depth 0.
-    pub max_depth: u32,
-    /// Radiance of a ray that hits nothing.
-    pub background: [f32; 3],
-    pub sphere_formula: SphereFormula,
-    pub offset: OffsetMode,
-    pub approx_math: ApproxMath,
-    /// Reflection rays whose largest colour-weight component is below this are dropped (0 = keep all).
-    pub weight_cutoff: f32,
-}
-
-impl Default for Settings {
-    fn default() -> Self {
-        Settings {
-            max_depth: 5,
-            background: [0.0; 3],
-            sphere_formula: SphereFormula::Robust,
-            offset: OffsetMode::Scaled,
-            approx_math: ApproxMath::Exact,
-            weight_cutoff: 0.0,
-        }
-    }
 }
 
 /// A validated scene, ready to render.

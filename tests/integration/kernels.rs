@@ -4,9 +4,9 @@
 use glam::Vec3A;
 use wavetrace::geometry::aabb::{Aabb, SlabRay1, SlabRay8, slab1, slab8};
 use wavetrace::geometry::offset::{OFFSET_ERROR_ULPS, offset1, offset8};
-use wavetrace::geometry::{Hit1, Hit8, Ray1, RayPacket8, plane, sphere};
+use wavetrace::geometry::{Hit1, Hit8, KernelConfig, Ray1, RayPacket8, plane, sphere};
 use wavetrace::real::Real;
-use wavetrace::scene::{ApproxMath, OffsetMode, Planes, SphereFormula, Spheres, prim_id};
+use wavetrace::scene::{OffsetMode, Planes, SphereFormula, Spheres, prim_id};
 use wavetrace::simd::{self, F8, LANES, Vec3x8};
 
 use crate::common::Rng;
@@ -523,7 +523,7 @@ fn slab8_matches_slab1_without_nan() {
         let o = Vec3x8::from_lanes(rays.map(|r| r.0.to_array()));
         let d = Vec3x8::from_lanes(rays.map(|r| r.1.to_array()));
         let tmax = simd::from_array(rays.map(|r| r.2));
-        let r8 = SlabRay8::new(o, d, ApproxMath::Exact);
+        let r8 = SlabRay8::new(o, d, &KernelConfig::default());
         let (tnear, m) = slab8(&r8, &bx, tmax);
         let tnear = simd::to_array(tnear);
         let m = simd::mask_bits(m);
@@ -879,7 +879,7 @@ fn slab_with_zero_direction_components_has_exact_entry() {
         let r8 = SlabRay8::new(
             Vec3x8::splat(o.to_array()),
             Vec3x8::splat(d.to_array()),
-            ApproxMath::Exact,
+            &KernelConfig::default(),
         );
         let (t8, m8) = slab8(&r8, &bx, simd::splat(f32::INFINITY));
         assert_eq!(simd::mask_bits(m8), if want.is_some() { 0xFF } else { 0 });

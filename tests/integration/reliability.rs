@@ -67,7 +67,7 @@ fn fuzz_regressions_scene_toml_return_without_panic() {
         let Ok(text) = std::str::from_utf8(bytes) else {
             return;
         };
-        if wavetrace::scene::budget::fuzz_input_is_bounded(text) {
+        if wavetrace::scene::load::fuzz_input_is_bounded(text) {
             let _ = scene::load_str(text, "fuzz.toml", Path::new("/nonexistent-fuzz-base"));
         }
     });
@@ -128,7 +128,7 @@ fn fuzz_regressions_scene_render_return_without_panic() {
         let Ok(text) = std::str::from_utf8(bytes) else {
             return;
         };
-        if !wavetrace::scene::budget::fuzz_input_is_bounded(text) {
+        if !wavetrace::scene::load::fuzz_input_is_bounded(text) {
             return;
         }
         let Ok(mut s) = scene::load_str(text, "fuzz.toml", Path::new("/nonexistent-fuzz-base"))

@@ -4,290 +4,174 @@
 
 use std::collections::HashMap;
 use std::ops::Range;
-use std::path::{Path, PathBuf};
+use std::path::{Component, Path};
 
-use serde::Deserialize;
-use serde::de::{self, Deserializer, Visitor};
 use toml::Spanned;
 
+mod shapes;
+use shapes::*;
+
+use super::budget::{self, Estimate};
+use super::check::{Check, color3, finite, finite3, non_negative, positive};
 use super::generate::{self, FieldParams, GridParams};
 use super::mesh::{self, MAX_ICOSPHERE_SUBDIVISIONS, MAX_TORUS_STEPS, MeshData, Transform};
 use super::sphere_list;
 use super::{
-    ApproxMath, Camera, Light, MAX_RESOLUTION, Material, MaterialKind, MeshInfo, OffsetMode,
-    Planes, Scene, Settings, Shading, SphereFormula, Spheres, Triangles, prim_id,
+    Camera, Light, MAX_RESOLUTION, Material, MaterialKind, MeshInfo, Planes, Scene, Settings,
+    Shading, Spheres, Triangles, prim_id,
 };
 use crate::error::{Error, Result};
-
-/// The deepest `max_depth` accepted. A mirror chain this deep already weighs colours to nothing,
-/// and a cap keeps an absurd value from turning into an unbounded render.
-pub const MAX_DEPTH_LIMIT: u32 = 64;
-
-/// The fixed offset used by `offset = "epsilon"` when `epsilon` is not given, in world units.
-pub const DEFAULT_EPSILON: f32 = 1e-4;
+use crate::render::policy::{KnobValues, Spelling};
 
 /// `up` is rejected when the sine of its angle to the view direction is below this. The camera's
 /// right vector is `normalize(cross(dir, up))`; at sin θ = 1e-3 the f32 cross product still keeps
 /// ~13 good bits, below it the basis degenerates into rounding noise.
 const PARALLEL_SINE: f64 = 1e-3;
 
-/// Reads and loads the scene at `path`; sphere-list and OBJ paths resolve against its directory.
-pub fn load(path: &Path) -> Result<Scene> {
-    let bytes = super::read_input_file(path, "scene file")?;
-    let text = String::from_utf8(bytes).map_err(|_| {
-        Error::input(format!(
-            "{}: the scene file is not UTF-8 text",
-            path.display()
-        ))
-    })?;
-    // `parent` of a bare file name is the empty path, which joins to the bare list name.
-    let base_dir = path.parent().unwrap_or(Path::new(""));
-    load_str(&text, &path.display().to_string(), base_dir)
-}
+/// The torus resolution when `segments` / `rings` are not given.
+const TORUS_SEGMENTS: u32 = 32;
+const TORUS_RINGS: u32 = 16;
 
 /// Loads a scene from TOML text. `file_name` is used in messages; sphere-list paths resolve
 /// against `base_dir`.
 pub fn load_str(text: &str, file_name: &str, base_dir: &Path) -> Result<Scene> {
+    parse(text, file_name)?.build(base_dir)
+}
+
+/// Parses scene text into its shapes (the one parse of a scene file), reporting a syntax or
+/// type error with its location.
+pub fn parse<'a>(text: &'a str, file_name: &'a str) -> Result<Parsed<'a>> {
     let def: SceneDef = toml::from_str(text).map_err(|e| syntax_error(text, file_name, &e))?;
-    Builder::new(text, file_name, base_dir).build(def)
+    Ok(Parsed {
+        text,
+        file: file_name,
+        def,
+    })
 }
 
-// ---------------------------------------------------------------------------------------------
-// The file as written. Floats are read as f64 so that overflow of f32 can be reported.
-
-#[derive(Deserialize)]
-#[serde(deny_unknown_fields)]
-struct SceneDef {
-    camera: Spanned<CameraDef>,
-    render: Option<Spanned<RenderDef>>,
-    #[serde(default)]
-    materials: Vec<Spanned<MaterialDef>>,
-    #[serde(default)]
-    lights: Vec<Spanned<LightDef>>,
-    #[serde(default)]
-    spheres: Vec<Spanned<SphereDef>>,
-    #[serde(default)]
-    planes: Vec<Spanned<PlaneDef>>,
-    #[serde(default)]
-    sphere_lists: Vec<Spanned<SphereListDef>>,
-    #[serde(default)]
-    generators: Vec<Spanned<GeneratorDef>>,
-    #[serde(default)]
-    meshes: Vec<Spanned<MeshDef>>,
+/// A scene file parsed into its shapes but not yet validated or built: what it will cost can be
+/// estimated before anything large is generated or read.
+pub struct Parsed<'a> {
+    text: &'a str,
+    file: &'a str,
+    def: SceneDef,
 }
 
-/// `[[meshes]]`: `obj = "file.obj"` or `kind = "icosphere" | "torus"` with its parameters.
-#[derive(Deserialize)]
-#[serde(deny_unknown_fields)]
-struct MeshDef {
-    obj: Option<PathBuf>,
-    kind: Option<MeshKindDef>,
-    subdivisions: Option<u32>,
-    radius: Option<f64>,
-    major_radius: Option<f64>,
-    minor_radius: Option<f64>,
-    segments: Option<u32>,
-    rings: Option<u32>,
-    #[serde(default)]
-    translate: [f64; 3],
-    #[serde(default = "one")]
-    scale: f64,
-    #[serde(default)]
-    rotate: [f64; 3],
-    material: MaterialRef,
-    #[serde(default)]
-    shading: ShadingDef,
-}
+impl Parsed<'_> {
+    /// Validates and assembles the scene; sphere-list and OBJ paths resolve against `base_dir`.
+    pub fn build(self, base_dir: &Path) -> Result<Scene> {
+        Builder::new(self.text, self.file, base_dir).build(self.def)
+    }
 
-#[derive(Deserialize, Clone, Copy, PartialEq)]
-#[serde(rename_all = "lowercase")]
-enum MeshKindDef {
-    Icosphere,
-    Torus,
-}
+    /// Spheres asked for by each inline sphere and generator (values the builder rejects count
+    /// as nothing: this only has to be right for scenes that load).
+    fn planned_spheres(&self) -> u64 {
+        self.def
+            .generators
+            .iter()
+            .map(|g| generator_count(g.get_ref()))
+            .fold(self.def.spheres.len() as u64, u64::saturating_add)
+    }
 
-#[derive(Deserialize, Clone, Copy, Default)]
-#[serde(rename_all = "lowercase")]
-enum ShadingDef {
-    #[default]
-    Smooth,
-    Flat,
-}
+    /// Triangles the procedural meshes ask for.
+    fn planned_triangles(&self) -> u64 {
+        let count = |m: &MeshDef| match m.kind {
+            Some(MeshKindDef::Icosphere) => match m.subdivisions.unwrap_or(0) {
+                s if s <= MAX_ICOSPHERE_SUBDIVISIONS => 20u64 << (2 * s),
+                _ => 0,
+            },
+            Some(MeshKindDef::Torus) => 2u64
+                .saturating_mul(m.segments.unwrap_or(TORUS_SEGMENTS) as u64)
+                .saturating_mul(m.rings.unwrap_or(TORUS_RINGS) as u64),
+            None => 0,
+        };
+        self.def
+            .meshes
+            .iter()
+            .map(|m| count(m.get_ref()))
+            .fold(0, u64::saturating_add)
+    }
 
-fn default_up() -> [f64; 3] {
-    [0.0, 1.0, 0.0]
-}
+    /// The `path` of every sphere list and the `obj` of every mesh, as written.
+    fn input_paths(&self) -> (Vec<&Path>, Vec<&Path>) {
+        let lists = self.def.sphere_lists.iter();
+        let objs = self.def.meshes.iter();
+        (
+            lists.map(|l| l.get_ref().path.as_path()).collect(),
+            objs.filter_map(|m| m.get_ref().obj.as_deref()).collect(),
+        )
+    }
 
-fn white() -> [f64; 3] {
-    [1.0, 1.0, 1.0]
-}
+    /// What the scene will cost, before anything is generated or read: inline and generated
+    /// primitives exactly, sphere lists and OBJ files from their sizes (`budget`), the pixels of
+    /// a `width`×`height` image.
+    pub fn estimate(&self, base_dir: &Path, width: u32, height: u32) -> Estimate {
+        let size = |p: &&Path| std::fs::metadata(base_dir.join(p)).ok().map(|m| m.len());
+        let (lists, objs) = self.input_paths();
+        let list_bytes = lists.iter().filter_map(size).fold(0, u64::saturating_add);
+        let obj_bytes = objs.iter().filter_map(size).fold(0, u64::saturating_add);
+        Estimate {
+            spheres: self
+                .planned_spheres()
+                .saturating_add(list_bytes / budget::SPHERE_LIST_BYTES_PER_LINE),
+            list_bytes,
+            triangles: self
+                .planned_triangles()
+                .saturating_add(obj_bytes / budget::OBJ_BYTES_PER_TRIANGLE),
+            pixels: width as u64 * height as u64,
+        }
+    }
 
-fn one() -> f64 {
-    1.0
-}
+    /// The camera's image size as written (0 where it is absent or out of range).
+    pub fn image_size(&self) -> (u32, u32) {
+        let c = self.def.camera.get_ref();
+        (c.width, c.height)
+    }
 
-fn one_u64() -> u64 {
-    1
-}
-
-#[derive(Deserialize)]
-#[serde(deny_unknown_fields)]
-struct CameraDef {
-    position: [f64; 3],
-    look_at: [f64; 3],
-    #[serde(default = "default_up")]
-    up: [f64; 3],
-    vfov: f64,
-    width: u32,
-    height: u32,
-}
-
-#[derive(Deserialize)]
-#[serde(deny_unknown_fields)]
-struct RenderDef {
-    max_depth: Option<u32>,
-    background: Option<[f64; 3]>,
-    sphere_formula: Option<SphereFormulaDef>,
-    offset: Option<OffsetDef>,
-    epsilon: Option<f64>,
-    approx_math: Option<ApproxMathDef>,
-    weight_cutoff: Option<f64>,
-}
-
-#[derive(Deserialize, Clone, Copy)]
-#[serde(rename_all = "lowercase")]
-enum SphereFormulaDef {
-    Robust,
-    Naive,
-}
-
-#[derive(Deserialize, Clone, Copy)]
-#[serde(rename_all = "lowercase")]
-enum OffsetDef {
-    Scaled,
-    Epsilon,
-}
-
-#[derive(Deserialize, Clone, Copy)]
-#[serde(rename_all = "kebab-case")]
-enum ApproxMathDef {
-    Exact,
-    Estimate,
-    EstimateNewton,
-}
-
-#[derive(Deserialize, Clone, Copy)]
-#[serde(rename_all = "lowercase")]
-enum KindDef {
-    Diffuse,
-    Mirror,
-}
-
-#[derive(Deserialize)]
-#[serde(deny_unknown_fields)]
-struct MaterialDef {
-    name: Option<String>,
-    kind: KindDef,
-    color: [f64; 3],
-}
-
-#[derive(Deserialize)]
-#[serde(deny_unknown_fields)]
-struct LightDef {
-    position: [f64; 3],
-    #[serde(default = "white")]
-    color: [f64; 3],
-    intensity: f64,
-}
-
-#[derive(Deserialize)]
-#[serde(deny_unknown_fields)]
-struct SphereDef {
-    center: [f64; 3],
-    radius: f64,
-    material: MaterialRef,
-}
-
-#[derive(Deserialize)]
-#[serde(deny_unknown_fields)]
-struct PlaneDef {
-    normal: [f64; 3],
-    #[serde(default)]
-    offset: f64,
-    material: MaterialRef,
-}
-
-#[derive(Deserialize)]
-#[serde(deny_unknown_fields)]
-struct SphereListDef {
-    path: PathBuf,
-}
-
-#[derive(Deserialize)]
-#[serde(tag = "kind", rename_all = "lowercase")]
-enum GeneratorDef {
-    Field(FieldDef),
-    Grid(GridDef),
-}
-
-#[derive(Deserialize)]
-#[serde(deny_unknown_fields)]
-struct FieldDef {
-    count: u64,
-    #[serde(default = "one_u64")]
-    seed: u64,
-    #[serde(default = "one")]
-    spacing: f64,
-    radius_min: Option<f64>,
-    radius_max: Option<f64>,
-    mirror_fraction: f64,
-    #[serde(default)]
-    diffuse_materials: Vec<MaterialRef>,
-    #[serde(default)]
-    mirror_materials: Vec<MaterialRef>,
-    ground_material: Option<MaterialRef>,
-    #[serde(default)]
-    center: [f64; 2],
-}
-
-#[derive(Deserialize)]
-#[serde(deny_unknown_fields)]
-struct GridDef {
-    counts: [u32; 3],
-    #[serde(default = "one")]
-    spacing: f64,
-    radius: f64,
-    #[serde(default)]
-    origin: [f64; 3],
-    materials: Vec<MaterialRef>,
-}
-
-/// A material named by index (`material = 0`) or by name (`material = "red"`).
-#[derive(Debug, Clone, PartialEq)]
-enum MaterialRef {
-    Index(i64),
-    Name(String),
-}
-
-impl<'de> Deserialize<'de> for MaterialRef {
-    fn deserialize<D: Deserializer<'de>>(d: D) -> std::result::Result<Self, D::Error> {
-        struct V;
-        impl Visitor<'_> for V {
-            type Value = MaterialRef;
-            fn expecting(&self, f: &mut std::fmt::Formatter) -> std::fmt::Result {
-                f.write_str("a material index (0, 1, ...) or a material name string")
-            }
-            fn visit_i64<E: de::Error>(self, v: i64) -> std::result::Result<MaterialRef, E> {
-                Ok(MaterialRef::Index(v))
-            }
-            fn visit_u64<E: de::Error>(self, v: u64) -> std::result::Result<MaterialRef, E> {
-                Ok(MaterialRef::Index(i64::try_from(v).unwrap_or(i64::MAX)))
-            }
-            fn visit_str<E: de::Error>(self, v: &str) -> std::result::Result<MaterialRef, E> {
-                Ok(MaterialRef::Name(v.to_owned()))
+    /// The generator with the largest sphere count, named as the builder names it
+    /// (`generators[0] (field): count N`), for memory messages.
+    pub fn largest_generator(&self) -> Option<(String, u64)> {
+        let mut best: Option<(String, u64)> = None;
+        for (i, g) in self.def.generators.iter().enumerate() {
+            let n = generator_count(g.get_ref());
+            if best.as_ref().is_none_or(|(_, b)| n > *b) {
+                let kind = match g.get_ref() {
+                    GeneratorDef::Field(_) => "field",
+                    GeneratorDef::Grid(_) => "grid",
+                };
+                best = Some((format!("generators[{i}] ({kind}): count {n}"), n));
             }
         }
-        d.deserialize_any(V)
+        best
+    }
+
+    /// Whether a fuzz input is safe to load quickly: it generates at most
+    /// `budget::MAX_FUZZ_SPHERES` spheres unless it asks for more than a primitive id can name
+    /// (which the builder must refuse before allocating), at most `budget::MAX_FUZZ_TRIANGLES`
+    /// triangles, and names no input file outside the base directory (so the fuzzer cannot read
+    /// `/dev/zero` or the machine's files).
+    pub fn is_fuzz_bounded(&self) -> bool {
+        let n = self.planned_spheres();
+        if n > budget::MAX_FUZZ_SPHERES && n <= prim_id::MAX_INDEX as u64 {
+            return false;
+        }
+        if self.planned_triangles() > budget::MAX_FUZZ_TRIANGLES {
+            return false;
+        }
+        let inside = |p: &&Path| {
+            p.components()
+                .all(|c| matches!(c, Component::Normal(_) | Component::CurDir))
+        };
+        let (lists, objs) = self.input_paths();
+        lists.iter().all(inside) && objs.iter().all(inside)
+    }
+}
+
+/// Spheres a generator asks for, before validation.
+fn generator_count(g: &GeneratorDef) -> u64 {
+    match g {
+        GeneratorDef::Field(f) => f.count,
+        GeneratorDef::Grid(g) => g.counts.iter().map(|&c| c as u64).product(),
     }
 }
 
@@ -336,51 +220,6 @@ fn syntax_error(text: &str, file: &str, e: &toml::de::Error) -> Error {
 
 // ---------------------------------------------------------------------------------------------
 // Field checks. They return a message without a location; the builder adds file and item.
-
-type Check<T> = std::result::Result<T, String>;
-
-fn finite(field: &str, v: f64) -> Check<f32> {
-    if !v.is_finite() {
-        return Err(format!("{field} must be finite, got {v}"));
-    }
-    let f = v as f32;
-    if !f.is_finite() {
-        return Err(format!("{field} = {v} is too large for f32"));
-    }
-    Ok(f)
-}
-
-fn finite3(field: &str, v: [f64; 3]) -> Check<[f32; 3]> {
-    let mut out = [0.0; 3];
-    for i in 0..3 {
-        out[i] = finite(&format!("{field}[{i}]"), v[i])?;
-    }
-    Ok(out)
-}
-
-fn non_negative(field: &str, v: f64) -> Check<f32> {
-    let f = finite(field, v)?;
-    if f < 0.0 {
-        return Err(format!("{field} must be >= 0, got {v}"));
-    }
-    Ok(f)
-}
-
-fn color3(field: &str, v: [f64; 3]) -> Check<[f32; 3]> {
-    let mut out = [0.0; 3];
-    for i in 0..3 {
-        out[i] = non_negative(&format!("{field}[{i}]"), v[i])?;
-    }
-    Ok(out)
-}
-
-fn positive(field: &str, v: f64) -> Check<f32> {
-    let f = finite(field, v)?;
-    if f <= 0.0 {
-        return Err(format!("{field} must be positive, got {v}"));
-    }
-    Ok(f)
-}
 
 fn sub(a: [f32; 3], b: [f32; 3]) -> [f64; 3] {
     [
@@ -570,7 +409,7 @@ impl<'a> Builder<'a> {
                     (self.grid(f).map_err(|e| self.err(&span, &item, e))?, item)
                 }
             };
-            generate::check_sphere_budget(generator.count(), planned_spheres)
+            budget::check_sphere_budget(generator.count(), planned_spheres)
                 .map_err(|e| self.err(&span, &item, e))?;
             planned_spheres += generator.count() as usize;
             plan.push((span, item, generator));
@@ -755,40 +594,19 @@ impl<'a> Builder<'a> {
         let Some(r) = r else { return Ok(s) };
         let span = r.span();
         let r = r.get_ref();
+        let knobs = KnobValues {
+            max_depth: r.max_depth,
+            sphere_formula: r.sphere_formula,
+            offset: r.offset,
+            epsilon: r.epsilon,
+            approx_math: r.approx_math,
+            weight_cutoff: r.weight_cutoff,
+        };
         let mut check = || -> Check<()> {
-            if let Some(d) = r.max_depth {
-                if d > MAX_DEPTH_LIMIT {
-                    return Err(format!(
-                        "max_depth must be at most {MAX_DEPTH_LIMIT}, got {d}"
-                    ));
-                }
-                s.max_depth = d;
-            }
             if let Some(b) = r.background {
                 s.background = color3("background", b)?;
             }
-            if let Some(f) = r.sphere_formula {
-                s.sphere_formula = match f {
-                    SphereFormulaDef::Robust => SphereFormula::Robust,
-                    SphereFormulaDef::Naive => SphereFormula::Naive,
-                };
-            }
-            let epsilon = r.epsilon.map(|e| positive("epsilon", e)).transpose()?;
-            s.offset = match r.offset.unwrap_or(OffsetDef::Scaled) {
-                OffsetDef::Scaled => OffsetMode::Scaled,
-                OffsetDef::Epsilon => OffsetMode::Epsilon(epsilon.unwrap_or(DEFAULT_EPSILON)),
-            };
-            if let Some(a) = r.approx_math {
-                s.approx_math = match a {
-                    ApproxMathDef::Exact => ApproxMath::Exact,
-                    ApproxMathDef::Estimate => ApproxMath::Estimate,
-                    ApproxMathDef::EstimateNewton => ApproxMath::EstimateNewton,
-                };
-            }
-            if let Some(w) = r.weight_cutoff {
-                s.weight_cutoff = non_negative("weight_cutoff", w)?;
-            }
-            Ok(())
+            s.apply(&knobs, Spelling::File)
         };
         check().map_err(|e| self.err(&span, "render", e))?;
         Ok(s)
@@ -853,6 +671,8 @@ fn too_many(n: usize) -> String {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::render::policy::{ApproxMath, DEFAULT_EPSILON, OffsetMode, SphereFormula};
+    use crate::scene::load;
 
     /// Lines 1-6.
     const CAMERA: &str = "[camera]\nposition = [0.0, 2.0, -10.0]\nlook_at = [0.0, 1.0, 0.0]\nvfov = 40\nwidth = 64\nheight = 36\n";

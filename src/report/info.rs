@@ -1,0 +1,135 @@
+//! `wavetrace info`: what a scene holds, what it costs in memory, and how its BVH came out.
+
+use std::path::PathBuf;
+use std::time::Instant;
+
+use clap::Args;
+
+use crate::error::Result;
+use crate::render::policy::SceneOverrides;
+use crate::report::timing::ms;
+use crate::scene::{MaterialKind, Scene};
+
+#[derive(Args, Debug)]
+pub struct InfoArgs {
+    /// The scene file (TOML).
+    pub scene: PathBuf,
+    #[command(flatten)]
+    pub overrides: SceneOverrides,
+}
+
+pub fn counts_line(scene: &Scene) -> String {
+    let triangles = match scene.triangles.len() {
+        0 => String::new(),
+        n => format!(", {n} triangles"),
+    };
+    format!(
+        "{} spheres, {} planes{triangles}, {} materials, {} lights",
+        scene.spheres.len(),
+        scene.planes.len(),
+        scene.materials.len(),
+        scene.lights.len()
+    )
+}
+
+pub fn run(a: &InfoArgs) -> Result<()> {
+    let start = Instant::now();
+    let scene = a.overrides.load(&a.scene)?;
+    let load_time = start.elapsed();
+    let mut by_kind = [[0usize; 2]; 2]; // [spheres, planes] x [diffuse, mirror]
+    let kind = |m: u32| match scene.materials[m as usize].kind {
+        MaterialKind::Diffuse => 0,
+        MaterialKind::Mirror => 1,
+    };
+    for &m in &scene.spheres.material {
+        by_kind[0][kind(m)] += 1;
+    }
+    for &m in &scene.planes.material {
+        by_kind[1][kind(m)] += 1;
+    }
+    println!("scene: {}", a.scene.display());
+    println!(
+        "spheres: {} ({} diffuse, {} mirror)",
+        scene.spheres.len(),
+        by_kind[0][0],
+        by_kind[0][1]
+    );
+    println!(
+        "planes: {} ({} diffuse, {} mirror)",
+        scene.planes.len(),
+        by_kind[1][0],
+        by_kind[1][1]
+    );
+    if !scene.triangles.is_empty() {
+        let t = &scene.triangles;
+        let smooth = t
+            .meshes
+            .iter()
+            .filter(|m| m.shading == crate::scene::Shading::Smooth)
+            .count();
+        println!(
+            "meshes: {} ({smooth} smooth, {} flat), {} triangles, {} vertices",
+            t.meshes.len(),
+            t.meshes.len() - smooth,
+            t.len(),
+            t.vertex_count()
+        );
+    }
+    println!("materials: {}", scene.materials.len());
+    for (i, m) in scene.materials.iter().enumerate() {
+        println!("  [{i}] {:?} {:?}", m.kind, m.color);
+    }
+    println!("lights: {}", scene.lights.len());
+    for l in &scene.lights {
+        println!(
+            "  at {:?}, colour {:?}, intensity {}",
+            l.position, l.color, l.intensity
+        );
+    }
+    let c = &scene.camera;
+    println!(
+        "camera: at {:?} looking at {:?}, up {:?}, vfov {}°, {}x{}",
+        c.position, c.look_at, c.up, c.vfov_deg, c.width, c.height
+    );
+    println!(
+        "render: max depth {}, background {:?}, sphere formula {:?}, offset {:?}, math {:?}, weight cutoff {}",
+        scene.settings.max_depth,
+        scene.settings.background,
+        scene.settings.sphere_formula,
+        scene.settings.offset,
+        scene.settings.approx_math,
+        scene.settings.weight_cutoff
+    );
+    let scene_bytes = scene.bytes();
+    let n = scene.spheres.len();
+    let accel = a.overrides.accel(scene);
+    let bvh_bytes = accel.sphere_bvh.as_ref().map_or(0, |b| b.bytes());
+    println!(
+        "memory: scene {} bytes, BVH {} bytes ({} nodes, depth {}), total {} bytes{}",
+        scene_bytes,
+        bvh_bytes,
+        accel.sphere_bvh.as_ref().map_or(0, |b| b.node_count()),
+        accel.sphere_bvh.as_ref().map_or(0, |b| b.depth),
+        accel.bytes(),
+        if n > 0 {
+            format!(", {:.1} bytes per sphere", accel.bytes() as f64 / n as f64)
+        } else {
+            String::new()
+        }
+    );
+    if let Some(b) = &accel.triangle_bvh {
+        // Its bytes are in the total above (and so in the per-sphere figure of a mixed scene).
+        println!(
+            "triangle BVH: {} bytes ({} nodes, depth {})",
+            b.bytes(),
+            b.node_count(),
+            b.depth
+        );
+    }
+    println!(
+        "time: load {:.1} ms, BVH build {:.1} ms",
+        ms(load_time),
+        ms(accel.build_time)
+    );
+    Ok(())
+}
