@@ -14,7 +14,7 @@ use crate::geometry::sphere::{SphereRay1, SphereRay8};
 use crate::geometry::triangle::{self, TriRay1, TriRay8};
 use crate::geometry::{Hit1, Hit8, KernelConfig, Ray1, RayPacket8, plane, sphere};
 use crate::real::Real;
-use crate::scene::{Scene, prim_id};
+use crate::scene::Scene;
 use crate::simd::{self, Mask8};
 
 /// How spheres (and triangles, which have a BVH of their own) are searched.
@@ -112,7 +112,9 @@ pub fn triangle_bounds(scene: &Scene) -> Vec<Aabb> {
             for p in t.corners(i) {
                 b.grow_point(p);
             }
-            let pad = TRIANGLE_BOX_PAD_ULPS * f32::EPSILON * triangle::scale1::<f32>(t, i);
+            let pad = TRIANGLE_BOX_PAD_ULPS
+                * f32::EPSILON
+                * crate::geometry::offset::triangle_scale::<f32>(t, i);
             for k in 0..3 {
                 b.min[k] -= pad;
                 b.max[k] += pad;
@@ -120,6 +122,27 @@ pub fn triangle_bounds(scene: &Scene) -> Vec<Aabb> {
             b
         })
         .collect()
+}
+
+/// The any-hit leaf loop shared by every 8-wide occlusion query: tests primitives `range` with
+/// `test(i, packet)` against the lanes in `open` only, and stops as soon as every open lane is
+/// blocked. Returns the lanes blocked.
+#[inline]
+fn any_hit8(
+    p: &RayPacket8,
+    open: Mask8,
+    range: std::ops::Range<usize>,
+    mut test: impl FnMut(usize, &RayPacket8) -> Mask8,
+) -> Mask8 {
+    let q = RayPacket8 { active: open, ..*p };
+    let mut blocked = simd::mask_none();
+    for i in range {
+        blocked = simd::or(blocked, test(i, &q));
+        if simd::none(simd::and_not(open, blocked)) {
+            break;
+        }
+    }
+    blocked
 }
 
 impl Accel {
@@ -158,48 +181,6 @@ impl Accel {
             single_ray_max_lanes: SINGLE_RAY_MAX_LANES,
             sort_waves: SORT_WAVES,
         }
-    }
-
-    /// The error scale of primitive `prim` for the secondary-ray offset
-    /// (`geometry::offset::offset1`): `max(|C|∞, r)` for a sphere, `|D|` for a plane, the
-    /// largest vertex coordinate magnitude for a triangle.
-    #[inline]
-    pub fn offset_scale<R: Real>(&self, prim: u32) -> R {
-        let i = (prim & prim_id::INDEX_MASK) as usize;
-        match prim & !prim_id::INDEX_MASK {
-            prim_id::SPHERE => {
-                let s = &self.scene.spheres;
-                crate::geometry::offset::sphere_scale::<R>(
-                    R::v_f32(s.center(i)),
-                    R::from_f32(s.r[i]),
-                )
-            }
-            prim_id::TRIANGLE => triangle::scale1::<R>(&self.scene.triangles, i),
-            _ => R::from_f32(self.scene.planes.d[i]).abs(),
-        }
-    }
-
-    /// The error scale for offsetting secondary rays from `hit` of `ray` (see
-    /// `geometry::offset::hit_scale1`).
-    #[inline]
-    pub fn hit_scale1<R: Real>(&self, ray: &Ray1<R>, hit: &Hit1<R>) -> R {
-        crate::geometry::offset::hit_scale1::<R>(
-            ray.origin,
-            ray.dir,
-            hit.t,
-            self.offset_scale::<R>(hit.prim),
-        )
-    }
-
-    /// `hit_scale1` for the lanes of `hit` in `bits` (other lanes get the ray term alone).
-    #[inline]
-    pub fn hit_scale8(&self, p: &RayPacket8, hit: &Hit8, bits: u32) -> crate::simd::F8 {
-        let prim = simd::u_to_array(hit.prim);
-        let mut scale = [0.0f32; simd::LANES];
-        simd::for_each_lane(bits, |lane| {
-            scale[lane] = self.offset_scale::<f32>(prim[lane])
-        });
-        crate::geometry::offset::hit_scale8(p.origin, p.dir, hit.t, simd::from_array(scale))
     }
 
     /// Bytes of the scene plus its acceleration structure.
@@ -307,16 +288,10 @@ impl Accel {
         let pre = TriRay8::new(p.origin, p.dir);
         let mut tests = 0u64;
         let mut leaf = |first: usize, count: usize, open: Mask8| {
-            let q = RayPacket8 { active: open, ..*p };
-            let mut b = simd::mask_none();
-            for i in first..first + count {
+            any_hit8(p, open, first..first + count, |i, q| {
                 tests += 1;
-                b = simd::or(b, triangle::occluded8(&q, &pre, tris, i));
-                if simd::none(simd::and_not(open, b)) {
-                    break;
-                }
-            }
-            b
+                triangle::occluded8(q, &pre, tris, i)
+            })
         };
         let blocked = match &self.triangle_bvh {
             Some(bvh) => {
@@ -428,8 +403,8 @@ impl Accel {
         }
         let spheres = &self.scene.spheres;
         let formula = self.kernels.sphere_formula;
-        let sub = RayPacket8 { active: open, ..*p };
         let pre = SphereRay8::new(p.dir);
+        let test = |i: usize, q: &RayPacket8| sphere::occluded8_pre(q, &pre, spheres, i, formula);
         let by_spheres = match &self.sphere_bvh {
             Some(bvh) => {
                 let slab = SlabRay8::new(p.origin, p.dir, &self.kernels);
@@ -438,29 +413,10 @@ impl Accel {
                     open,
                     p.tmax,
                     &mut stats.occluded,
-                    |first, count, open| {
-                        let q = RayPacket8 { active: open, ..*p };
-                        let mut b = simd::mask_none();
-                        for i in first..first + count {
-                            b = simd::or(b, sphere::occluded8_pre(&q, &pre, spheres, i, formula));
-                            if simd::none(simd::and_not(open, b)) {
-                                break;
-                            }
-                        }
-                        b
-                    },
+                    |first, count, open| any_hit8(p, open, first..first + count, test),
                 )
             }
-            None => {
-                let mut b = simd::mask_none();
-                for i in 0..spheres.len() {
-                    b = simd::or(b, sphere::occluded8_pre(&sub, &pre, spheres, i, formula));
-                    if simd::none(simd::and_not(open, b)) {
-                        break;
-                    }
-                }
-                b
-            }
+            None => any_hit8(p, open, 0..spheres.len(), test),
         };
         let blocked = simd::or(blocked, by_spheres);
         let open = simd::and_not(p.active, blocked);

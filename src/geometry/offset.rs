@@ -3,7 +3,7 @@
 //!
 //! `Scaled` (the default) is an error-bound offset in the manner of pbrt-v4 (`OffsetRayOrigin`):
 //! the push is `OFFSET_ERROR_ULPS · ε · max(|P|∞, s)`, where `s` (see `hit_scale1`) bounds the
-//! magnitudes whose rounding the hit point carries: `|O|∞ + t·|d|∞` for `P = O + t·d` (a root `t`
+//! magnitudes whose rounding the hit point carries (`point_scale1`): `|O|∞ + t·|d|∞` for `P = O + t·d` (a root `t`
 //! good to a few ulps still moves `P` by a few ε·t), and the magnitude the kernels work at for
 //! the primitive — `max(|C|∞, r)` for a sphere (its kernel forms `O − C` and `|O − C|² − r²`),
 //! `|D|` for a plane. So the offset grows
@@ -16,8 +16,9 @@
 //! A fixed `Epsilon` breaks at both ends: it is too small at 1e4 scale and swallows the geometry
 //! at 1e-3 scale.
 
+use super::{Hit1, Hit8, Ray1, RayPacket8, triangle};
 use crate::real::{Real, Vec3R};
-use crate::scene::OffsetMode;
+use crate::scene::{OffsetMode, Scene, Triangles, prim_id};
 use crate::simd::{self, F8, Vec3x8};
 
 /// The offset in units of `ε · max(|P|∞, s)`. The hit point and the kernel's `O − C` each carry
@@ -37,18 +38,62 @@ pub fn sphere_scale<R: Real>(c: R::V, r: R) -> R {
 /// The error scale of a hit at distance `t` along `origin + t·dir` on a primitive whose own scale
 /// is `prim_scale` (`sphere_scale`, or `|D|` for a plane): `max(|O|∞ + t·|d|∞, prim_scale)`.
 #[inline]
-pub fn hit_scale1<R: Real>(origin: R::V, dir: R::V, t: R, prim_scale: R) -> R {
+pub fn point_scale1<R: Real>(origin: R::V, dir: R::V, t: R, prim_scale: R) -> R {
     let o = origin.x().abs().max(origin.y().abs()).max(origin.z().abs());
     let d = dir.x().abs().max(dir.y().abs()).max(dir.z().abs());
     (o + t * d).max(prim_scale)
 }
 
-/// `hit_scale1` for eight lanes.
+/// `point_scale1` for eight lanes.
 #[inline]
-pub fn hit_scale8(origin: Vec3x8, dir: Vec3x8, t: F8, prim_scale: F8) -> F8 {
+pub fn point_scale8(origin: Vec3x8, dir: Vec3x8, t: F8, prim_scale: F8) -> F8 {
     let o = simd::max(simd::max(origin.x.abs(), origin.y.abs()), origin.z.abs());
     let d = simd::max(simd::max(dir.x.abs(), dir.y.abs()), dir.z.abs());
     simd::max(o + t * d, prim_scale)
+}
+
+/// The error scale of a triangle: the largest vertex coordinate magnitude, the scale at which
+/// its kernel forms `P − O`. (It also pads the triangle's BVH box, see `accel`.)
+#[inline]
+pub fn triangle_scale<R: Real>(tris: &Triangles, i: usize) -> R {
+    let mut m = R::ZERO;
+    for p in triangle::corners1::<R>(tris, i) {
+        m = m.max(p.x().abs()).max(p.y().abs()).max(p.z().abs());
+    }
+    m
+}
+
+/// The error scale of primitive `prim` of `scene`: `sphere_scale` for a sphere, `|D|` for a
+/// plane, `triangle_scale` for a triangle.
+#[inline]
+pub fn prim_scale<R: Real>(scene: &Scene, prim: u32) -> R {
+    let i = (prim & prim_id::INDEX_MASK) as usize;
+    match prim & !prim_id::INDEX_MASK {
+        prim_id::SPHERE => {
+            let s = &scene.spheres;
+            sphere_scale::<R>(R::v_f32(s.center(i)), R::from_f32(s.r[i]))
+        }
+        prim_id::TRIANGLE => triangle_scale::<R>(&scene.triangles, i),
+        _ => R::from_f32(scene.planes.d[i]).abs(),
+    }
+}
+
+/// The error scale for offsetting secondary rays from `hit` of `ray` (`point_scale1` with the
+/// hit primitive's `prim_scale`).
+#[inline]
+pub fn hit_scale1<R: Real>(scene: &Scene, ray: &Ray1<R>, hit: &Hit1<R>) -> R {
+    point_scale1::<R>(ray.origin, ray.dir, hit.t, prim_scale::<R>(scene, hit.prim))
+}
+
+/// `hit_scale1` for the lanes of `hit` in `bits` (other lanes get the ray term alone).
+#[inline]
+pub fn hit_scale8(scene: &Scene, p: &RayPacket8, hit: &Hit8, bits: u32) -> F8 {
+    let prim = simd::u_to_array(hit.prim);
+    let mut scale = [0.0f32; simd::LANES];
+    simd::for_each_lane(bits, |lane| {
+        scale[lane] = prim_scale::<f32>(scene, prim[lane])
+    });
+    point_scale8(p.origin, p.dir, hit.t, simd::from_array(scale))
 }
 
 /// `p` pushed off the surface along `n` (which must point to the side the new ray leaves by);

@@ -34,6 +34,18 @@ fn comp<R: Real>(v: R::V, k: usize) -> R {
     }
 }
 
+/// Lane-wise component `k` of `v`, where `m0`/`m1` mark the lanes with `k = 0`/`k = 1`.
+#[inline]
+fn pick(m0: Mask8, m1: Mask8, v: Vec3x8) -> F8 {
+    simd::select(m0, v.x, simd::select(m1, v.y, v.z))
+}
+
+#[inline]
+pub(crate) fn corners1<R: Real>(tris: &Triangles, i: usize) -> [R::V; 3] {
+    let c = tris.corners(i);
+    [R::v_f32(c[0]), R::v_f32(c[1]), R::v_f32(c[2])]
+}
+
 /// The per-ray terms of the watertight test: axis permutation and shear.
 #[derive(Clone, Copy, Debug)]
 pub struct TriRay1<R: Real> {
@@ -73,75 +85,6 @@ impl<R: Real> TriRay1<R> {
     }
 }
 
-/// The edge functions `(U, V, W)`, `det = U + V + W` and the scaled distance `T` of the ray
-/// against the triangle `p0 p1 p2`; `t = T / det`, barycentrics `(U, V, W) / det`.
-#[inline]
-fn edges1<R: Real>(o: R::V, pre: &TriRay1<R>, p: [R::V; 3]) -> (R, R, R, R, R) {
-    let (kx, ky, kz) = (pre.kx, pre.ky, pre.kz);
-    let a = p[0] - o;
-    let b = p[1] - o;
-    let c = p[2] - o;
-    let (az, bz, cz) = (comp::<R>(a, kz), comp::<R>(b, kz), comp::<R>(c, kz));
-    let ax = comp::<R>(a, kx) - pre.sx * az;
-    let ay = comp::<R>(a, ky) - pre.sy * az;
-    let bx = comp::<R>(b, kx) - pre.sx * bz;
-    let by = comp::<R>(b, ky) - pre.sy * bz;
-    let cx = comp::<R>(c, kx) - pre.sx * cz;
-    let cy = comp::<R>(c, ky) - pre.sy * cz;
-    let u = cx * by - cy * bx;
-    let v = ax * cy - ay * cx;
-    let w = bx * ay - by * ax;
-    let det = u + v + w;
-    let t = u * (pre.sz * az) + v * (pre.sz * bz) + w * (pre.sz * cz);
-    (u, v, w, det, t)
-}
-
-#[inline]
-fn corners1<R: Real>(tris: &Triangles, i: usize) -> [R::V; 3] {
-    let c = tris.corners(i);
-    [R::v_f32(c[0]), R::v_f32(c[1]), R::v_f32(c[2])]
-}
-
-/// The hit distance of the ray on triangle `i`, or `None` when the ray's line passes outside it
-/// or the triangle is degenerate as seen from the ray. The caller checks `0 < t < tmax`.
-#[inline]
-pub fn triangle_t1<R: Real>(o: R::V, pre: &TriRay1<R>, tris: &Triangles, i: usize) -> Option<R> {
-    let (u, v, w, det, t) = edges1(o, pre, corners1::<R>(tris, i));
-    let z = R::ZERO;
-    if (u < z || v < z || w < z) && (u > z || v > z || w > z) {
-        return None;
-    }
-    // (A NaN `det` passes here and gives a NaN `t`, which the caller's `t > 0` rejects.)
-    if det == z {
-        return None;
-    }
-    Some(t / det)
-}
-
-/// Closest hit of one ray against triangle `i`: updates `hit` when `0 < t < hit.t`.
-#[inline]
-pub fn intersect1<R: Real>(
-    ray: &Ray1<R>,
-    pre: &TriRay1<R>,
-    tris: &Triangles,
-    i: usize,
-    hit: &mut Hit1<R>,
-) {
-    if let Some(t) = triangle_t1(ray.origin, pre, tris, i)
-        && t > R::ZERO
-        && t < hit.t
-    {
-        hit.t = t;
-        hit.prim = prim_id::TRIANGLE | i as u32;
-    }
-}
-
-/// Any hit of one ray against triangle `i` in `(0, ray.tmax)`.
-#[inline]
-pub fn occluded1<R: Real>(ray: &Ray1<R>, pre: &TriRay1<R>, tris: &Triangles, i: usize) -> bool {
-    matches!(triangle_t1(ray.origin, pre, tris, i), Some(t) if t > R::ZERO && t < ray.tmax)
-}
-
 /// The 8-wide `TriRay1`: per lane, the permutation as masks (`kx0` = "kx is axis 0", ...), the
 /// shear, and the origin already permuted into ray space.
 #[derive(Clone, Copy, Debug)]
@@ -158,12 +101,6 @@ pub struct TriRay8 {
     ox: F8,
     oy: F8,
     oz: F8,
-}
-
-/// Lane-wise component `k` of `v`, where `m0`/`m1` mark the lanes with `k = 0`/`k = 1`.
-#[inline]
-fn pick(m0: Mask8, m1: Mask8, v: Vec3x8) -> F8 {
-    simd::select(m0, v.x, simd::select(m1, v.y, v.z))
 }
 
 impl TriRay8 {
@@ -199,6 +136,29 @@ impl TriRay8 {
     }
 }
 
+/// The edge functions `(U, V, W)`, `det = U + V + W` and the scaled distance `T` of the ray
+/// against the triangle `p0 p1 p2`; `t = T / det`, barycentrics `(U, V, W) / det`.
+#[inline]
+fn edges1<R: Real>(o: R::V, pre: &TriRay1<R>, p: [R::V; 3]) -> (R, R, R, R, R) {
+    let (kx, ky, kz) = (pre.kx, pre.ky, pre.kz);
+    let a = p[0] - o;
+    let b = p[1] - o;
+    let c = p[2] - o;
+    let (az, bz, cz) = (comp::<R>(a, kz), comp::<R>(b, kz), comp::<R>(c, kz));
+    let ax = comp::<R>(a, kx) - pre.sx * az;
+    let ay = comp::<R>(a, ky) - pre.sy * az;
+    let bx = comp::<R>(b, kx) - pre.sx * bz;
+    let by = comp::<R>(b, ky) - pre.sy * bz;
+    let cx = comp::<R>(c, kx) - pre.sx * cz;
+    let cy = comp::<R>(c, ky) - pre.sy * cz;
+    let u = cx * by - cy * bx;
+    let v = ax * cy - ay * cx;
+    let w = bx * ay - by * ax;
+    let det = u + v + w;
+    let t = u * (pre.sz * az) + v * (pre.sz * bz) + w * (pre.sz * cz);
+    (u, v, w, det, t)
+}
+
 /// The 8-wide `edges1` for the broadcast triangle `p`.
 #[inline]
 fn edges8(pre: &TriRay8, p: [[f32; 3]; 3]) -> (F8, F8, F8, F8, F8) {
@@ -228,6 +188,22 @@ fn edges8(pre: &TriRay8, p: [[f32; 3]; 3]) -> (F8, F8, F8, F8, F8) {
     (u, v, w, det, t)
 }
 
+/// The hit distance of the ray on triangle `i`, or `None` when the ray's line passes outside it
+/// or the triangle is degenerate as seen from the ray. The caller checks `0 < t < tmax`.
+#[inline]
+pub fn triangle_t1<R: Real>(o: R::V, pre: &TriRay1<R>, tris: &Triangles, i: usize) -> Option<R> {
+    let (u, v, w, det, t) = edges1(o, pre, corners1::<R>(tris, i));
+    let z = R::ZERO;
+    if (u < z || v < z || w < z) && (u > z || v > z || w > z) {
+        return None;
+    }
+    // (A NaN `det` passes here and gives a NaN `t`, which the caller's `t > 0` rejects.)
+    if det == z {
+        return None;
+    }
+    Some(t / det)
+}
+
 /// The 8-wide `triangle_t1`: `t` and the lanes whose line meets the triangle.
 #[inline]
 pub fn triangle_t8(pre: &TriRay8, tris: &Triangles, i: usize) -> (F8, Mask8) {
@@ -241,6 +217,24 @@ pub fn triangle_t8(pre: &TriRay8, tris: &Triangles, i: usize) -> (F8, Mask8) {
         return (z, valid);
     }
     (t / det, valid)
+}
+
+/// Closest hit of one ray against triangle `i`: updates `hit` when `0 < t < hit.t`.
+#[inline]
+pub fn intersect1<R: Real>(
+    ray: &Ray1<R>,
+    pre: &TriRay1<R>,
+    tris: &Triangles,
+    i: usize,
+    hit: &mut Hit1<R>,
+) {
+    if let Some(t) = triangle_t1(ray.origin, pre, tris, i)
+        && t > R::ZERO
+        && t < hit.t
+    {
+        hit.t = t;
+        hit.prim = prim_id::TRIANGLE | i as u32;
+    }
 }
 
 /// Closest hit of eight rays against triangle `i` (broadcast). Inactive lanes are never changed.
@@ -259,6 +253,12 @@ pub fn intersect8(p: &RayPacket8, pre: &TriRay8, tris: &Triangles, i: usize, hit
             hit.prim,
         );
     }
+}
+
+/// Any hit of one ray against triangle `i` in `(0, ray.tmax)`.
+#[inline]
+pub fn occluded1<R: Real>(ray: &Ray1<R>, pre: &TriRay1<R>, tris: &Triangles, i: usize) -> bool {
+    matches!(triangle_t1(ray.origin, pre, tris, i), Some(t) if t > R::ZERO && t < ray.tmax)
 }
 
 /// The lanes of `p` that triangle `i` blocks in `(0, tmax)`, among the active ones.
@@ -324,15 +324,4 @@ pub fn normals1<R: Real>(ray: &Ray1<R>, tris: &Triangles, i: usize) -> (R::V, R:
         }
     };
     (shading, geo)
-}
-
-/// The error scale of triangle `i` for the secondary-ray offset: the largest vertex coordinate
-/// magnitude, the scale at which its kernel forms `P − O`.
-#[inline]
-pub fn scale1<R: Real>(tris: &Triangles, i: usize) -> R {
-    let mut m = R::ZERO;
-    for p in corners1::<R>(tris, i) {
-        m = m.max(p.x().abs()).max(p.y().abs()).max(p.z().abs());
-    }
-    m
 }

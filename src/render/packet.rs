@@ -14,7 +14,7 @@ use super::stats::Stats;
 use super::wave::WaveQueue;
 use super::{Framebuffer, SHADOW_TMAX_SCALE, TILE};
 use crate::accel::Accel;
-use crate::geometry::{Hit8, RayPacket8};
+use crate::geometry::{Hit8, RayPacket8, offset};
 use crate::scene::{MaterialKind, prim_id};
 use crate::simd::{self, F8, LANES, Mask8, Vec3x8};
 use rayon::prelude::*;
@@ -135,7 +135,7 @@ impl Ctx<'_> {
         Surface {
             normal,
             geo,
-            scale: self.accel.hit_scale8(p, hit, hit_bits),
+            scale: offset::hit_scale8(&self.accel.scene, p, hit, hit_bits),
             color: Vec3x8::from_lanes(color),
             mirror: simd::mask_from_bits(mirror_bits),
         }

@@ -86,7 +86,7 @@ pub fn trace1_logged<R: Real>(
                 (n, n, scene.planes.material[index])
             }
         };
-        let scale = accel.hit_scale1(&ray, &hit);
+        let scale = crate::geometry::offset::hit_scale1(&accel.scene, &ray, &hit);
         let material = &scene.materials[material as usize];
         let color = R::v_f32(material.color);
         match material.kind {

@@ -345,7 +345,12 @@ pub fn ray_sets(accel: &Accel, seed: u64, n: usize) -> Vec<(&'static str, Vec<Ra
     let mut shadow = Vec::new();
     for (r, h) in &hits {
         let (p, n, facing) = surface(accel, r, h);
-        let o = offset1::<f32>(p, facing, accel.hit_scale1(r, h), OffsetMode::Scaled);
+        let o = offset1::<f32>(
+            p,
+            facing,
+            wavetrace::geometry::offset::hit_scale1(&accel.scene, r, h),
+            OffsetMode::Scaled,
+        );
         reflected.push(ray(o, r.dir - n * (2.0 * r.dir.dot(n)), inf));
         let light = match accel.scene.lights.first() {
             Some(l) => Vec3A::from(l.position),

@@ -618,7 +618,12 @@ fn secondary_rays_off_a_far_translated_smooth_mesh_do_not_rehit_it() {
         if dir.dot(geo) <= 0.05 {
             continue;
         }
-        let origin = offset1::<f32>(p, geo, a.hit_scale1(&r, &hit), OffsetMode::Scaled);
+        let origin = offset1::<f32>(
+            p,
+            geo,
+            wavetrace::geometry::offset::hit_scale1(&a.scene, &r, &hit),
+            OffsetMode::Scaled,
+        );
         let out = Ray1 {
             origin,
             dir,

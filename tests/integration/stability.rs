@@ -323,7 +323,7 @@ fn scale8(accel: &Accel, p: &RayPacket8, hits: &[Hit; LANES], bits: u32) -> simd
         t: simd::from_array(hits.map(|h| h.t as f32)),
         prim: simd::u_from_array(hits.map(|h| h.prim)),
     };
-    accel.hit_scale8(p, &hit, bits)
+    wavetrace::geometry::offset::hit_scale8(&accel.scene, p, &hit, bits)
 }
 
 /// `surface1` for a packet, as the packet renderer rebuilds them: the lanes that hit a sphere,
@@ -395,7 +395,12 @@ fn shadow_and_reflection1<R: Real>(
             continue;
         }
         let s = Ray1 {
-            origin: offset1::<R>(p, n, accel.hit_scale1(ray, &hit), mode),
+            origin: offset1::<R>(
+                p,
+                n,
+                wavetrace::geometry::offset::hit_scale1(&accel.scene, ray, &hit),
+                mode,
+            ),
             dir: l,
             tmax: d * R::from_f32(SHADOW_TMAX_SCALE),
         };
@@ -404,7 +409,12 @@ fn shadow_and_reflection1<R: Real>(
     let dn = R::dot(ray.dir, n);
     let facing = if dn > R::ZERO { -n } else { n };
     let r = Ray1 {
-        origin: offset1::<R>(p, facing, accel.hit_scale1(ray, &hit), mode),
+        origin: offset1::<R>(
+            p,
+            facing,
+            wavetrace::geometry::offset::hit_scale1(&accel.scene, ray, &hit),
+            mode,
+        ),
         dir: ray.dir - n * (R::from_f32(2.0) * dn),
         tmax: R::INFINITY,
     };
@@ -620,7 +630,7 @@ fn reintersect1<R: Real>(
     let origin = offset1::<R>(
         p,
         n,
-        accel.hit_scale1(ray, &hit),
+        wavetrace::geometry::offset::hit_scale1(&accel.scene, ray, &hit),
         accel.scene.settings.offset,
     );
     let mut q = QueryStats::default();
