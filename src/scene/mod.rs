@@ -2,8 +2,8 @@
 //!
 //! `load` is the one loading path: it reads and parses a file once (`file`: the TOML shapes and
 //! their builder), checks the memory `budget`, and builds with `generate` (procedural sets),
-//! `sphere_list` (plain-text particle files) and `mesh`. Everything here is already validated: finite, positive radii,
-//! material indices in range, unit plane normals.
+//! `sphere_list` (plain-text particle files) and `mesh`. Everything here is already validated:
+//! finite, positive radii, material indices in range, unit plane normals.
 
 pub mod budget;
 pub(crate) mod check;
