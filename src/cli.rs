@@ -39,6 +39,7 @@ pub enum Command {
 
 /// Parses the command line, runs it, and maps the outcome to an exit code.
 pub fn main() -> ExitCode {
+    restore_default_sigpipe();
     let cli = Cli::parse();
     match run(cli) {
         Ok(()) => ExitCode::SUCCESS,
@@ -46,6 +47,20 @@ pub fn main() -> ExitCode {
             eprintln!("error: {e}");
             ExitCode::from(e.exit_code())
         }
+    }
+}
+
+/// Rust starts programs with SIGPIPE ignored, so a write to a closed pipe fails with EPIPE and
+/// `println!` panics (exit 101 and a backtrace for `wavetrace info S | head -1`). Every command
+/// prints its report to stdout, so the Unix default is restored once here rather than at each
+/// print site: a closed stdout ends the process quietly, as it ends `cat` or `ripgrep`. Output
+/// files are regular files, never pipes, so an atomic write cannot be cut by SIGPIPE.
+fn restore_default_sigpipe() {
+    #[cfg(unix)]
+    // SAFETY: called first in `main`, before any thread exists; it only changes the disposition
+    // of one signal to the system default.
+    unsafe {
+        libc::signal(libc::SIGPIPE, libc::SIG_DFL);
     }
 }
 

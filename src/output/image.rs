@@ -54,12 +54,26 @@ pub fn format_of(path: &Path) -> Result<Format> {
     }
 }
 
+/// The longest file name (one path component, in bytes) the temporary name may take: `NAME_MAX`
+/// on Linux, macOS and the BSDs, and the limit of ext4, XFS, btrfs, APFS and tmpfs.
+const NAME_MAX: usize = 255;
+
+/// `.NAME.PID.tmp` beside `path`. The decoration takes up to 16 bytes (a u32 PID has 10 digits),
+/// so a valid name near `NAME_MAX` would become an invalid temporary name: the copy of `NAME` is
+/// cut (at a character boundary) to keep the whole within `NAME_MAX`. The PID still keeps
+/// concurrent writers apart; within one process, writes run one at a time.
 fn temp_path(path: &Path) -> PathBuf {
     let name = path
         .file_name()
         .map(|n| n.to_string_lossy().into_owned())
         .unwrap_or_default();
-    path.with_file_name(format!(".{name}.{}.tmp", std::process::id()))
+    let suffix = format!(".{}.tmp", std::process::id());
+    let room = NAME_MAX - 1 - suffix.len();
+    let mut cut = name.len().min(room);
+    while !name.is_char_boundary(cut) {
+        cut -= 1;
+    }
+    path.with_file_name(format!(".{}{suffix}", &name[..cut]))
 }
 
 /// Fails unless `path` has a known extension and its directory accepts a new file. Called before
@@ -81,16 +95,33 @@ pub fn check_writable(path: &Path) -> Result<()> {
 
 /// Writes `bytes` to `path` through a temporary file and a rename.
 pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
-    let tmp = temp_path(path);
-    let fail = |e: std::io::Error| {
-        let _ = fs::remove_file(&tmp);
+    write_all_atomic(&[(path.to_path_buf(), bytes)])
+}
+
+/// Writes several files all or none: every temporary file is written and synced first, and only
+/// then are they renamed, so a full disk or any other write failure leaves none of them (a report
+/// of `.md` and `.csv` without its `.png` would look complete). Only a failing rename, in the
+/// same directory after the data is on disk, could leave some renamed and not others.
+pub fn write_all_atomic(files: &[(PathBuf, &[u8])]) -> Result<()> {
+    let temps: Vec<PathBuf> = files.iter().map(|(p, _)| temp_path(p)).collect();
+    let fail = |path: &Path, e: std::io::Error| {
+        for t in &temps {
+            let _ = fs::remove_file(t);
+        }
         Error::input(format!("{}: cannot write output: {e}", path.display()))
     };
-    let mut f = fs::File::create(&tmp).map_err(fail)?;
-    f.write_all(bytes).map_err(fail)?;
-    f.sync_all().map_err(fail)?;
-    drop(f);
-    fs::rename(&tmp, path).map_err(fail)
+    for ((path, bytes), tmp) in files.iter().zip(&temps) {
+        let write = || -> std::io::Result<()> {
+            let mut f = fs::File::create(tmp)?;
+            f.write_all(bytes)?;
+            f.sync_all()
+        };
+        write().map_err(|e| fail(path, e))?;
+    }
+    for ((path, _), tmp) in files.iter().zip(&temps) {
+        fs::rename(tmp, path).map_err(|e| fail(path, e))?;
+    }
+    Ok(())
 }
 
 /// Encodes 8-bit RGB bytes as PNG.
@@ -162,4 +193,21 @@ pub fn write_framebuffer(path: &Path, fb: &Framebuffer) -> Result<()> {
         Format::Pfm => encode_pfm(fb),
     };
     write_atomic(path, &bytes)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn temp_name_stays_within_name_max() {
+        for len in [2, 200, 240, 245, 250] {
+            let name = format!("{}.png", "é".repeat(len / 2));
+            let tmp = temp_path(&Path::new("/d").join(&name));
+            let tmp_name = tmp.file_name().unwrap().to_str().unwrap();
+            assert!(tmp_name.len() <= NAME_MAX, "{len}: {}", tmp_name.len());
+            assert!(tmp_name.starts_with(".é") && tmp_name.ends_with(".tmp"));
+            assert_eq!(tmp.parent(), Some(Path::new("/d")));
+        }
+    }
 }

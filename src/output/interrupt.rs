@@ -1,7 +1,9 @@
-//! Ctrl-C (SIGINT): the process prints that it was interrupted and exits with code 130, leaving
-//! no output file, partial or otherwise, except one whose atomic write had already finished.
+//! Ctrl-C (SIGINT), SIGTERM and SIGHUP: the process prints that it was interrupted and exits with
+//! code 130, leaving no output file, partial or otherwise, except one whose atomic write had
+//! already finished. (`ctrlc`'s `termination` feature routes all three to one handler, which is
+//! not told which signal came, so all three exit 130.)
 //!
-//! Outputs are written to a temporary file and renamed (`image_io::write_atomic`). The handler
+//! Outputs are written to a temporary file and renamed (`output::image::write_atomic`). The handler
 //! and [`write_guarded`] share one lock: a Ctrl-C during a write waits for the write to finish
 //! (or fail and remove its temporary file), and a write cannot start once the handler holds the
 //! lock, so the handler's `exit` never strands a temporary file.
@@ -16,11 +18,14 @@ pub const EXIT_INTERRUPTED: i32 = 130;
 struct State {
     output: Option<PathBuf>,
     written: bool,
+    /// `--quiet`: no progress bar can be half drawn, so the message needs no fresh line.
+    quiet: bool,
 }
 
 static STATE: Mutex<State> = Mutex::new(State {
     output: None,
     written: false,
+    quiet: false,
 });
 static INSTALL: Once = Once::new();
 
@@ -31,25 +36,33 @@ fn lock() -> std::sync::MutexGuard<'static, State> {
 
 fn on_interrupt() {
     let state = lock();
-    // Start on a fresh line: a progress bar may be half drawn.
     let what = match (&state.output, state.written) {
         (Some(out), false) => format!("; {} was not written", out.display()),
         (Some(out), true) => format!("; {} had already been written", out.display()),
         (None, _) => String::new(),
     };
-    eprintln!("\nerror: interrupted{what}");
+    // Start on a fresh line when a progress bar may be half drawn: indicatif draws one only on a
+    // terminal, and never under `--quiet`.
+    use std::io::IsTerminal;
+    let fresh_line = if !state.quiet && std::io::stderr().is_terminal() {
+        "\n"
+    } else {
+        ""
+    };
+    eprintln!("{fresh_line}error: interrupted{what}");
     // Exit with the lock held, so no write can start.
     std::process::exit(EXIT_INTERRUPTED);
 }
 
-/// Installs the SIGINT handler (once per process) and records `output` as the file the command
-/// will write. A platform where the handler cannot be installed keeps the default behaviour,
+/// Installs the SIGINT/SIGTERM/SIGHUP handler (once per process) and records `output` as the file
+/// the command will write, and whether it runs `quiet`. A platform where the handler cannot be installed keeps the default behaviour,
 /// which also leaves no partial file, since nothing is written before the render ends.
-pub fn install(output: Option<&Path>) {
+pub fn install(output: Option<&Path>, quiet: bool) {
     {
         let mut s = lock();
         s.output = output.map(Path::to_path_buf);
         s.written = false;
+        s.quiet = quiet;
     }
     INSTALL.call_once(|| {
         let _ = ctrlc::set_handler(on_interrupt);

@@ -34,9 +34,9 @@ pub struct RenderArgs {
 
 pub fn run(a: &RenderArgs) -> Result<()> {
     crate::output::image::check_writable(&a.out)?;
-    crate::output::interrupt::install(Some(&a.out));
+    crate::output::interrupt::install(Some(&a.out), a.quiet);
     let start = Instant::now();
-    let scene = a.overrides.load(&a.scene)?;
+    let scene = a.overrides.load_writing(&a.scene, Some(&a.out))?;
     let load_time = start.elapsed();
     let (w, h) = (scene.camera.width, scene.camera.height);
     let say = |s: String| {

@@ -702,12 +702,12 @@ pub fn run(a: &AccuracyArgs) -> Result<()> {
         Ok((reports, rayon::current_num_threads()))
     })?;
     let md = markdown(&reports, &machine, threads);
-    crate::output::image::write_atomic(&a.out.join("accuracy.md"), md.as_bytes())?;
-    crate::output::image::write_atomic(&a.out.join("accuracy.csv"), csv(&reports).as_bytes())?;
-    crate::report::plot::write_png(
-        &a.out.join("accuracy.png"),
-        &plot(&reports, &machine, threads),
-    )?;
+    let png = crate::report::plot::png(&plot(&reports, &machine, threads))?;
+    crate::output::image::write_all_atomic(&[
+        (a.out.join("accuracy.md"), md.as_bytes()),
+        (a.out.join("accuracy.csv"), csv(&reports).as_bytes()),
+        (a.out.join("accuracy.png"), &png),
+    ])?;
     print!("{md}");
     println!(
         "wrote {}/accuracy.md, accuracy.csv, accuracy.png",

@@ -241,6 +241,13 @@ pub fn run(a: &BenchArgs) -> Result<()> {
             a.frames
         )));
     }
+    // Refused like --frames 0 rather than silently timing one build.
+    if a.builds == 0 || a.builds > 10_000 {
+        return Err(Error::input(format!(
+            "--builds {}: must be between 1 and 10000",
+            a.builds
+        )));
+    }
     let scene = a.overrides.load(path)?;
     let r = with_threads(a.threads, || {
         Ok(report(&path.display().to_string(), scene, a))

@@ -40,13 +40,13 @@ pub fn run(a: &CompareArgs) -> Result<()> {
     if let Some(out) = &a.out {
         crate::output::image::check_writable(out)?;
     }
-    crate::output::interrupt::install(a.out.as_deref());
+    crate::output::interrupt::install(a.out.as_deref(), false);
     if let Some(m) = a.max_error
         && !(m >= 0.0)
     {
         return Err(Error::input(format!("--max-error {m}: must be >= 0")));
     }
-    let scene = a.overrides.load(&a.scene)?;
+    let scene = a.overrides.load_writing(&a.scene, a.out.as_deref())?;
     let accel = a.overrides.accel(scene);
     let reference_mode = match a.against {
         Against::Reference => Mode::Reference,

@@ -197,11 +197,15 @@ pub fn render_rgb(plot: &Plot) -> Result<Vec<u8>> {
     Ok(buf)
 }
 
+/// Renders the plot as PNG bytes.
+pub fn png(plot: &Plot) -> Result<Vec<u8>> {
+    let rgb = render_rgb(plot)?;
+    crate::output::image::encode_png(plot.width, plot.height, &rgb)
+}
+
 /// Renders the plot and writes it to `path` as PNG, atomically.
 pub fn write_png(path: &Path, plot: &Plot) -> Result<()> {
-    let rgb = render_rgb(plot)?;
-    let png = crate::output::image::encode_png(plot.width, plot.height, &rgb)?;
-    crate::output::image::write_atomic(path, &png)
+    crate::output::image::write_atomic(path, &png(plot)?)
 }
 
 type DrawResult<'a> = std::result::Result<(), Box<dyn std::error::Error + 'a>>;

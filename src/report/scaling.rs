@@ -243,9 +243,12 @@ pub fn run(a: &BenchArgs) -> Result<()> {
         rows,
     };
     let md = markdown(&report);
-    crate::output::image::write_atomic(&a.out.join("scaling.md"), md.as_bytes())?;
-    crate::output::image::write_atomic(&a.out.join("scaling.csv"), csv(&report).as_bytes())?;
-    crate::report::plot::write_png(&a.out.join("scaling.png"), &plot(&report))?;
+    let png = crate::report::plot::png(&plot(&report))?;
+    crate::output::image::write_all_atomic(&[
+        (a.out.join("scaling.md"), md.as_bytes()),
+        (a.out.join("scaling.csv"), csv(&report).as_bytes()),
+        (a.out.join("scaling.png"), &png),
+    ])?;
     if a.json {
         println!(
             "{}",

@@ -49,6 +49,12 @@ pub fn estimate_sphere_bytes(count: u64) -> u64 {
 /// (`sphere_list` reserves `len / 24` spheres per piece), so this is the estimate before parsing.
 pub const SPHERE_LIST_BYTES_PER_LINE: u64 = 24;
 
+/// Peak bytes of memory the TOML parser takes per byte of scene text, while it builds the document
+/// and deserializes it into the scene's shapes. Measured by the adversarial run of issue 13 (a
+/// 100 MB file of 1.28 M `[[spheres]]` peaked at 4.1 GB: 41 B per byte). Checked against the file
+/// size before the file is read, so a huge scene file is refused instead of exhausting memory.
+pub const TOML_PARSE_BYTES_PER_BYTE: u64 = 41;
+
 /// The most spheres a fuzz input may ask to generate. More load legitimately (the headline scene
 /// has a million), but take seconds, which would hide real bugs behind fuzzer timeouts.
 pub const MAX_FUZZ_SPHERES: u64 = 100_000;
@@ -60,6 +66,9 @@ pub struct Estimate {
     pub spheres: u64,
     /// Bytes of sphere-list text, held while it is parsed.
     pub list_bytes: u64,
+    /// Bytes of the scene file itself, before it is parsed (each costs
+    /// [`TOML_PARSE_BYTES_PER_BYTE`]); zero once the scene has been parsed.
+    pub scene_text_bytes: u64,
     /// Triangles: generated exactly, and (before loading) estimated from OBJ file sizes.
     pub triangles: u64,
     pub pixels: u64,
@@ -71,6 +80,7 @@ impl Estimate {
         Estimate {
             spheres: scene.spheres.len() as u64,
             list_bytes: 0,
+            scene_text_bytes: 0,
             triangles: scene.triangles.len() as u64,
             pixels: scene.camera.width as u64 * scene.camera.height as u64,
         }
@@ -79,12 +89,27 @@ impl Estimate {
     pub fn bytes(&self) -> u64 {
         estimate_sphere_bytes(self.spheres)
             .saturating_add(self.list_bytes)
+            .saturating_add(
+                self.scene_text_bytes
+                    .saturating_mul(TOML_PARSE_BYTES_PER_BYTE),
+            )
             .saturating_add(self.triangles.saturating_mul(BYTES_PER_TRIANGLE))
             .saturating_add(self.pixels.saturating_mul(BYTES_PER_PIXEL))
     }
 
+    /// The terms of [`Estimate::bytes`] that are not zero, so a message describes only what the
+    /// scene has (before parsing, only its text is known).
     pub fn describe(&self) -> String {
-        let mut parts = vec![format!("{} spheres × {BYTES_PER_SPHERE} B", self.spheres)];
+        let mut parts = Vec::new();
+        if self.scene_text_bytes > 0 {
+            parts.push(format!(
+                "{} of scene TOML × {TOML_PARSE_BYTES_PER_BYTE} B to parse",
+                format_bytes(self.scene_text_bytes)
+            ));
+        }
+        if self.spheres > 0 {
+            parts.push(format!("{} spheres × {BYTES_PER_SPHERE} B", self.spheres));
+        }
         if self.list_bytes > 0 {
             parts.push(format!(
                 "{} of sphere-list text",
@@ -97,7 +122,9 @@ impl Estimate {
                 self.triangles
             ));
         }
-        parts.push(format!("{} pixels × {BYTES_PER_PIXEL} B", self.pixels));
+        if self.pixels > 0 {
+            parts.push(format!("{} pixels × {BYTES_PER_PIXEL} B", self.pixels));
+        }
         parts.join(" + ")
     }
 }
@@ -178,8 +205,19 @@ pub fn check_memory(what: &str, estimate: &Estimate, max_memory: Option<u64>) ->
     if let Some((limit, which)) = budget(max_memory)
         && need > limit
     {
+        // When the text alone is too big to parse, say where large data belongs.
+        let hint = if estimate
+            .scene_text_bytes
+            .saturating_mul(TOML_PARSE_BYTES_PER_BYTE)
+            > limit
+        {
+            "; put large sets of spheres in a sphere list ([[sphere_lists]], one `x y z radius \
+             material` line per sphere), which is read without the TOML parser"
+        } else {
+            ""
+        };
         return Err(Error::input(format!(
-            "{what}: this render would need about {} ({}), but {which}",
+            "{what}: this render would need about {} ({}), but {which}{hint}",
             format_bytes(need),
             estimate.describe()
         )));
@@ -282,6 +320,7 @@ mod tests {
             list_bytes: 0,
             triangles: 0,
             pixels: 1280 * 720,
+            ..Estimate::default()
         };
         let msg = check_memory("s.toml", &e, Some(512 << 20))
             .unwrap_err()

@@ -7,7 +7,7 @@
 
 use rayon::prelude::*;
 
-use super::Spheres;
+use super::{Spheres, check};
 
 use crate::scene::budget::check_sphere_budget;
 
@@ -176,6 +176,9 @@ impl FieldParams {
         if self.count == 0 {
             return Err("count must be at least 1".into());
         }
+        // The count first: a count beyond memory or a primitive id makes the rounding margin
+        // below meaningless (it suggested a negative radius_max for a count above 2^63 − 1).
+        check_sphere_budget(self.count, 0)?;
         if !(self.spacing.is_finite() && self.spacing > 0.0) {
             return Err(format!(
                 "spacing must be finite and positive, got {}",
@@ -204,8 +207,29 @@ impl FieldParams {
         if !(self.center[0].is_finite() && self.center[1].is_finite()) {
             return Err(format!("center must be finite, got {:?}", self.center));
         }
+        check::radius("radius_max", self.radius_max)?;
         let n = cells_per_side(self.count);
-        let margin = rounding_margin(self, n as f64 * half);
+        let half_extent = n as f64 * half;
+        // The derived centres: the field spans `center ± half_extent` in x and z.
+        let reach = |c: f64| c.abs() + half_extent;
+        check::sphere_bounds(
+            "the field",
+            [
+                reach(self.center[0]),
+                self.radius_max,
+                reach(self.center[1]),
+            ],
+            self.radius_max,
+        )?;
+        let margin = rounding_margin(self, half_extent);
+        if half - margin <= self.radius_min {
+            return Err(format!(
+                "spacing {} leaves no room for f32 rounding in a field reaching {:e}: \
+                 move center nearer the origin or use a larger spacing",
+                self.spacing,
+                reach(self.center[0]).max(reach(self.center[1]))
+            ));
+        }
         if self.radius_max > half - margin {
             return Err(format!(
                 "radius_max {} leaves no room for f32 rounding in a field this large: keep it at or below {}",
@@ -332,6 +356,11 @@ impl GridParams {
         if !self.origin.iter().all(|v| v.is_finite()) {
             return Err(format!("origin must be finite, got {:?}", self.origin));
         }
+        check::radius("radius", self.radius)?;
+        // The derived centres: the last one on each axis is origin + (count − 1) · spacing.
+        let last = |a: usize| self.origin[a] + (self.counts[a] as f64 - 1.0) * self.spacing;
+        let extent = [0, 1, 2].map(|a| self.origin[a].abs().max(last(a).abs()));
+        check::sphere_bounds("the grid", extent, self.radius)?;
         if self.materials.is_empty() {
             return Err("materials must not be empty".into());
         }

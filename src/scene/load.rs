@@ -10,12 +10,15 @@ use crate::error::{Error, Result};
 
 /// What the caller knows before loading that changes what the scene costs.
 #[derive(Debug, Clone, Copy, Default)]
-pub struct LoadOptions {
+pub struct LoadOptions<'a> {
     /// `--max-memory`: the memory the machine has available is always a limit too.
     pub max_memory: Option<u64>,
     /// The image size the scene will be rendered at, where it overrides the file's camera.
     pub width: Option<u32>,
     pub height: Option<u32>,
+    /// The file the command will write: refused when it is the scene file or a file the scene
+    /// reads, which the write would destroy.
+    pub output: Option<&'a Path>,
 }
 
 /// Loads the scene at `path` with no overrides; sphere-list and OBJ paths resolve against its
@@ -28,13 +31,17 @@ pub fn load(path: &Path) -> Result<Scene> {
 /// size, then by the estimate of its parsed shapes, then (after building) by its exact counts.
 pub fn load_with(path: &Path, opts: &LoadOptions) -> Result<Scene> {
     let name = path.display().to_string();
-    // A scene file is read whole; refuse one larger than the budget before reading it. A
-    // non-regular file has no meaningful size: `read_input_file` refuses it.
+    if let Some(out) = opts.output {
+        refuse_same_file(out, path, "the scene file")?;
+    }
+    // A scene file is read whole and parsed at about 41 bytes per byte: refuse one that cannot be
+    // parsed within the budget before reading it. A non-regular file has no meaningful size:
+    // `read_input_file` refuses it.
     if let Ok(m) = std::fs::metadata(path)
         && m.is_file()
     {
         let text = Estimate {
-            list_bytes: m.len(),
+            scene_text_bytes: m.len(),
             ..Estimate::default()
         };
         budget::check_memory(&name, &text, opts.max_memory)?;
@@ -45,6 +52,15 @@ pub fn load_with(path: &Path, opts: &LoadOptions) -> Result<Scene> {
     // `parent` of a bare file name is the empty path, which joins to the bare list name.
     let base_dir = path.parent().unwrap_or(Path::new(""));
     let parsed = file::parse(&text, &name)?;
+    if let Some(out) = opts.output {
+        let (lists, objs) = parsed.input_paths();
+        for p in lists {
+            refuse_same_file(out, &base_dir.join(p), "a sphere list the scene reads")?;
+        }
+        for p in objs {
+            refuse_same_file(out, &base_dir.join(p), "an OBJ mesh the scene reads")?;
+        }
+    }
 
     let (w, h) = parsed.image_size();
     let estimate = parsed.estimate(base_dir, opts.width.unwrap_or(w), opts.height.unwrap_or(h));
@@ -66,11 +82,98 @@ pub fn load_with(path: &Path, opts: &LoadOptions) -> Result<Scene> {
     Ok(scene)
 }
 
+/// Refuses `output` when it names the same file as `input` (device and inode, so links and other
+/// spellings of the path are caught): writing it would destroy the input. `what` names the input.
+fn refuse_same_file(output: &Path, input: &Path, what: &str) -> Result<()> {
+    let (Ok(o), Ok(i)) = (std::fs::metadata(output), std::fs::metadata(input)) else {
+        return Ok(()); // a missing output or input cannot be the same file
+    };
+    #[cfg(unix)]
+    let same = {
+        use std::os::unix::fs::MetadataExt;
+        (o.dev(), o.ino()) == (i.dev(), i.ino())
+    };
+    #[cfg(not(unix))]
+    let same = {
+        let _ = (o, i);
+        std::fs::canonicalize(output).ok() == std::fs::canonicalize(input).ok()
+    };
+    if same {
+        return Err(Error::input(format!(
+            "{}: the output is {what} ({}); writing it would destroy the input: choose another \
+             output name",
+            output.display(),
+            input.display()
+        )));
+    }
+    Ok(())
+}
+
 /// Whether a fuzz input is safe to load quickly (see `file::Parsed::is_fuzz_bounded`). Text that
 /// does not parse is bounded: the parser refuses it at once. Used by `fuzz/` and its regression
 /// test.
 pub fn fuzz_input_is_bounded(text: &str) -> bool {
     file::parse(text, "fuzz.toml").map_or(true, |p| p.is_fuzz_bounded())
+}
+
+/// The values the `generators` fuzz target picks from: ordinary ones, and ones at and beyond the
+/// limits of f32 (`f32::MAX` ≈ 3.4028e38, its square root ≈ 1.84e19, the smallest subnormal),
+/// where a derived centre, bound or r² can overflow to inf.
+const FUZZ_VALUES: [f64; 16] = [
+    0.0,
+    1.0,
+    -1.0,
+    0.5,
+    3.0,
+    1e-30,
+    1e-45,
+    1e18,
+    1.85e19,
+    1e30,
+    1e38,
+    3e38,
+    3.4028234e38,
+    3.5e38,
+    -3e38,
+    1e300,
+];
+
+/// Decodes fuzz bytes into a scene with one grid or field generator whose parameters are drawn
+/// from [`FUZZ_VALUES`] (each scaled by 1 + k/8, k from the byte's top bits), for the
+/// `generators` fuzz target and its regression test. Counts stay small (a grid of at most 8³, a
+/// field of at most 256) so each input loads and renders in milliseconds.
+pub fn fuzz_generator_text(data: &[u8]) -> String {
+    let mut bytes = data.iter().copied();
+    let mut byte = move || bytes.next().unwrap_or(0);
+    let mut value = || {
+        let b = byte();
+        FUZZ_VALUES[(b & 15) as usize] * (1.0 + (b >> 4) as f64 / 8.0)
+    };
+    // Draw in a fixed order so an input means the same scene on every run.
+    let kind = value();
+    let [a, b, c, d, e, f] = [(); 6].map(|_| value());
+    let counts = [a, b, c].map(|v| 1 + (v.abs() as u64 % 8));
+    let head = "[camera]\nposition = [0.0, 2.0, -10.0]\nlook_at = [0.0, 0.0, 0.0]\nvfov = 60\n\
+                width = 8\nheight = 8\n\
+                [[materials]]\nkind = \"diffuse\"\ncolor = [0.8, 0.8, 0.8]\n\
+                [[materials]]\nkind = \"mirror\"\ncolor = [0.9, 0.9, 0.9]\n\
+                [[lights]]\nposition = [0.0, 10.0, -10.0]\nintensity = 100.0\n\
+                [[spheres]]\ncenter = [0.0, 0.5, 0.0]\nradius = 0.5\nmaterial = 0\n";
+    if kind >= 0.5 {
+        format!(
+            "{head}[[generators]]\nkind = \"grid\"\ncounts = [{}, {}, {}]\nspacing = {d:?}\n\
+             radius = {e:?}\norigin = [{f:?}, {a:?}, {b:?}]\nmaterials = [0, 1]\n",
+            counts[0], counts[1], counts[2]
+        )
+    } else {
+        let count = 1 + (a.abs() as u64 % 256);
+        format!(
+            "{head}[[generators]]\nkind = \"field\"\ncount = {count}\nseed = {}\n\
+             spacing = {b:?}\nradius_min = {c:?}\nradius_max = {d:?}\ncenter = [{e:?}, {f:?}]\n\
+             mirror_fraction = 0.5\ndiffuse_materials = [0]\nmirror_materials = [1]\n",
+            (c.abs() as u64) % 1000
+        )
+    }
 }
 
 #[cfg(test)]

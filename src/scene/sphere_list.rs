@@ -34,6 +34,9 @@ pub fn parse_sphere_list(
     material_count: usize,
     out: &mut Spheres,
 ) -> Result<()> {
+    // A leading UTF-8 byte-order mark (Windows editors write one) is invisible in an editor and
+    // would otherwise make the first number unreadable; the TOML reader skips it too.
+    let text = text.strip_prefix('\u{feff}').unwrap_or(text);
     let pieces = split_at_lines(text, PIECE_BYTES);
     let parsed: Vec<std::result::Result<Piece, PieceError>> = pieces
         .par_iter()

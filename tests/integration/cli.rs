@@ -645,3 +645,65 @@ fn compare_max_error_0_fails_exactly_when_an_error_is_printed() {
     // Both branches were taken.
     assert_eq!(codes, [Some(1), Some(0)]);
 }
+
+/// Issue 13 item 5: an extra element of a 3-vector was silently dropped (a NaN or a string in the
+/// fourth place too). Every 3-vector has exactly 3 elements; the error names the line.
+#[test]
+fn vector_with_extra_elements_is_refused() {
+    for (from, to) in [
+        ("center = [0.0, 1.0, 0.0]", "center = [0.0, 1.0, 0.0, 99]"),
+        ("color = [0.8, 0.1, 0.1]", "color = [0.8, 0.1, 0.1, nan]"),
+        ("color = [0.8, 0.1, 0.1]", "color = [0.8, 0.1, 0.1, \"x\"]"),
+        ("up = [0.0, 1.0, 0.0]", "up = [0.0, 1.0, 0.0, 0.0]"),
+    ] {
+        render_refuses(
+            "extra-elements",
+            &replace(from, to),
+            &["invalid length 4, expected an array of exactly 3 numbers"],
+        );
+    }
+    render_refuses(
+        "too-few-elements",
+        &replace("center = [0.0, 1.0, 0.0]", "center = [0.0, 1.0]"),
+        &["invalid length 2, expected an array of exactly 3 numbers"],
+    );
+}
+
+/// Issue 13 item 8: a material colour of 1e20 made NaN pixels between facing mirrors, and 0–255
+/// colours silently clamped to white. A colour is a reflectance in [0, 1]; integers up to 255 get
+/// the divide-by-255 hint.
+#[test]
+fn material_colour_above_1_is_refused_with_a_255_hint() {
+    let c = "color = [0.8, 0.1, 0.1]";
+    render_refuses(
+        "colour-1e20",
+        &replace(c, "color = [1e20, 1e20, 1e20]"),
+        &["materials[0]: color[0] = 100000000000000000000 is above 1"],
+    );
+    render_refuses(
+        "colour-255",
+        &replace(c, "color = [204, 51, 0]"),
+        &["is above 1", "divide by 255: [0.800, 0.200, 0.000]"],
+    );
+    // A light's colour is not a reflectance: above 1 stays accepted.
+    let dir = TempDir::new("light-colour");
+    let text = replace(
+        "intensity = 100.0",
+        "intensity = 100.0\ncolor = [2.0, 2.0, 2.0]",
+    );
+    let scene = dir.write("scene.toml", &text);
+    let o = wavetrace(&["info", s(&scene)]);
+    assert!(o.status.success(), "{}", stderr(&o));
+}
+
+/// Issue 13: `bench --builds 0` silently did one build; it is refused as `--frames 0` is.
+#[test]
+fn bench_builds_0_is_refused() {
+    let o = wavetrace(&["bench", &shipped("whitted.toml"), "--builds", "0"]);
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    assert!(
+        stderr(&o).contains("--builds 0: must be between 1 and 10000"),
+        "{}",
+        stderr(&o)
+    );
+}

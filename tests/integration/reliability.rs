@@ -218,14 +218,15 @@ fn unwritable_output_fails_before_the_render_starts() {
     assert_eq!(dir.entries(), ["d.png", "file"]);
 }
 
-/// SIGINT during a long render (the million-sphere scene at 4096×4096, several seconds on two
-/// cores): the process exits promptly with code 130, says so, and leaves neither the output nor a
-/// temporary file. The signal goes 0.5 s after the scene has loaded (the `resolution:` line), so
-/// it lands in the BVH build or the render however loaded the machine is.
-#[test]
-fn ctrl_c_during_render_leaves_no_output_file() {
+/// A termination signal (`kill -SIG`) during a long render (the million-sphere scene at
+/// 4096×4096, several seconds on two cores): the process exits promptly with code 130, says so on
+/// a line of its own (no empty line first: stderr is a pipe, so no progress bar was drawn), and
+/// leaves neither the output nor a temporary file. The signal goes 0.5 s after the scene has
+/// loaded (the `resolution:` line), so it lands in the BVH build or the render however loaded the
+/// machine is.
+fn signal_during_render_leaves_no_output_file(signal: &str) {
     use std::io::{BufRead, BufReader};
-    let dir = TempDir::new("ctrl-c");
+    let dir = TempDir::new(&format!("signal-{signal}"));
     let out = dir.0.join("x.png");
     let mut child = bin()
         .args(["render", &million(), "-o", out.to_str().unwrap()])
@@ -243,7 +244,7 @@ fn ctrl_c_during_render_leaves_no_output_file() {
     std::thread::sleep(Duration::from_millis(500));
     let sent = Instant::now();
     let kill = Command::new("kill")
-        .args(["-INT", &child.id().to_string()])
+        .args([&format!("-{signal}"), &child.id().to_string()])
         .status()
         .unwrap();
     assert!(kill.success());
@@ -253,7 +254,7 @@ fn ctrl_c_during_render_leaves_no_output_file() {
         }
         if sent.elapsed() > Duration::from_secs(5) {
             let _ = child.kill();
-            panic!("still running 5 s after SIGINT");
+            panic!("still running 5 s after SIG{signal}");
         }
         std::thread::sleep(Duration::from_millis(20));
     };
@@ -263,12 +264,29 @@ fn ctrl_c_during_render_leaves_no_output_file() {
         child.stderr.take().unwrap().read_to_string(&mut s).unwrap();
         s
     };
-    assert_eq!(status.code(), Some(130), "{status:?}: {e}");
+    assert_eq!(status.code(), Some(130), "SIG{signal}: {status:?}: {e}");
     assert!(
-        e.contains("error: interrupted;") && e.contains("was not written"),
-        "{e}"
+        e.starts_with("error: interrupted;") && e.contains("was not written"),
+        "SIG{signal}: {e:?}"
     );
     assert!(dir.entries().is_empty(), "left behind: {:?}", dir.entries());
+}
+
+#[test]
+fn ctrl_c_during_render_leaves_no_output_file() {
+    signal_during_render_leaves_no_output_file("INT");
+}
+
+/// Issue 13 item 2: SIGTERM (exit 143) and SIGHUP (exit 129) used to end the process without the
+/// handler, so a signal during the write stranded `.x.png.PID.tmp`.
+#[test]
+fn sigterm_during_render_is_handled_like_ctrl_c() {
+    signal_during_render_leaves_no_output_file("TERM");
+}
+
+#[test]
+fn sighup_during_render_is_handled_like_ctrl_c() {
+    signal_during_render_leaves_no_output_file("HUP");
 }
 
 // ---------------------------------------------------------------------------------------------
@@ -311,4 +329,285 @@ fn images_and_ray_counts_are_identical_across_thread_counts_and_runs() {
             }
         }
     }
+}
+
+// ---------------------------------------------------------------------------------------------
+// Issue 13: twelve promises broken by adversarial input, one regression test each (the item
+// number is in the test's comment).
+
+/// A small valid scene for the library-level tests: one diffuse sphere, one light.
+fn tiny_scene(camera_extra: &str, body: &str) -> String {
+    format!(
+        "[camera]\nposition = [0, 1, -6]\nlook_at = [0, 0.5, 0]\nvfov = 40\nwidth = 24\nheight = 16\n\
+         {camera_extra}\n\
+         [[materials]]\nkind = \"diffuse\"\ncolor = [0.8, 0.2, 0.2]\n\
+         [[lights]]\nposition = [4, 6, -4]\nintensity = 60\n\
+         [[spheres]]\ncenter = [0, 0.5, 0]\nradius = 0.5\nmaterial = 0\n{body}"
+    )
+}
+
+fn load_err(text: &str) -> String {
+    match scene::load_str(text, "t.toml", Path::new("/nonexistent")) {
+        Ok(_) => panic!("accepted:\n{text}"),
+        Err(e) => e.to_string(),
+    }
+}
+
+/// Item 1: parsing takes about 41 B per byte of TOML, so a scene file is refused from its size
+/// before it is read: a 2 MB file of inline spheres under `--max-memory 40M` (82 MB to parse).
+/// Its spheres alone (35 k × 176 B) fit, so the old check after parsing accepted it.
+#[test]
+fn large_scene_toml_is_refused_from_its_size_before_parsing() {
+    let dir = TempDir::new("big-toml");
+    let mut text = tiny_scene("", "");
+    while text.len() < 2_000_000 {
+        text += "[[spheres]]\ncenter = [1.5, 0.5, 2.25]\nradius = 0.25\nmaterial = 0\n";
+    }
+    let path = dir.0.join("big.toml");
+    std::fs::write(&path, &text).unwrap();
+    let o = bin()
+        .args(["info", path.to_str().unwrap(), "--max-memory", "40M"])
+        .output()
+        .unwrap();
+    let e = stderr(&o);
+    assert_eq!(o.status.code(), Some(2), "{e}");
+    assert!(e.contains("of scene TOML × 41 B to parse"), "{e}");
+    assert!(e.contains("--max-memory is 40.0 MiB"), "{e}");
+    assert!(e.contains("sphere list ([[sphere_lists]]"), "{e}");
+    // Control: with room to parse, the same file loads.
+    let o = bin()
+        .args(["info", path.to_str().unwrap(), "--max-memory", "200M"])
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", stderr(&o));
+}
+
+/// Item 3: `render s.pfm -o s.pfm` destroyed the scene. An output that is the scene file, or
+/// (through a hard link, so compared by device and inode) a sphere list the scene reads, is
+/// refused, and the input is left as it was.
+#[test]
+fn output_that_is_an_input_file_is_refused_and_the_input_kept() {
+    let dir = TempDir::new("out-is-input");
+    let scene_path = dir.0.join("s.pfm");
+    std::fs::write(&scene_path, tiny_scene("", "")).unwrap();
+    let before = std::fs::read(&scene_path).unwrap();
+    let p = scene_path.to_str().unwrap();
+    let o = bin().args(["render", p, "-o", p]).output().unwrap();
+    let e = stderr(&o);
+    assert_eq!(o.status.code(), Some(2), "{e}");
+    assert!(e.contains("the output is the scene file"), "{e}");
+    assert_eq!(std::fs::read(&scene_path).unwrap(), before);
+
+    let list = dir.0.join("list.txt");
+    std::fs::write(&list, "1 0.5 1 0.25 0\n").unwrap();
+    let linked = dir.0.join("linked.png");
+    std::fs::hard_link(&list, &linked).unwrap();
+    let scene2 = dir.0.join("s.toml");
+    std::fs::write(
+        &scene2,
+        tiny_scene("", "[[sphere_lists]]\npath = \"list.txt\"\n"),
+    )
+    .unwrap();
+    let o = bin()
+        .args(["render", scene2.to_str().unwrap(), "-o"])
+        .arg(&linked)
+        .output()
+        .unwrap();
+    let e = stderr(&o);
+    assert_eq!(o.status.code(), Some(2), "{e}");
+    assert!(
+        e.contains("the output is a sphere list the scene reads"),
+        "{e}"
+    );
+    assert_eq!(std::fs::read(&list).unwrap(), b"1 0.5 1 0.25 0\n");
+    // Control: a different output name renders.
+    let o = bin()
+        .args(["render", scene2.to_str().unwrap(), "--quiet", "-o"])
+        .arg(dir.0.join("fine.png"))
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", stderr(&o));
+}
+
+/// Item 4: the temporary name added about 11 bytes, so a valid 250-byte output name failed with
+/// "File name too long".
+#[test]
+fn output_name_near_name_max_is_written() {
+    let dir = TempDir::new("long-name");
+    let scene_path = dir.0.join("s.toml");
+    std::fs::write(&scene_path, tiny_scene("", "")).unwrap();
+    for len in [245, 251] {
+        let name = format!("{}.png", "a".repeat(len - 4));
+        let o = bin()
+            .args(["render", scene_path.to_str().unwrap(), "--quiet", "-o"])
+            .arg(dir.0.join(&name))
+            .output()
+            .unwrap();
+        assert!(o.status.success(), "{len}: {}", stderr(&o));
+        assert!(dir.0.join(&name).is_file());
+    }
+    assert_eq!(dir.entries().len(), 3, "{:?}", dir.entries());
+}
+
+/// Item 6: derived values are checked, not only inputs: a grid whose last centre overflows f32
+/// (spacing 3e38 × 2) used to hide the valid sphere at the origin, and a radius of 3e38 (r² = inf)
+/// was an invisible sphere. Both are refused; a field reaching past f32 too.
+#[test]
+fn derived_values_that_overflow_f32_are_refused() {
+    let grid = "[[generators]]\nkind = \"grid\"\ncounts = [3, 1, 1]\nspacing = 3e38\nradius = 1\nmaterials = [0]\n";
+    let e = load_err(&tiny_scene("", grid));
+    assert!(e.contains("beyond the f32 range"), "{e}");
+    let big = tiny_scene("", "").replace("radius = 0.5", "radius = 3e38");
+    let e = load_err(&big);
+    assert!(
+        e.contains("radius = 300000000000000000000000000000000000000 is too large"),
+        "{e}"
+    );
+    let field = "[[generators]]\nkind = \"field\"\ncount = 100\nspacing = 1e38\nmirror_fraction = 0\ndiffuse_materials = [0]\n";
+    let e = load_err(&tiny_scene("", field));
+    assert!(
+        e.contains("beyond the f32 range") || e.contains("too large"),
+        "{e}"
+    );
+    // Control: the same grid at a sane spacing loads, every centre finite.
+    let ok = scene::load_str(
+        &tiny_scene("", &grid.replace("3e38", "3")),
+        "t.toml",
+        Path::new("/nonexistent"),
+    )
+    .unwrap();
+    assert_eq!(ok.spheres.len(), 4);
+}
+
+/// Item 7: the length of `up` changed the image (f32 cross product of the raw vector): 1e20 changed
+/// every pixel and 1e-30 gave a blank frame. Normalized in f64 on load, all three render the
+/// same bits.
+#[test]
+fn camera_up_length_does_not_change_the_image() {
+    let bits = |up: &str| {
+        let s = scene::load_str(
+            &tiny_scene(&format!("up = {up}"), ""),
+            "t.toml",
+            Path::new("/nonexistent"),
+        )
+        .unwrap();
+        let (fb, _) = render::render(&accel(s), Mode::Packet, &|| {});
+        pixel_bits(&fb)
+    };
+    let unit = bits("[0, 1, 0]");
+    assert!(unit.iter().any(|p| p[0] != 0), "the control image is black");
+    assert!(bits("[0, 1e20, 0]") == unit, "up = 1e20 changed the image");
+    assert!(
+        bits("[0, 1e-30, 0]") == unit,
+        "up = 1e-30 changed the image"
+    );
+}
+
+/// Item 9: a count above 2^63 − 1 was told to "keep radius_max at or below -1447.65" (the rounding
+/// margin of an absurd field); it now gets the memory / primitive-id message.
+#[test]
+fn count_above_i64_max_gets_the_memory_message() {
+    let field = "[[generators]]\nkind = \"field\"\ncount = 10000000000000000000\nmirror_fraction = 0\ndiffuse_materials = [0]\n";
+    let e = load_err(&tiny_scene("", field));
+    assert!(
+        e.contains("would need about") || e.contains("a primitive id can name"),
+        "{e}"
+    );
+    assert!(!e.contains("at or below -"), "{e}");
+}
+
+/// Item 10: `--max-memory 1` on whitted.toml said "0 spheres × 176 B + 2.0 KiB of sphere-list
+/// text + 0 pixels": the scene file's size was reported as a sphere list. Before parsing, the
+/// message names the scene text; after it, the scene's real counts (7 spheres, 640×360).
+#[test]
+fn memory_message_describes_the_scene_it_refuses() {
+    let whitted = scenes_dir().join("whitted.toml");
+    let run = |cap: &str| {
+        let o = bin()
+            .args(["info", whitted.to_str().unwrap(), "--max-memory", cap])
+            .output()
+            .unwrap();
+        assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+        stderr(&o)
+    };
+    let e = run("1");
+    assert!(e.contains("of scene TOML × 41 B to parse"), "{e}");
+    assert!(
+        !e.contains("0 spheres") && !e.contains("sphere-list"),
+        "{e}"
+    );
+    let e = run("1M");
+    assert!(e.contains("7 spheres × 176 B"), "{e}");
+    assert!(e.contains("230400 pixels × 36 B"), "{e}");
+    assert!(
+        !e.contains("sphere-list") && !e.contains("scene TOML"),
+        "{e}"
+    );
+}
+
+/// Item 11: a UTF-8 byte-order mark before the first line gave "cannot parse `0` as a number".
+#[test]
+fn sphere_list_with_a_byte_order_mark_loads() {
+    let mut out = Spheres::default();
+    scene::sphere_list::parse_sphere_list(
+        "\u{feff}0 0.5 0 0.5 0\n1 2 3 4 0\n",
+        "bom.txt",
+        1,
+        &mut out,
+    )
+    .unwrap();
+    assert_eq!(out.len(), 2);
+    assert_eq!(out.cx[0], 0.0);
+    // Only a leading one: elsewhere it is still a bad character, named with its line.
+    let e = scene::sphere_list::parse_sphere_list(
+        "0 0 0 1 0\n\u{feff}1 2 3 4 0\n",
+        "bom.txt",
+        1,
+        &mut out,
+    )
+    .unwrap_err()
+    .to_string();
+    assert!(e.contains("bom.txt:2"), "{e}");
+}
+
+/// Item 12: `wavetrace info SCENE | head -1` panicked ("failed printing to stdout: Broken pipe",
+/// exit 101, a backtrace). Here the reader closes the pipe before `info` prints anything (the
+/// million-sphere scene takes far longer to load than the close); the process must end by
+/// SIGPIPE, as `cat` does, with nothing on stderr.
+#[test]
+fn info_into_a_closed_pipe_ends_quietly() {
+    let mut child = bin()
+        .args(["info", &million()])
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    drop(child.stdout.take());
+    let o = child.wait_with_output().unwrap();
+    let e = stderr(&o);
+    assert!(!e.contains("panicked") && !e.contains("Broken pipe"), "{e}");
+    assert_ne!(o.status.code(), Some(101), "{e}");
+    #[cfg(unix)]
+    {
+        use std::os::unix::process::ExitStatusExt;
+        assert_eq!(
+            o.status.signal(),
+            Some(13),
+            "want SIGPIPE: {:?}: {e}",
+            o.status
+        );
+    }
+}
+
+/// Smaller item: an error snippet echoed the whole source line, megabytes for a generated file.
+/// The echo is cut around the column, which stays marked.
+#[test]
+fn error_snippet_of_a_megabyte_line_is_short() {
+    let mut text = tiny_scene("", "");
+    text += "[[planes]]\nnormal = [0, 1, 0]\nmaterial = 0\nx = [";
+    text += &"1, ".repeat(300_000);
+    text += "]\n";
+    let e = load_err(&text);
+    assert!(e.len() < 1000, "{} bytes of message", e.len());
+    assert!(e.contains("t.toml:") && e.contains('^'), "{e}");
 }

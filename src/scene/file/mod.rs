@@ -12,7 +12,7 @@ mod shapes;
 use shapes::*;
 
 use super::budget::{self, Estimate};
-use super::check::{Check, color3, finite, finite3, non_negative, positive};
+use super::check::{self, Check, color3, finite, finite3, non_negative, positive, reflectance3};
 use super::generate::{self, FieldParams, GridParams};
 use super::mesh::{self, MAX_ICOSPHERE_SUBDIVISIONS, MAX_TORUS_STEPS, MeshData, Transform};
 use super::sphere_list;
@@ -93,7 +93,7 @@ impl Parsed<'_> {
     }
 
     /// The `path` of every sphere list and the `obj` of every mesh, as written.
-    fn input_paths(&self) -> (Vec<&Path>, Vec<&Path>) {
+    pub fn input_paths(&self) -> (Vec<&Path>, Vec<&Path>) {
         let lists = self.def.sphere_lists.iter();
         let objs = self.def.meshes.iter();
         (
@@ -119,6 +119,7 @@ impl Parsed<'_> {
                 .planned_triangles()
                 .saturating_add(obj_bytes / budget::OBJ_BYTES_PER_TRIANGLE),
             pixels: width as u64 * height as u64,
+            ..Estimate::default()
         }
     }
 
@@ -187,7 +188,12 @@ fn line_col(text: &str, offset: usize) -> (usize, usize) {
     (line, before[line_start..].chars().count() + 1)
 }
 
-/// The offending line with carets under the span, rustc style.
+/// Characters of the offending line echoed on each side of the error's column: a generated scene
+/// can put megabytes on one line, which must not all be copied to stderr.
+const SNIPPET_CONTEXT: usize = 60;
+
+/// The offending line with carets under the span, rustc style; a long line is cut to
+/// [`SNIPPET_CONTEXT`] characters either side of the column, with `...` where it was cut.
 fn snippet(text: &str, span: &Range<usize>) -> String {
     let start = text.floor_char_boundary(span.start.min(text.len()));
     let (line, col) = line_col(text, start);
@@ -196,10 +202,20 @@ fn snippet(text: &str, span: &Range<usize>) -> String {
     let source = text[line_start..line_end].trim_end_matches('\r');
     let end = text.floor_char_boundary(span.end.clamp(start, line_end));
     let width = text[start..end].chars().count().max(1);
+    // The window of characters shown, in characters of `source`.
+    let first = (col - 1).saturating_sub(SNIPPET_CONTEXT);
+    let total = source.chars().count();
+    let last = (col - 1 + SNIPPET_CONTEXT).min(total);
+    let shown: String = source.chars().skip(first).take(last - first).collect();
+    let (pre, post) = (
+        if first > 0 { "..." } else { "" },
+        if last < total { "..." } else { "" },
+    );
+    let width = width.min(last.saturating_sub(col - 1)).max(1);
     let gutter = " ".repeat(line.to_string().len());
     format!(
-        "{gutter} |\n{line} | {source}\n{gutter} | {}{}",
-        " ".repeat(col - 1),
+        "{gutter} |\n{line} | {pre}{shown}{post}\n{gutter} | {}{}",
+        " ".repeat(col - 1 - first + pre.len()),
         "^".repeat(width)
     )
 }
@@ -323,7 +339,7 @@ impl<'a> Builder<'a> {
             let item = format!("materials[{i}]");
             let span = m.span();
             let m = m.get_ref();
-            let color = color3("color", m.color).map_err(|e| self.err(&span, &item, e))?;
+            let color = reflectance3("color", m.color).map_err(|e| self.err(&span, &item, e))?;
             let kind = match m.kind {
                 KindDef::Diffuse => MaterialKind::Diffuse,
                 KindDef::Mirror => MaterialKind::Mirror,
@@ -359,11 +375,10 @@ impl<'a> Builder<'a> {
             let span = s.span();
             let s = s.get_ref();
             let (center, radius, material) = (|| {
-                Ok((
-                    finite3("center", s.center)?,
-                    positive("radius", s.radius)?,
-                    self.resolve("material", &s.material)?,
-                ))
+                let center = finite3("center", s.center)?;
+                let radius = check::radius("radius", s.radius)?;
+                check::sphere_bounds("the sphere", s.center, s.radius)?;
+                Ok((center, radius, self.resolve("material", &s.material)?))
             })()
             .map_err(|e: String| self.err(&span, &format!("spheres[{i}]"), e))?;
             spheres.push(center, radius, material);
@@ -577,6 +592,9 @@ impl<'a> Builder<'a> {
                     return Err(format!("{name} must be in 1..={MAX_RESOLUTION}, got {v}"));
                 }
             }
+            // Normalized here in f64: the camera crosses `up` in f32, where a length of 1e20 or
+            // 1e-30 changes the rounding of every pixel's basis, or underflows to a blank frame.
+            let up = up64.map(|c| (c / up_len) as f32);
             Ok(Camera {
                 position,
                 look_at,

@@ -43,11 +43,11 @@ pub(super) struct MeshDef {
     pub(super) minor_radius: Option<f64>,
     pub(super) segments: Option<u32>,
     pub(super) rings: Option<u32>,
-    #[serde(default)]
+    #[serde(default, deserialize_with = "exact")]
     pub(super) translate: [f64; 3],
     #[serde(default = "one")]
     pub(super) scale: f64,
-    #[serde(default)]
+    #[serde(default, deserialize_with = "exact")]
     pub(super) rotate: [f64; 3],
     pub(super) material: MaterialRef,
     #[serde(default)]
@@ -88,9 +88,11 @@ pub(super) fn one_u64() -> u64 {
 #[derive(Deserialize)]
 #[serde(deny_unknown_fields)]
 pub(super) struct CameraDef {
+    #[serde(deserialize_with = "exact")]
     pub(super) position: [f64; 3],
+    #[serde(deserialize_with = "exact")]
     pub(super) look_at: [f64; 3],
-    #[serde(default = "default_up")]
+    #[serde(default = "default_up", deserialize_with = "exact")]
     pub(super) up: [f64; 3],
     pub(super) vfov: f64,
     pub(super) width: u32,
@@ -101,6 +103,7 @@ pub(super) struct CameraDef {
 #[serde(deny_unknown_fields)]
 pub(super) struct RenderDef {
     pub(super) max_depth: Option<u32>,
+    #[serde(default, deserialize_with = "exact_opt")]
     pub(super) background: Option<[f64; 3]>,
     pub(super) sphere_formula: Option<SphereFormula>,
     pub(super) offset: Option<OffsetKind>,
@@ -121,14 +124,16 @@ pub(super) enum KindDef {
 pub(super) struct MaterialDef {
     pub(super) name: Option<String>,
     pub(super) kind: KindDef,
+    #[serde(deserialize_with = "exact")]
     pub(super) color: [f64; 3],
 }
 
 #[derive(Deserialize)]
 #[serde(deny_unknown_fields)]
 pub(super) struct LightDef {
+    #[serde(deserialize_with = "exact")]
     pub(super) position: [f64; 3],
-    #[serde(default = "white")]
+    #[serde(default = "white", deserialize_with = "exact")]
     pub(super) color: [f64; 3],
     pub(super) intensity: f64,
 }
@@ -136,6 +141,7 @@ pub(super) struct LightDef {
 #[derive(Deserialize)]
 #[serde(deny_unknown_fields)]
 pub(super) struct SphereDef {
+    #[serde(deserialize_with = "exact")]
     pub(super) center: [f64; 3],
     pub(super) radius: f64,
     pub(super) material: MaterialRef,
@@ -144,6 +150,7 @@ pub(super) struct SphereDef {
 #[derive(Deserialize)]
 #[serde(deny_unknown_fields)]
 pub(super) struct PlaneDef {
+    #[serde(deserialize_with = "exact")]
     pub(super) normal: [f64; 3],
     #[serde(default)]
     pub(super) offset: f64,
@@ -179,18 +186,19 @@ pub(super) struct FieldDef {
     #[serde(default)]
     pub(super) mirror_materials: Vec<MaterialRef>,
     pub(super) ground_material: Option<MaterialRef>,
-    #[serde(default)]
+    #[serde(default, deserialize_with = "exact")]
     pub(super) center: [f64; 2],
 }
 
 #[derive(Deserialize)]
 #[serde(deny_unknown_fields)]
 pub(super) struct GridDef {
+    #[serde(deserialize_with = "exact")]
     pub(super) counts: [u32; 3],
     #[serde(default = "one")]
     pub(super) spacing: f64,
     pub(super) radius: f64,
-    #[serde(default)]
+    #[serde(default, deserialize_with = "exact")]
     pub(super) origin: [f64; 3],
     pub(super) materials: Vec<MaterialRef>,
 }
@@ -222,4 +230,55 @@ impl<'de> Deserialize<'de> for MaterialRef {
         }
         d.deserialize_any(V)
     }
+}
+
+/// Reads an array of exactly `N` elements: `serde`'s own `[T; N]` refuses too few but silently
+/// drops extra ones (`center = [1, 2, 3, 99]`, `color = [0.8, 0.1, 0.1, nan]`), so a typo or a
+/// misplaced value would be ignored.
+pub(super) fn exact<'de, D, T, const N: usize>(d: D) -> std::result::Result<[T; N], D::Error>
+where
+    D: Deserializer<'de>,
+    T: Deserialize<'de>,
+{
+    struct V<T, const N: usize>(std::marker::PhantomData<T>);
+    impl<'de, T: Deserialize<'de>, const N: usize> Visitor<'de> for V<T, N> {
+        type Value = [T; N];
+        fn expecting(&self, f: &mut std::fmt::Formatter) -> std::fmt::Result {
+            write!(f, "an array of exactly {N} numbers")
+        }
+        fn visit_seq<A: de::SeqAccess<'de>>(
+            self,
+            mut seq: A,
+        ) -> std::result::Result<[T; N], A::Error> {
+            let mut items = Vec::with_capacity(N);
+            while items.len() < N {
+                match seq.next_element()? {
+                    Some(x) => items.push(x),
+                    None => return Err(de::Error::invalid_length(items.len(), &self)),
+                }
+            }
+            let mut extra = 0;
+            while seq.next_element::<de::IgnoredAny>()?.is_some() {
+                extra += 1;
+            }
+            if extra > 0 {
+                return Err(de::Error::invalid_length(N + extra, &self));
+            }
+            Ok(items
+                .try_into()
+                .unwrap_or_else(|_| unreachable!("exactly N items were read")))
+        }
+    }
+    d.deserialize_seq(V::<T, N>(std::marker::PhantomData))
+}
+
+/// [`exact`] for an optional field (used with `#[serde(default)]`).
+pub(super) fn exact_opt<'de, D, T, const N: usize>(
+    d: D,
+) -> std::result::Result<Option<[T; N]>, D::Error>
+where
+    D: Deserializer<'de>,
+    T: Deserialize<'de>,
+{
+    exact(d).map(Some)
 }
