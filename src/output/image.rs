@@ -199,6 +199,32 @@ pub fn write_framebuffer(path: &Path, fb: &Framebuffer) -> Result<()> {
 mod tests {
     use super::*;
 
+    /// `accuracy` and `bench --scaling` write their report all or none: when one file cannot be
+    /// written (here its directory is missing, as a full disk fails a write), none is left.
+    #[test]
+    fn write_all_atomic_writes_all_or_none() {
+        let dir =
+            std::env::temp_dir().join(format!("wavetrace-all-or-none-{}", std::process::id()));
+        fs::create_dir_all(&dir).unwrap();
+        let files = [
+            (dir.join("a.md"), &b"a"[..]),
+            (dir.join("missing/b.png"), &b"b"[..]),
+        ];
+        assert!(write_all_atomic(&files).is_err());
+        let left: Vec<_> = fs::read_dir(&dir)
+            .unwrap()
+            .map(|e| e.unwrap().path())
+            .collect();
+        assert!(left.is_empty(), "left behind: {left:?}");
+        let ok = [
+            (dir.join("a.md"), &b"a"[..]),
+            (dir.join("b.png"), &b"b"[..]),
+        ];
+        write_all_atomic(&ok).unwrap();
+        assert_eq!(fs::read(dir.join("b.png")).unwrap(), b"b");
+        fs::remove_dir_all(&dir).unwrap();
+    }
+
     #[test]
     fn temp_name_stays_within_name_max() {
         for len in [2, 200, 240, 245, 250] {

@@ -187,15 +187,44 @@ fn bad_size(s: &str) -> String {
     format!("{s}: expected a size in bytes, such as 1000000, 512M or 2G")
 }
 
-/// The memory a render may use: the smaller of what is available and `max_memory`, naming which.
+/// The memory a render may use: the smallest of what is available, the process's address-space
+/// limit (`ulimit -v`) and `max_memory`, naming which.
 fn budget(max_memory: Option<u64>) -> Option<(u64, String)> {
     let avail =
         available_memory_bytes().map(|a| (a, format!("only {} is available", format_bytes(a))));
+    let rlimit = address_space_limit().map(|l| {
+        (
+            l,
+            format!("the address-space limit (ulimit -v) is {}", format_bytes(l)),
+        )
+    });
     let cap = max_memory.map(|m| (m, format!("--max-memory is {}", format_bytes(m))));
-    match (avail, cap) {
-        (Some(a), Some(c)) => Some(if c.0 <= a.0 { c } else { a }),
-        (a, c) => a.or(c),
+    // `min_by_key` keeps the first of equal limits: name `--max-memory` when it is the limit.
+    [cap, rlimit, avail]
+        .into_iter()
+        .flatten()
+        .min_by_key(|(b, _)| *b)
+}
+
+/// `RLIMIT_AS`, the address-space limit `ulimit -v` sets: past it an allocation fails and Rust
+/// aborts (exit 134), so it is a limit like the available memory. `None` when unlimited or not
+/// Unix.
+fn address_space_limit() -> Option<u64> {
+    #[cfg(unix)]
+    {
+        let mut r = libc::rlimit {
+            rlim_cur: 0,
+            rlim_max: 0,
+        };
+        // SAFETY: `getrlimit` only writes the struct it is given.
+        let ok = unsafe { libc::getrlimit(libc::RLIMIT_AS, &mut r) } == 0;
+        // `rlim_t` is u64 on Linux but not on every Unix.
+        #[allow(clippy::unnecessary_cast)]
+        let limit = r.rlim_cur as u64;
+        (ok && r.rlim_cur != libc::RLIM_INFINITY).then_some(limit)
     }
+    #[cfg(not(unix))]
+    None
 }
 
 /// Refuses `estimate` when it exceeds the memory available or `max_memory`; `what` names the

@@ -374,6 +374,28 @@ fn large_scene_toml_is_refused_from_its_size_before_parsing() {
     assert!(e.contains("of scene TOML × 41 B to parse"), "{e}");
     assert!(e.contains("--max-memory is 40.0 MiB"), "{e}");
     assert!(e.contains("sphere list ([[sphere_lists]]"), "{e}");
+    // Under `ulimit -v` (here 97.6 MiB, below the 123 MB a 3 MB file takes to parse) the same
+    // check uses the address-space limit; it used to abort with exit 134.
+    while text.len() < 3_000_000 {
+        text += "[[spheres]]\ncenter = [1.5, 0.5, 2.25]\nradius = 0.25\nmaterial = 0\n";
+    }
+    let big = dir.0.join("bigger.toml");
+    std::fs::write(&big, &text).unwrap();
+    let o = Command::new("sh")
+        .arg("-c")
+        .arg(format!(
+            "ulimit -v 100000 && exec '{}' info '{}'",
+            env!("CARGO_BIN_EXE_wavetrace"),
+            big.display()
+        ))
+        .output()
+        .unwrap();
+    let e = stderr(&o);
+    assert_eq!(o.status.code(), Some(2), "{e}");
+    assert!(
+        e.contains("the address-space limit (ulimit -v) is 97.7 MiB"),
+        "{e}"
+    );
     // Control: with room to parse, the same file loads.
     let o = bin()
         .args(["info", path.to_str().unwrap(), "--max-memory", "200M"])
@@ -610,4 +632,61 @@ fn error_snippet_of_a_megabyte_line_is_short() {
     let e = load_err(&text);
     assert!(e.len() < 1000, "{} bytes of message", e.len());
     assert!(e.contains("t.toml:") && e.contains('^'), "{e}");
+}
+
+/// The check of the `generators` fuzz target: a scene the loader accepts has finite centres, radii
+/// and r², and renders finite pixels in the packet path and the f32 reference. Returns what broke.
+fn generator_scene_violation(data: &[u8]) -> Option<String> {
+    let text = scene::load::fuzz_generator_text(data);
+    let s = scene::load_str(&text, "fuzz.toml", Path::new("/nonexistent")).ok()?;
+    let sp = &s.spheres;
+    for i in 0..sp.len() {
+        let (c, r) = (sp.center(i), sp.r[i]);
+        if !c.iter().all(|v| v.is_finite()) || !(r * r).is_finite() {
+            return Some(format!("sphere {i}: centre {c:?}, radius {r}\n{text}"));
+        }
+    }
+    let a = accel(s);
+    for mode in [Mode::Packet, Mode::Reference] {
+        let (fb, _) = render::render(&a, mode, &|| {});
+        if !fb.pixels.iter().flatten().all(|v| v.is_finite()) {
+            return Some(format!("{}: a non-finite pixel\n{text}", mode.name()));
+        }
+    }
+    None
+}
+
+/// Issue 13 fuzz target `generators`, run deterministically: the regression corpus (grid and
+/// field parameters at and beyond the f32 limits, the hard cases of item 6) and 400 seeded
+/// random inputs. No NaN or inf reaches a centre, a radius or the framebuffer.
+#[test]
+fn fuzz_regressions_generators_keep_every_value_finite() {
+    let mut bad: Vec<String> = regression_inputs("generators")
+        .iter()
+        .filter_map(|(p, bytes)| {
+            generator_scene_violation(bytes).map(|v| format!("{}: {v}", p.display()))
+        })
+        .collect();
+    let mut rng = crate::common::Rng::new(13);
+    for k in 0..400 {
+        let bytes: Vec<u8> = (0..8).map(|_| rng.next_u32() as u8).collect();
+        if let Some(v) = generator_scene_violation(&bytes) {
+            bad.push(format!("random input {k} {bytes:?}: {v}"));
+        }
+    }
+    assert!(bad.is_empty(), "{bad:#?}");
+    // The corpus exercises both outcomes: the overflowing cases are refused, the far field loads.
+    let loads = |name: &str| {
+        let bytes = std::fs::read(
+            Path::new(env!("CARGO_MANIFEST_DIR"))
+                .join("tests/fuzz_regressions/generators")
+                .join(name),
+        )
+        .unwrap();
+        let text = scene::load::fuzz_generator_text(&bytes);
+        scene::load_str(&text, "fuzz.toml", Path::new("/nonexistent")).is_ok()
+    };
+    assert!(!loads("grid_spacing_3e38.bin"));
+    assert!(!loads("grid_radius_3e38.bin"));
+    assert!(loads("field_spacing_1e18_loads.bin"));
 }
