@@ -83,6 +83,8 @@ pub trait Real:
     fn max(self, other: Self) -> Self;
     fn min(self, other: Self) -> Self;
     fn is_finite(self) -> bool;
+    /// `|v|² − r²` with no loss to cancellation at this precision's rounding (see the impls).
+    fn norm2_minus_sq(v: Self::V, r: Self) -> Self;
 
     #[inline]
     fn v(x: Self, y: Self, z: Self) -> Self::V {
@@ -160,6 +162,13 @@ impl Real for f32 {
     fn is_finite(self) -> bool {
         f32::is_finite(self)
     }
+    /// Evaluated in f64, where the squares of f32 values are exact, then rounded once: the
+    /// scalar twin of `simd::norm2_minus_sq`, in the same order `((x² + y²) + z²) − r²`.
+    #[inline]
+    fn norm2_minus_sq(v: Vec3A, r: f32) -> f32 {
+        let (x, y, z, r) = (v.x as f64, v.y as f64, v.z as f64, r as f64);
+        ((x * x + y * y) + z * z - r * r) as f32
+    }
 }
 
 impl Real for f64 {
@@ -205,5 +214,10 @@ impl Real for f64 {
     #[inline]
     fn is_finite(self) -> bool {
         f64::is_finite(self)
+    }
+    /// The f64 ground truth evaluates the same expression in its own precision.
+    #[inline]
+    fn norm2_minus_sq(v: DVec3, r: f64) -> f64 {
+        (v.x * v.x + v.y * v.y) + v.z * v.z - r * r
     }
 }

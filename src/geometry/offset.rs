@@ -122,3 +122,29 @@ pub fn offset8(p: Vec3x8, n: Vec3x8, scale: F8, mode: OffsetMode) -> Vec3x8 {
         OffsetMode::Epsilon(eps) => p + n * simd::splat(eps),
     }
 }
+
+/// Where a shadow ray from `origin` along the unit `dir` toward a light at distance `d` stops:
+/// `d − OFFSET_ERROR_ULPS · ε · (|O|∞ + d·|l|∞)`.
+///
+/// The rule: the segment ends short of the light by the error bound of the light's position in
+/// the ray's own coordinates — `d`, `l` and any occluder's `t` are each a few roundings at the
+/// magnitude `|O|∞ + d·|l|∞` (the same bound, and the same 4 ε, as the origin's offset above).
+/// So a surface through the light itself (within rounding) does not shadow it, while any
+/// occluder farther from the light than the bound does: a light inside a closed sphere of
+/// radius r is blocked whenever r exceeds the bound (4.8e-7 · scale: r = 1e-3 up to a scale of
+/// ~2000). It replaced the fixed fraction d·(1 − 1/4096), which let a sphere of r = 1e-3 around a
+/// light leak wherever d > 4.096.
+#[inline]
+pub fn shadow_tmax1<R: Real>(origin: R::V, dir: R::V, d: R) -> R {
+    let o = origin.x().abs().max(origin.y().abs()).max(origin.z().abs());
+    let l = dir.x().abs().max(dir.y().abs()).max(dir.z().abs());
+    d - R::from_f32(OFFSET_ERROR_ULPS) * R::EPSILON * (o + d * l)
+}
+
+/// The 8-wide `shadow_tmax1::<f32>`, lane for lane bit-identical.
+#[inline]
+pub fn shadow_tmax8(origin: Vec3x8, dir: Vec3x8, d: F8) -> F8 {
+    let o = simd::max(simd::max(origin.x.abs(), origin.y.abs()), origin.z.abs());
+    let l = simd::max(simd::max(dir.x.abs(), dir.y.abs()), dir.z.abs());
+    d - simd::splat(OFFSET_ERROR_ULPS) * simd::splat(f32::EPSILON) * (o + d * l)
+}

@@ -2,16 +2,15 @@
 //! `occluded1`/`occluded8` (any hit), robust by default.
 //!
 //! Robust form (Ray Tracing Gems, ch. 7, "Precision Improvements for Ray/Sphere Intersection"):
-//! with `f = O − C`, `a = d·d`, `b = −f·d` and `c = f·f − r²`,
+//! with `f = O − C`, `a = d·d`, `b = −f·d` and `c = f·f − r²` good to a few ε (re-evaluated in
+//! f64 where it cancels, `NORM_CANCELLATION`, so a camera 1 above r = 1e4 gets c = 20001, not
+//! 20000),
 //! - the discriminant is Hearn & Baker's `a·(r² − |f + (b/a)·d|²)`, which equals `b² − a·c` but does
-//!   not lose `r` to cancellation when the sphere is small and far away;
+//!   not lose `r` to cancellation when the sphere is small and far away; where `b² − a·c` itself
+//!   cancels at most one bit (`DISC_CANCELLATION`: every inside origin, and a huge sphere seen
+//!   from close by) it is used instead, being then exact to a few roundings;
 //! - the roots are `c/q` and `q/a` with `q = b + sign(b)·√disc` (Press et al.), so neither root is
 //!   formed by cancelling `b` against `√disc` near a huge sphere.
-//!
-//! When the origin is inside or on the sphere (`c ≤ 0`), `b² − a·c` is a sum of two
-//! non-negative terms and exact to rounding, whereas Hearn & Baker's `r² − |l|²` cancels down to
-//! `r²·(w·n)²` for rays leaving the surface at a grazing angle (60% error in t measured in
-//! tests/stability.rs); so the robust form uses `b² − a·c` there.
 //!
 //! The naive form (`b² − a·c` always, `(b ± √disc)/a`) is kept as a speed-against-error knob.
 
@@ -59,27 +58,37 @@ impl SphereRay8 {
     }
 }
 
-/// The nearest positive root of the ray/sphere quadratic, or `None` when the ray's line misses.
-/// The caller still checks `0 < t < tmax`: `t` may be ≤ 0 when the sphere lies behind.
-#[inline]
-pub fn sphere_t1<R: Real>(
+/// The two roots (near, far) of the ray/sphere quadratic and the terms shading reuses
+/// (`f = O − C`, `b`, `s = √disc`), or `None` when the ray's line misses. One function for the
+/// hit test and the shading, so that shading takes the very root the hit test took.
+#[inline(always)]
+fn roots1<R: Real>(
     o: R::V,
     d: R::V,
     pre: &SphereRay1<R>,
     c: R::V,
     r: R,
     formula: SphereFormula,
-) -> Option<R> {
+) -> Option<(R::V, R, R, R, R)> {
     let f = o - c;
     let b = -R::dot(f, d);
-    let cc = R::dot(f, f) - r * r;
-    let (tn, tf) = match formula {
+    match formula {
         SphereFormula::Robust => {
-            let disc = if cc <= R::ZERO {
-                b * b - pre.a * cc
+            let ff = R::dot(f, f);
+            let rr = r * r;
+            let c0 = ff - rr;
+            let cc = if c0.abs() < R::from_f32(NORM_CANCELLATION) * ff {
+                R::norm2_minus_sq(f, r)
+            } else {
+                c0
+            };
+            let bb = b * b;
+            let ac = pre.a * cc;
+            let disc = if ac < R::from_f32(DISC_CANCELLATION) * bb {
+                bb - ac
             } else {
                 let l = f + d * (b * pre.inv_a);
-                pre.a * (r * r - R::dot(l, l))
+                pre.a * (rr - R::dot(l, l))
             };
             if !(disc >= R::ZERO) {
                 return None;
@@ -88,23 +97,124 @@ pub fn sphere_t1<R: Real>(
             let q = if b >= R::ZERO { b + s } else { b - s };
             let t0 = cc / q;
             let t1 = q * pre.inv_a;
-            if t0 < t1 { (t0, t1) } else { (t1, t0) }
+            let (tn, tf) = if t0 < t1 { (t0, t1) } else { (t1, t0) };
+            Some((f, b, s, tn, tf))
         }
         SphereFormula::Naive => {
+            let cc = R::dot(f, f) - r * r;
             let disc = b * b - pre.a * cc;
             if !(disc >= R::ZERO) {
                 return None;
             }
             let s = disc.sqrt();
-            ((b - s) * pre.inv_a, (b + s) * pre.inv_a)
+            Some((f, b, s, (b - s) * pre.inv_a, (b + s) * pre.inv_a))
         }
-    };
+    }
+}
+
+/// `c = f·f − r²` is re-evaluated correctly rounded (`norm2_minus_sq`, in f64) only where the
+/// f32 form cancels more than one bit of `f·f` (`|c| < NORM_CANCELLATION · f·f`: the origin within
+/// ~0.3 |f| of the surface); elsewhere the f32 form is already good to ~4 ε. Always taking the
+/// f64 form cost 35% of the frame on million_spheres (CPU time per frame 140 → 190 ms, 2
+/// threads, same run); gated, the packet path takes it only when some lane needs it.
+const NORM_CANCELLATION: f32 = 0.5;
+
+/// `b² − a·c` is used where `a·c < DISC_CANCELLATION · b²`, so that it cancels at most one bit
+/// (this includes every origin inside the sphere, `c < 0`); Hearn & Baker's form elsewhere,
+/// where `b² ≈ a·c` (a small sphere far away). With `c` correctly rounded (`norm2_minus_sq`),
+/// `b² − a·c` is then good to a few ε, which Hearn & Baker's is not near a huge sphere: there `l`
+/// rounds at the sphere's scale, and for a camera 1 above r = 1e4 that cost t up to 1e-4
+/// relative near the horizon. Strict `<`, so that a degenerate ray (`a` and `b²` underflowing to
+/// 0) takes Hearn & Baker's form and its NaN, a miss, as before.
+const DISC_CANCELLATION: f32 = 0.5;
+
+/// The nearest positive root of the ray/sphere quadratic, or `None` when the ray's line misses.
+/// The caller still checks `0 < t < tmax`: `t` may be ≤ 0 when the sphere lies behind.
+#[inline(always)]
+pub fn sphere_t1<R: Real>(
+    o: R::V,
+    d: R::V,
+    pre: &SphereRay1<R>,
+    c: R::V,
+    r: R,
+    formula: SphereFormula,
+) -> Option<R> {
+    let (_, _, _, tn, tf) = roots1(o, d, pre, c, r, formula)?;
     Some(if tn > R::ZERO { tn } else { tf })
 }
 
-/// The 8-wide `sphere_t1`: the same operations in the same order. Lanes outside the returned mask
-/// missed the sphere's line (or were NaN) and their `t` is meaningless.
-#[inline]
+/// The 8-wide `roots1`: the same operations in the same order. Lanes outside the returned mask
+/// missed the sphere's line (or were NaN) and their roots are meaningless; when no lane is valid
+/// the other values are not computed (zero).
+// `inline(always)`: as a plain `#[inline]` function LLVM kept it out of line in `closest8`, and
+// returning its eight vectors through memory cost 17% of the frame on million_spheres (profiled;
+// CPU time per frame 127 → 150 ms, 2 threads).
+#[inline(always)]
+#[allow(clippy::type_complexity)]
+fn roots8(
+    o: Vec3x8,
+    d: Vec3x8,
+    pre: &SphereRay8,
+    c: Vec3x8,
+    r: F8,
+    formula: SphereFormula,
+) -> (Vec3x8, F8, F8, F8, F8, Mask8) {
+    let zero = simd::splat(0.0);
+    let f = o - c;
+    let b = -f.dot(d);
+    let (s, tn, tf, valid) = match formula {
+        SphereFormula::Robust => {
+            let ff = f.dot(f);
+            let rr = r * r;
+            let c0 = ff - rr;
+            let cancels = simd::lt(c0.abs(), simd::splat(NORM_CANCELLATION) * ff);
+            let cc = if simd::any(cancels) {
+                simd::select(cancels, simd::norm2_minus_sq(f, r), c0)
+            } else {
+                c0
+            };
+            let bb = b * b;
+            let ac = pre.a * cc;
+            let l = f + d * (b * pre.inv_a);
+            let hearn_baker = pre.a * (rr - l.dot(l));
+            let plain = simd::lt(ac, simd::splat(DISC_CANCELLATION) * bb);
+            let disc = simd::select(plain, bb - ac, hearn_baker);
+            let valid = simd::ge(disc, zero);
+            // Embree-style: mask, then leave early when no lane's line meets the sphere.
+            // (Dropping the early-out measured no different: million_spheres, 1 thread,
+            // 109–121 ms per frame either way.)
+            if simd::none(valid) {
+                return (f, b, zero, zero, zero, valid);
+            }
+            let s = simd::sqrt(disc);
+            let q = simd::select(simd::ge(b, zero), b + s, b - s);
+            let t0 = cc / q;
+            let t1 = q * pre.inv_a;
+            let near0 = simd::lt(t0, t1);
+            (
+                s,
+                simd::select(near0, t0, t1),
+                simd::select(near0, t1, t0),
+                valid,
+            )
+        }
+        SphereFormula::Naive => {
+            let cc = f.dot(f) - r * r;
+            let disc = b * b - pre.a * cc;
+            let valid = simd::ge(disc, zero);
+            if simd::none(valid) {
+                return (f, b, zero, zero, zero, valid);
+            }
+            let s = simd::sqrt(disc);
+            (s, (b - s) * pre.inv_a, (b + s) * pre.inv_a, valid)
+        }
+    };
+    (f, b, s, tn, tf, valid)
+}
+
+/// The 8-wide `sphere_t1`. Lanes outside the returned mask missed the sphere's line (or were
+/// NaN) and their `t` is meaningless.
+#[inline(always)] // out of line it cost as much as `roots8` did (see there)
 pub fn sphere_t8(
     o: Vec3x8,
     d: Vec3x8,
@@ -113,45 +223,8 @@ pub fn sphere_t8(
     r: F8,
     formula: SphereFormula,
 ) -> (F8, Mask8) {
-    let zero = simd::splat(0.0);
-    let f = o - c;
-    let b = -f.dot(d);
-    let cc = f.dot(f) - r * r;
-    let (tn, tf, valid) = match formula {
-        SphereFormula::Robust => {
-            let l = f + d * (b * pre.inv_a);
-            let outside = pre.a * (r * r - l.dot(l));
-            let inside = b * b - pre.a * cc;
-            let disc = simd::select(simd::le(cc, zero), inside, outside);
-            let valid = simd::ge(disc, zero);
-            // Embree-style: mask, then leave early when no lane's line meets the sphere.
-            // (Dropping the early-out measured no different: million_spheres, 1 thread,
-            // 109–121 ms per frame either way.)
-            if simd::none(valid) {
-                return (zero, valid);
-            }
-            let s = simd::sqrt(disc);
-            let q = simd::select(simd::ge(b, zero), b + s, b - s);
-            let t0 = cc / q;
-            let t1 = q * pre.inv_a;
-            let near0 = simd::lt(t0, t1);
-            (
-                simd::select(near0, t0, t1),
-                simd::select(near0, t1, t0),
-                valid,
-            )
-        }
-        SphereFormula::Naive => {
-            let disc = b * b - pre.a * cc;
-            let valid = simd::ge(disc, zero);
-            if simd::none(valid) {
-                return (zero, valid);
-            }
-            let s = simd::sqrt(disc);
-            ((b - s) * pre.inv_a, (b + s) * pre.inv_a, valid)
-        }
-    };
-    (simd::select(simd::gt(tn, zero), tn, tf), valid)
+    let (_, _, _, tn, tf, valid) = roots8(o, d, pre, c, r, formula);
+    (simd::select(simd::gt(tn, simd::splat(0.0)), tn, tf), valid)
 }
 
 #[inline]
@@ -187,7 +260,7 @@ pub fn intersect1<R: Real>(
 }
 
 /// `intersect1` with the per-ray terms already computed (what traversal calls).
-#[inline]
+#[inline(always)]
 pub fn intersect1_pre<R: Real>(
     ray: &Ray1<R>,
     pre: &SphereRay1<R>,
@@ -213,7 +286,7 @@ pub fn intersect8(p: &RayPacket8, s: &Spheres, i: usize, formula: SphereFormula,
 }
 
 /// `intersect8` with the per-ray terms already computed (what traversal calls).
-#[inline]
+#[inline(always)]
 pub fn intersect8_pre(
     p: &RayPacket8,
     pre: &SphereRay8,
@@ -241,7 +314,7 @@ pub fn occluded1<R: Real>(ray: &Ray1<R>, s: &Spheres, i: usize, formula: SphereF
 }
 
 /// `occluded1` with the per-ray terms already computed.
-#[inline]
+#[inline(always)]
 pub fn occluded1_pre<R: Real>(
     ray: &Ray1<R>,
     pre: &SphereRay1<R>,
@@ -260,7 +333,7 @@ pub fn occluded8(p: &RayPacket8, s: &Spheres, i: usize, formula: SphereFormula) 
 }
 
 /// `occluded8` with the per-ray terms already computed.
-#[inline]
+#[inline(always)]
 pub fn occluded8_pre(
     p: &RayPacket8,
     pre: &SphereRay8,
@@ -276,16 +349,90 @@ pub fn occluded8_pre(
     )
 }
 
-/// The outward unit normal at hit point `p` of sphere `i`: `(P − C) / r`.
+/// Where the hit of `ray` on sphere `i` lies and the sphere's unit normal there, facing the
+/// incoming ray (as a plane's does): `(point, normal)`.
+///
+/// The normal is the hit's offset from the centre in the sphere's own frame over `r`, never
+/// `(P − C)/r` from a world-space `P`: for r = 1e-3 at 1e4 the f32 spacing of `P` (9.8e-4) is
+/// the radius. Nor is it `(O − C) + t·d` evaluated as written, since `t ≈ 1e4` has that same
+/// spacing; it is the same vector as `l ∓ (√disc/a)·d`, with `l = f + (b/a)·d` Hearn & Baker's
+/// closest point of the line to the centre and `√disc/a` the root's distance from it, both
+/// of which the kernel computes to the sphere's own scale. `−` is the near root (the ray
+/// enters: the outward normal faces it), `+` the far one (it leaves: the inward normal does),
+/// decided by the kernel's own root choice, so a grazing hit never flips.
+///
+/// The point is `C + offset` where the centre is nearer the world origin than the ray's reach
+/// (`|C|∞ + r < |O|∞ + t·|d|∞`: a small sphere far from a camera), else `O + t·d` (a huge
+/// sphere seen from close by, where the offset is ~r and `C + offset` would round at that
+/// scale): each is then formed at the smaller of the two magnitudes.
 #[inline]
-pub fn normal1<R: Real>(s: &Spheres, i: usize, p: R::V) -> R::V {
+pub fn surface1<R: Real>(
+    ray: &Ray1<R>,
+    s: &Spheres,
+    i: usize,
+    t: R,
+    formula: SphereFormula,
+) -> (R::V, R::V) {
     let (c, r) = center1::<R>(s, i);
-    let v = p - c;
-    R::v(v.x() / r, v.y() / r, v.z() / r)
+    let pre = SphereRay1::new(ray.dir);
+    let (o, d) = (ray.origin, ray.dir);
+    let Some((f, b, sq, tn, _)) = roots1(o, d, &pre, c, r, formula) else {
+        // Unreachable for a hit of this sphere; kept total for any caller.
+        let p = o + d * t;
+        let v = p - c;
+        return (p, R::v(v.x() / r, v.y() / r, v.z() / r));
+    };
+    let entering = tn > R::ZERO;
+    let l = f + d * (b * pre.inv_a);
+    let k = if entering { -sq } else { sq };
+    let v = l + d * (k * pre.inv_a);
+    let n = R::v(v.x() / r, v.y() / r, v.z() / r);
+    let normal = if entering { n } else { -n };
+    let reach = max_abs1::<R>(o) + t * max_abs1::<R>(d);
+    let point = if max_abs1::<R>(c) + r < reach {
+        c + v
+    } else {
+        o + d * t
+    };
+    (point, normal)
 }
 
-/// `normal1` for eight lanes whose sphere centres and radii were gathered into `c` and `r`.
 #[inline]
-pub fn normal8(c: Vec3x8, r: F8, p: Vec3x8) -> Vec3x8 {
-    (p - c).div_s(r)
+fn max_abs1<R: Real>(v: R::V) -> R {
+    v.x().abs().max(v.y().abs()).max(v.z().abs())
+}
+
+#[inline]
+fn max_abs8(v: Vec3x8) -> F8 {
+    simd::max(simd::max(v.x.abs(), v.y.abs()), v.z.abs())
+}
+
+/// The 8-wide `surface1::<f32>` for lanes whose sphere centres and radii were gathered into `c`
+/// and `r`, with the same operations in the same order. Lanes that hit no sphere get garbage.
+#[inline]
+pub fn surface8(
+    p: &RayPacket8,
+    c: Vec3x8,
+    r: F8,
+    t: F8,
+    formula: SphereFormula,
+) -> (Vec3x8, Vec3x8) {
+    let zero = simd::splat(0.0);
+    let pre = SphereRay8::new(p.dir);
+    let (o, d) = (p.origin, p.dir);
+    let (f, b, sq, tn, _, valid) = roots8(o, d, &pre, c, r, formula);
+    let entering = simd::gt(tn, zero);
+    let l = f + d * (b * pre.inv_a);
+    let k = simd::select(entering, -sq, sq);
+    let v = l + d * (k * pre.inv_a);
+    let n = v.div_s(r);
+    let normal = Vec3x8::select(entering, n, -n);
+    let reach = max_abs8(o) + t * max_abs8(d);
+    let local = simd::and(valid, simd::lt(max_abs8(c) + r, reach));
+    let point = Vec3x8::select(local, c + v, o + d * t);
+    // The `None` fallback of `surface1`.
+    let pv = o + d * t;
+    let fallback = (pv - c).div_s(r);
+    let normal = Vec3x8::select(valid, normal, fallback);
+    (point, normal)
 }

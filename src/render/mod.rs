@@ -18,10 +18,6 @@ pub use stats::Stats;
 /// rays per wave, so fuller packets) and than 32 (no gain, coarser load balancing).
 pub const TILE: usize = 16;
 
-/// A shadow ray stops this fraction short of the light: "the distance d less a small margin", so
-/// geometry touching the light does not shadow it. Relative, so it works at every scale.
-pub const SHADOW_TMAX_SCALE: f32 = 1.0 - 1.0 / 4096.0;
-
 /// Linear RGB, row-major, y down.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Framebuffer {

@@ -12,7 +12,7 @@
 use super::camera::CameraBasis;
 use super::stats::Stats;
 use super::wave::WaveQueue;
-use super::{Framebuffer, SHADOW_TMAX_SCALE, TILE};
+use super::{Framebuffer, TILE};
 use crate::accel::Accel;
 use crate::geometry::{Hit8, RayPacket8, offset};
 use crate::scene::{MaterialKind, prim_id};
@@ -52,6 +52,9 @@ struct Ctx<'a> {
 
 /// Per-lane surface data gathered from the hit primitives.
 struct Surface {
+    /// The hit point (for spheres formed as `geometry::sphere::surface8` says).
+    point: Vec3x8,
+    /// The shading normal, facing the incoming ray.
     normal: Vec3x8,
     /// The geometric normal, which places secondary-ray origins; it differs from `normal` only
     /// on smooth triangles.
@@ -65,17 +68,10 @@ struct Surface {
 impl Ctx<'_> {
     /// Rebuilds normals and materials from the hits (finding hits is kept apart from shading).
     #[inline]
-    fn surface(
-        &self,
-        p: &RayPacket8,
-        hit: &Hit8,
-        point: &Vec3x8,
-        hit_bits: u32,
-        prim: &[u32; LANES],
-    ) -> Surface {
+    fn surface(&self, p: &RayPacket8, hit: &Hit8, hit_bits: u32, prim: &[u32; LANES]) -> Surface {
         let scene = &self.accel.scene;
         let (s, pl) = (&scene.spheres, &scene.planes);
-        // Sphere lanes use (P − C)/r; plane lanes get C = P − N and r = 1, which yields N.
+        // Sphere lanes gather their centre and radius; other lanes keep C = 0, r = 1 (unused).
         let mut c = [[0.0f32; 3]; LANES];
         let mut r = [1.0f32; LANES];
         let mut color = [[0.0f32; 3]; LANES];
@@ -117,8 +113,21 @@ impl Ctx<'_> {
                 mirror_bits |= 1 << lane;
             }
         });
-        let mut normal =
-            crate::geometry::sphere::normal8(Vec3x8::from_lanes(c), simd::from_array(r), *point);
+        let ray_point = p.origin + p.dir * hit.t;
+        let (mut point, mut normal) = (ray_point, ray_point);
+        let sphere_bits = hit_bits & !plane_bits & !tri_bits;
+        if sphere_bits != 0 {
+            let (sp, sn) = crate::geometry::sphere::surface8(
+                p,
+                Vec3x8::from_lanes(c),
+                simd::from_array(r),
+                hit.t,
+                self.accel.kernels.sphere_formula,
+            );
+            let m = simd::mask_from_bits(sphere_bits);
+            point = Vec3x8::select(m, sp, point);
+            normal = Vec3x8::select(m, sn, normal);
+        }
         if plane_bits != 0 {
             // A plane's normal is flipped to face the ray, as in the reference.
             let n = Vec3x8::from_lanes(plane_n);
@@ -133,6 +142,7 @@ impl Ctx<'_> {
             geo = Vec3x8::select(m, Vec3x8::from_lanes(tri_g), geo);
         }
         Surface {
+            point,
             normal,
             geo,
             scale: offset::hit_scale8(&self.accel.scene, p, hit, hit_bits),
@@ -175,8 +185,8 @@ impl Ctx<'_> {
         if hit_bits == 0 {
             return;
         }
-        let point = p.origin + p.dir * hit.t;
-        let surf = self.surface(p, hit, &point, hit_bits, &prim);
+        let surf = self.surface(p, hit, hit_bits, &prim);
+        let point = surf.point;
         let hit_mask = simd::mask_from_bits(hit_bits);
         let diffuse = simd::and_not(hit_mask, surf.mirror);
         let diffuse_bits = simd::mask_bits(diffuse);
@@ -199,10 +209,11 @@ impl Ctx<'_> {
                 // Off the side of the geometric surface the shadow ray leaves by.
                 let behind = simd::lt(surf.geo.dot(l), zero);
                 let out = Vec3x8::select(behind, -surf.geo, surf.geo);
+                let origin = kernels.offset8(point, out, surf.scale);
                 let shadow = RayPacket8 {
-                    origin: kernels.offset8(point, out, surf.scale),
+                    origin,
                     dir: l,
-                    tmax: d * simd::splat(SHADOW_TMAX_SCALE),
+                    tmax: offset::shadow_tmax8(origin, l, d),
                     active: lit,
                 };
                 let timer = self.timing.then(std::time::Instant::now);

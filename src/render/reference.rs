@@ -8,8 +8,9 @@
 
 use super::camera::CameraBasis;
 use super::stats::Stats;
-use super::{Framebuffer, SHADOW_TMAX_SCALE, TILE};
+use super::{Framebuffer, TILE};
 use crate::accel::Accel;
+use crate::geometry::offset::shadow_tmax1;
 use crate::geometry::{Ray1, plane, sphere, triangle};
 use crate::real::{Real, Vec3R};
 use crate::scene::{MaterialKind, prim_id};
@@ -66,24 +67,25 @@ pub fn trace1_logged<R: Real>(
         if !hit.is_hit() {
             return weight * R::v_f32(settings.background);
         }
-        let p = ray.origin + ray.dir * hit.t;
         let index = (hit.prim & prim_id::INDEX_MASK) as usize;
         // `normal` shades; `geo`, the geometric normal, places secondary-ray origins. They differ
-        // only on smooth triangles.
-        let (normal, geo, material) = match hit.prim & !prim_id::INDEX_MASK {
+        // only on smooth triangles. Sphere and plane normals face the incoming ray.
+        let (p, normal, geo, material) = match hit.prim & !prim_id::INDEX_MASK {
             prim_id::SPHERE => {
-                let n = sphere::normal1::<R>(&scene.spheres, index, p);
-                (n, n, scene.spheres.material[index])
+                let formula = accel.kernels.sphere_formula;
+                let (p, n) = sphere::surface1(&ray, &scene.spheres, index, hit.t, formula);
+                (p, n, n, scene.spheres.material[index])
             }
             prim_id::TRIANGLE => {
                 let (n, g) = triangle::normals1(&ray, &scene.triangles, index);
-                (n, g, scene.triangles.material(index))
+                let p = ray.origin + ray.dir * hit.t;
+                (p, n, g, scene.triangles.material(index))
             }
             _ => {
-                // A plane's normal is flipped to face the ray.
                 let n = plane::normal1::<R>(&scene.planes, index);
                 let n = if R::dot(n, ray.dir) > R::ZERO { -n } else { n };
-                (n, n, scene.planes.material[index])
+                let p = ray.origin + ray.dir * hit.t;
+                (p, n, n, scene.planes.material[index])
             }
         };
         let scale = crate::geometry::offset::hit_scale1(&accel.scene, &ray, &hit);
@@ -105,10 +107,11 @@ pub fn trace1_logged<R: Real>(
                     stats.shadow_rays[depth] += 1;
                     // Off the side of the geometric surface the shadow ray leaves by.
                     let out = if R::dot(geo, l) < R::ZERO { -geo } else { geo };
+                    let origin = accel.kernels.offset1::<R>(p, out, scale);
                     let shadow = Ray1 {
-                        origin: accel.kernels.offset1::<R>(p, out, scale),
+                        origin,
                         dir: l,
-                        tmax: d * R::from_f32(SHADOW_TMAX_SCALE),
+                        tmax: shadow_tmax1::<R>(origin, l, d),
                     };
                     log.shadow(depth, &shadow);
                     if !accel.occluded1(&shadow, &mut stats.queries) {

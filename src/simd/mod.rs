@@ -147,6 +147,28 @@ pub fn sqrt(x: F8) -> F8 {
     x.sqrt()
 }
 
+/// `|v|² − r²` evaluated in f64 and rounded once to f32: the square of an f32 is exact in f64
+/// (24 + 24 bits ≤ 53), and the two f64 sums add at most ~2⁻⁵² relative to `|v|²`, so the result
+/// is correctly rounded whatever the cancellation (a ray origin near a huge sphere: `|v|² ≈ r²`).
+/// The scalar twin is `Real::norm2_minus_sq` for `f32`: `((x² + y²) + z²) − r²`, the same order.
+#[inline]
+pub fn norm2_minus_sq(v: Vec3x8, r: F8) -> F8 {
+    let (x, y, z, r) = (v.x.to_array(), v.y.to_array(), v.z.to_array(), r.to_array());
+    let half = |k: usize| {
+        let w = |a: &[f32; LANES]| wide::f64x4::new(std::array::from_fn(|i| a[k + i] as f64));
+        let (x, y, z, r) = (w(&x), w(&y), w(&z), w(&r));
+        ((x * x + y * y) + z * z - r * r).to_array()
+    };
+    let (lo, hi) = (half(0), half(4));
+    F8::new(std::array::from_fn(|i| {
+        if i < 4 {
+            lo[i] as f32
+        } else {
+            hi[i - 4] as f32
+        }
+    }))
+}
+
 /// `min` and `max` with a known NaN rule: when either operand is NaN the result is the other one
 /// (like `f32::min`). The slab test relies on this to drop NaN slabs.
 #[inline]

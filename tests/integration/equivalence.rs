@@ -9,11 +9,11 @@ use std::sync::OnceLock;
 use crate::tolerance as tol;
 use glam::Vec3A;
 use wavetrace::accel::{Accel, QueryStats};
-use wavetrace::geometry::offset::offset1;
+use wavetrace::geometry::offset::{offset1, shadow_tmax1};
 use wavetrace::geometry::{Hit1, Ray1, RayPacket8};
 use wavetrace::output::metrics;
 use wavetrace::render::camera::CameraBasis;
-use wavetrace::render::{self, Framebuffer, Mode, SHADOW_TMAX_SCALE, Stats, packet, reference};
+use wavetrace::render::{self, Framebuffer, Mode, Stats, packet, reference};
 use wavetrace::scene::{
     self, Camera, Light, Material, MaterialKind, OffsetMode, Planes, Scene, Settings, Spheres,
     prim_id,
@@ -358,7 +358,7 @@ pub fn ray_sets(accel: &Accel, seed: u64, n: usize) -> Vec<(&'static str, Vec<Ra
         };
         let to = light - o;
         let d = to.length();
-        shadow.push(ray(o, to / d, d * SHADOW_TMAX_SCALE));
+        shadow.push(ray(o, to / d, shadow_tmax1::<f32>(o, to / d, d)));
     }
     sets.push(("reflection from an offset hit point", reflected));
     sets.push(("shadow from an offset hit point", shadow));

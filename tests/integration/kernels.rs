@@ -632,30 +632,42 @@ fn offset8_matches_offset1_bit_for_bit() {
 }
 
 #[test]
-fn sphere_normal8_matches_normal1() {
+fn sphere_surface8_matches_surface1_bit_for_bit() {
+    // The hit point and the facing normal that shading rebuilds from a hit, over the adversarial
+    // rays (inside origins, grazing, the tiny far and the huge sphere included).
     let mut rng = Rng::new(7);
     let s = test_spheres(&mut rng);
+    let mut checked = [0usize; 2];
     for _ in 0..PACKETS {
-        let idx: [usize; LANES] = std::array::from_fn(|_| rng.below(s.len()));
-        let pts: [[f32; 3]; LANES] = std::array::from_fn(|l| {
-            let i = idx[l];
-            (center(&s, i) + rng.direction() * (s.r[i] * rng.range(0.999, 1.001))).to_array()
-        });
-        let c = Vec3x8::from_lanes(idx.map(|i| s.center(i)));
-        let r: F8 = simd::from_array(idx.map(|i| s.r[i]));
-        let got = sphere::normal8(c, r, Vec3x8::from_lanes(pts));
-        for lane in 0..LANES {
-            let want = sphere::normal1::<f32>(&s, idx[lane], Vec3A::from_array(pts[lane]));
-            assert_eq!(
-                got.lane(lane).map(f32::to_bits),
-                want.to_array().map(f32::to_bits),
-                "normal: lane {lane}, sphere {}, p = {:?}: normal8 {:?} vs normal1 {want:?}",
-                idx[lane],
-                pts[lane],
-                got.lane(lane)
-            );
+        let (rays, bits) = rand_packet(&mut rng, &s);
+        let p = RayPacket8::from_rays(&rays, bits);
+        for (fi, formula) in FORMULAS.into_iter().enumerate() {
+            for i in 0..s.len() {
+                let mut h8 = Hit8::miss(p.tmax);
+                sphere::intersect8(&p, &s, i, formula, &mut h8);
+                let c = Vec3x8::splat(s.center(i));
+                let r: F8 = simd::splat(s.r[i]);
+                let (pt8, n8) = sphere::surface8(&p, c, r, h8.t, formula);
+                for lane in 0..LANES {
+                    let h = h8.lane(lane);
+                    if bits & (1 << lane) == 0 || !h.is_hit() {
+                        continue;
+                    }
+                    checked[fi] += 1;
+                    let (pt1, n1) = sphere::surface1(&rays[lane], &s, i, h.t, formula);
+                    let bits_of = |v: [f32; 3]| v.map(f32::to_bits);
+                    assert_eq!(
+                        (bits_of(pt8.lane(lane)), bits_of(n8.lane(lane))),
+                        (bits_of(pt1.to_array()), bits_of(n1.to_array())),
+                        "{formula:?}: lane {lane}, sphere {i}, ray {:?}, t = {}",
+                        rays[lane],
+                        h.t
+                    );
+                }
+            }
         }
     }
+    assert!(checked.iter().all(|&n| n > PACKETS), "{checked:?}");
 }
 
 // ----- (c) distances worked out by hand ----------------------------------------------------------

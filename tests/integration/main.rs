@@ -1,6 +1,7 @@
 //! The integration tests, one binary with one module per area. Every shared helper (scene
 //! loading, `Rng`, `TempDir`, the walk over `scenes/`) is defined once, in `common`.
 
+mod analytic;
 mod bvh;
 mod cli;
 mod common;

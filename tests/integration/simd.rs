@@ -896,3 +896,32 @@ fn load_packet_full_tail_and_past_end() {
 }
 
 // ----- integer-ULP offsets -------------------------------------------------------------------------
+
+#[test]
+fn norm2_minus_sq_is_bit_identical_to_the_scalar_and_correctly_rounded() {
+    // Special values in every position (NaN, ±inf, MAX overflowing to inf, subnormals) and random
+    // ones; then the case it exists for: |v| ≈ r at 1e4, where f32 `v·v − r²` loses the answer.
+    let xs = samples(31, 8 * 400);
+    for c in chunks8(&xs).chunks(4) {
+        let [x, y, z, r] = [c[0], c[1 % c.len()], c[2 % c.len()], c[3 % c.len()]];
+        let v = Vec3x8::new(F8::new(x), F8::new(y), F8::new(z));
+        let got = norm2_minus_sq(v, F8::new(r)).to_array();
+        for i in 0..LANES {
+            let want = f32::norm2_minus_sq(Vec3A::new(x[i], y[i], z[i]), r[i]);
+            assert!(
+                same_value(got[i], want),
+                "lane {i}: ({}, {}, {}), r {}: {} vs {}",
+                fmt(x[i]),
+                fmt(y[i]),
+                fmt(z[i]),
+                fmt(r[i]),
+                fmt(got[i]),
+                fmt(want)
+            );
+        }
+    }
+    let v = Vec3x8::splat([0.0, 10001.0, 0.0]);
+    assert_eq!(norm2_minus_sq(v, splat(1e4)).to_array()[0], 20001.0);
+    let naive = black_box(10001.0f32) * 10001.0 - 1e4 * 1e4;
+    assert_eq!(naive, 20000.0, "the cancellation it guards against");
+}

@@ -10,10 +10,10 @@ use crate::common::{Rng, accel, resized, scenes_dir, shipped_scene_paths};
 
 use glam::{DVec3, Vec3A};
 use wavetrace::accel::{Accel, QueryStats};
-use wavetrace::geometry::offset::{offset1, offset8};
+use wavetrace::geometry::offset::{offset1, offset8, shadow_tmax1, shadow_tmax8};
 use wavetrace::geometry::{Hit1, Hit8, Ray1, RayPacket8, sphere};
 use wavetrace::real::{Real, Vec3R};
-use wavetrace::render::{self, Framebuffer, Mode, SHADOW_TMAX_SCALE, Stats};
+use wavetrace::render::{self, Framebuffer, Mode, Stats};
 use wavetrace::scene::{
     self, Camera, Material, MaterialKind, OffsetMode, Planes, Scene, Settings, SphereFormula,
     Spheres, prim_id,
@@ -40,11 +40,26 @@ const SILHOUETTE_BAND_ON_AXIS: f64 = 8.0 * EPS32;
 /// f32 itself (measured worst: 0.45 ULP).
 const SILHOUETTE_BAND_ULPS: f64 = 1.0;
 
-/// The relative `t` error of a hit seen from `h` above a sphere of radius `R`: `c = |f|² − r²`
-/// cancels from `R²` down to `2Rh`, so its relative error, and t's, is about `ε·R/(2h)`; the
-/// bound allows two such roundings. (Measured worst: 0.15 of it robust, 0.39 naive.)
-fn ground_t_tol(radius: f32, height: f32) -> f64 {
-    EPS32 * radius as f64 / height as f64
+/// The relative `t` error allowed for a hit seen from `h` above a sphere of radius `R`. The kernel
+/// forms `c = |f|² − r²` correctly rounded and `b² − a·c` without cancellation there, so where
+/// `f = O − C` is exact in f32 (the planet layout, and the floor layout at h = 1) `t` is a few
+/// roundings from f64's: `GROUND_T_TOL` (the bound, 8.4 ε). Where `O − C` itself rounds
+/// (the floor layout at h = 1e-2: |f| ≈ R, ulp 9.8e-4), the sphere is moved by up to half an
+/// ulp of R against h, which no formula can undo: `ε·R/h`. (Before c was correctly rounded,
+/// c = |f|² − r² cancelled from R² down to 2Rh and this was the bound everywhere: measured up to
+/// 1.8e-4 at R = 1e4, h = 1.)
+const GROUND_T_TOL: f64 = 1e-6;
+
+fn ground_t_tol(radius: f32, height: f32, layout: Layout) -> f64 {
+    let (o, c) = match layout {
+        Layout::Floor => (height, -radius),
+        Layout::Planet => (radius + height, 0.0),
+    };
+    if (o - c) as f64 == o as f64 - c as f64 {
+        GROUND_T_TOL
+    } else {
+        EPS32 * radius as f64 / height as f64
+    }
 }
 
 // ---------------------------------------------------------------------------------------------
@@ -193,6 +208,30 @@ fn closest_all(accel: &Accel, rays: &[Ray1<f32>]) -> [Vec<Hit>; 3] {
     [h64, h32, h8]
 }
 
+/// The shading normals the three paths rebuild for the hits of `rays` (`sphere::surface1` in
+/// f64 and f32, `sphere::surface8` in packets), widened to f64; `None` where a path missed or
+/// hit something other than a sphere.
+fn normals_all(accel: &Accel, rays: &[Ray1<f32>]) -> [Vec<Option<DVec3>>; 3] {
+    let n64 = rays
+        .iter()
+        .map(|r| surface1(accel, &ray64(r)).map(|(_, _, n)| n))
+        .collect();
+    let n32 = rays
+        .iter()
+        .map(|r| surface1(accel, r).map(|(_, _, n)| n.as_dvec3()))
+        .collect();
+    let mut n8 = vec![None; rays.len()];
+    for_packets(rays, |first, p| {
+        let (bits, _, _, n) = surface8(accel, p);
+        for i in 0..LANES.min(rays.len() - first) {
+            if bits & (1 << i) != 0 {
+                n8[first + i] = Some(Vec3A::from_array(n.lane(i)).as_dvec3());
+            }
+        }
+    });
+    [n64, n32, n8]
+}
+
 /// `|t − t64| / t64`.
 fn rel_err(t: f64, t64: f64) -> f64 {
     ((t - t64) / t64).abs()
@@ -224,11 +263,43 @@ struct Silhouette {
     /// Hits (in f64 and the path) whose `t` is farther than `t_tol` (relative) from f64's.
     t_wrong: [usize; 3],
     t_err: [f64; 3],
+    /// Hits whose shading normal is farther from f64's than `NORMAL_ULPS` allows (when checked),
+    /// and the largest error in units of that bound.
+    n_wrong: [usize; 3],
+    n_err: [f64; 3],
 }
 
 impl Silhouette {
     fn failures(&self) -> usize {
-        self.wrong.iter().sum::<usize>() + self.t_wrong.iter().sum::<usize>()
+        self.wrong.iter().sum::<usize>()
+            + self.t_wrong.iter().sum::<usize>()
+            + self.n_wrong.iter().sum::<usize>()
+    }
+}
+
+/// The shading normal's allowed error against f64, in units of `ε·(1 + r/s)` with
+/// `s = √(r² − ρ²)` the half-chord: its components across the ray are `l/r`, a few roundings;
+/// along the ray it is `s/r`, whose error grows as `ε·r/s` towards the rim (the discriminant's
+/// few-ε error under the square root). Before shading used the hit's offset in the sphere's
+/// frame, a world-space `P` at 1e4 put this error at ~1 (the f32 spacing is the radius).
+const NORMAL_ULPS: f64 = 8.0;
+
+/// Compares the shading normals of the hits of `rays` on the one sphere `(c, r)` with f64's.
+fn normal_check(accel: &Accel, c: [f32; 3], r: f32, rays: &[Ray1<f32>], s: &mut Silhouette) {
+    let n = normals_all(accel, rays);
+    for (i, ray) in rays.iter().enumerate() {
+        let Some(n64) = n[F64][i] else { continue };
+        let rho = line_distance(ray, c);
+        let r = r as f64;
+        let half_chord = ((r - rho).max(0.0) * (r + rho)).sqrt();
+        let unit = EPS32 * (1.0 + r / half_chord);
+        for path in [F32, PACKET] {
+            if let Some(n) = n[path][i] {
+                let e = (n - n64).length() / unit;
+                s.n_err[path] = s.n_err[path].max(e);
+                s.n_wrong[path] += (e > NORMAL_ULPS) as usize;
+            }
+        }
     }
 }
 
@@ -304,16 +375,17 @@ fn silhouette_grid(o: [f32; 3], c: [f32; 3], r: f32, n: usize) -> Vec<Ray1<f32>>
 // ---------------------------------------------------------------------------------------------
 // Secondary rays spawned the way the renderers spawn them.
 
-/// Where a ray hit a sphere, and the sphere's outward normal there, rebuilt as the scalar
-/// reference rebuilds them: `p = o + t·d`, `n = (p − C) / r`.
+/// Where a ray hit a sphere, and the sphere's normal there (facing the ray), rebuilt as the
+/// scalar reference rebuilds them (`sphere::surface1`).
 fn surface1<R: Real>(accel: &Accel, ray: &Ray1<R>) -> Option<(Hit1<R>, R::V, R::V)> {
     let hit = accel.closest1(ray, &mut QueryStats::default());
     if !hit.is_hit() || hit.prim & !prim_id::INDEX_MASK != prim_id::SPHERE {
         return None;
     }
-    let p = ray.origin + ray.dir * hit.t;
     let i = (hit.prim & prim_id::INDEX_MASK) as usize;
-    Some((hit, p, sphere::normal1::<R>(&accel.scene.spheres, i, p)))
+    let formula = accel.kernels.sphere_formula;
+    let (p, n) = sphere::surface1(ray, &accel.scene.spheres, i, hit.t, formula);
+    Some((hit, p, n))
 }
 
 /// The per-lane offset scale of the hit lanes in `bits`, as `packet::shade8` gathers it.
@@ -327,7 +399,7 @@ fn scale8(accel: &Accel, p: &RayPacket8, hits: &[Hit; LANES], bits: u32) -> simd
 }
 
 /// `surface1` for a packet, as the packet renderer rebuilds them: the lanes that hit a sphere,
-/// their hit, points and normals (`normal8` over the gathered centres and radii).
+/// their hit, points and normals (`surface8` over the gathered centres and radii).
 fn surface8(accel: &Accel, p: &RayPacket8) -> (u32, [Hit; LANES], Vec3x8, Vec3x8) {
     let hit = accel.closest8(p, &mut QueryStats::default());
     let s = &accel.scene.spheres;
@@ -343,8 +415,13 @@ fn surface8(accel: &Accel, p: &RayPacket8) -> (u32, [Hit; LANES], Vec3x8, Vec3x8
             r[lane] = s.r[i];
         }
     });
-    let point = p.origin + p.dir * hit.t;
-    let normal = sphere::normal8(Vec3x8::from_lanes(c), simd::from_array(r), point);
+    let (point, normal) = sphere::surface8(
+        p,
+        Vec3x8::from_lanes(c),
+        simd::from_array(r),
+        hit.t,
+        accel.kernels.sphere_formula,
+    );
     (
         bits,
         std::array::from_fn(|i| widen(hit.lane(i))),
@@ -394,15 +471,16 @@ fn shadow_and_reflection1<R: Real>(
         if !(R::dot(n, l) > R::ZERO) {
             continue;
         }
+        let origin = offset1::<R>(
+            p,
+            n,
+            wavetrace::geometry::offset::hit_scale1(&accel.scene, ray, &hit),
+            mode,
+        );
         let s = Ray1 {
-            origin: offset1::<R>(
-                p,
-                n,
-                wavetrace::geometry::offset::hit_scale1(&accel.scene, ray, &hit),
-                mode,
-            ),
+            origin,
             dir: l,
-            tmax: d * R::from_f32(SHADOW_TMAX_SCALE),
+            tmax: shadow_tmax1::<R>(origin, l, d),
         };
         shadow.add(accel.occluded1(&s, &mut q));
     }
@@ -441,10 +519,11 @@ fn shadow_and_reflection8(
         let d = simd::sqrt(d2);
         let l = to_light.div_s(d);
         let lit = simd::and(hit_mask, simd::gt(n.dot(l), zero));
+        let origin = offset8(point, n, scale8(accel, p, &hits, bits), mode);
         let s = RayPacket8 {
-            origin: offset8(point, n, scale8(accel, p, &hits, bits), mode),
+            origin,
             dir: l,
-            tmax: d * simd::splat(SHADOW_TMAX_SCALE),
+            tmax: shadow_tmax8(origin, l, d),
             active: lit,
         };
         let blocked = simd::mask_bits(accel.occluded8(&s, &mut q));
@@ -906,7 +985,11 @@ fn tiny_on_axis(dist: f64, r: f32, settings: Settings) -> Silhouette {
     let c = [0.0, 0.0, dist as f32];
     let a = accel(scene_of(&[(c, r)], &[], settings));
     let rays = silhouette_grid([0.0; 3], c, r, 64);
-    silhouette_check(&a, c, r, &rays, SILHOUETTE_BAND_ON_AXIS * r as f64, T_TOL)
+    let mut s = silhouette_check(&a, c, r, &rays, SILHOUETTE_BAND_ON_AXIS * r as f64, T_TOL);
+    // Off the axis the f32 ray itself is only good to ε·|O − C| ≈ r across, so the normal is
+    // compared on the axis, where f32 resolves the sphere.
+    normal_check(&a, c, r, &rays, &mut s);
+    s
 }
 
 fn tiny_off_axis(dist: f64, r: f32, settings: Settings) -> Silhouette {
@@ -921,6 +1004,8 @@ fn tiny_off_axis(dist: f64, r: f32, settings: Settings) -> Silhouette {
         total.rays += s.rays;
         total.f64_hits += s.f64_hits;
         for p in 0..3 {
+            total.n_wrong[p] += s.n_wrong[p];
+            total.n_err[p] = total.n_err[p].max(s.n_err[p]);
             total.wrong[p] += s.wrong[p];
             total.in_band[p] += s.in_band[p];
             total.t_wrong[p] += s.t_wrong[p];
@@ -974,7 +1059,7 @@ fn assert_ground_clean(layout: Layout, cases: &[(f32, f32)]) {
             radius,
             height,
             robust(),
-            ground_t_tol(radius, height),
+            ground_t_tol(radius, height, layout),
         );
         eprintln!("{layout:?} R={radius:e} h={height:e}: {g:?}");
         assert!(g.primary == 384, "{g:?}");
@@ -1011,9 +1096,15 @@ fn fixed_epsilon_is_caught_by_huge_ground_check() {
             radius,
             height,
             fixed_epsilon(),
-            ground_t_tol(radius, height),
+            ground_t_tol(radius, height, Layout::Planet),
         );
         eprintln!("epsilon 1e-4, R={radius:e} h={height:e}: {g:?}");
+        // At R = 1e6 the hit points (spacing 0.0625) near the top of the planet all round to
+        // y = 1e6, above the surface, so even 1e-4 shows no acne there (measured: 0 re-hits);
+        // at R = 1e4 (spacing 9.8e-4 > 1e-4) a fixed 1e-4 must show it.
+        if radius > 1e4 {
+            continue;
+        }
         assert!(
             g.shadow[F32].rehit > 0 && g.shadow[PACKET].rehit > 0,
             "{g:?}"
@@ -1588,6 +1679,72 @@ fn mirror_chain_runs_to_the_cap() {
         );
         assert_eq!(stats.total_shadow_rays(), 0);
         assert!(fb.pixels.iter().all(|p| *p == [0.0; 3]), "{}", PATHS[path]);
+    }
+}
+
+/// scenes/stability/tiny_sphere.toml (r = 1e-3 at 1e4): every pixel of f32 and packet within
+/// this of f64. The bound; measured 1.4e-6 (f32 rounding of values ~0.5). Before the
+/// normal came from the hit's offset in the sphere's frame it was 0.39, and 15 lit pixels of
+/// the model's 97 cast no shadow ray.
+const TINY_SPHERE_SHADING_TOL: f64 = 1e-3;
+
+#[test]
+fn tiny_sphere_image_shades_within_1e_3_of_f64_with_its_shadow_rays() {
+    let [(f64_fb, f64_stats), rest @ ..] = render3(load("stability/tiny_sphere.toml"));
+    assert!(f64_stats.total_shadow_rays() > 1000, "{f64_stats:?}");
+    for (path, (fb, stats)) in rest.iter().enumerate() {
+        let name = PATHS[path + 1];
+        let e = wavetrace::output::metrics::compare(fb, &f64_fb);
+        eprintln!("tiny_sphere.toml, {name} vs f64: {e:?}");
+        assert!(e.max_abs <= TINY_SPHERE_SHADING_TOL, "{name}: {e:?}");
+        assert_eq!(stats.shadow_rays, f64_stats.shadow_rays, "{name}");
+    }
+}
+
+/// Every stability scene, f32 and packet against f64 at the same depth: shading, not only hit
+/// or miss. The mean absolute error of an image holds f32 rounding (1e-8–1e-7 per channel)
+/// plus the few pixels where a grazing or contact ray is decided differently (measured worst:
+/// 2.5e-5, huge_ground.toml, whose horizon grazes a sphere of radius 1e4).
+const SCENE_MEAN_ABS_TOL: f64 = 1e-4;
+/// Of the pixels, the share allowed to differ by more than one 8-bit step: measured worst
+/// 2 of 57,600 (huge_ground.toml and huge_floor.toml, contact shadows under spheres standing
+/// on the ground).
+const SCENE_SHARE_OFF_BY_MORE_THAN_1: f64 = 1e-3;
+
+#[test]
+fn stability_scenes_shade_like_f64() {
+    let stability = scenes_dir().join("stability");
+    for file in shipped_scene_paths().into_iter().filter(|f| f.starts_with(&stability)) {
+        // translated_1e5.toml has its own bounds (`translated_by_1e5_*`): its f64 image is off too.
+        if file.ends_with("translated_1e5.toml") {
+            continue;
+        }
+        let [(f64_fb, f64_stats), rest @ ..] =
+            render3(scene::load(&file).expect("stability scene loads"));
+        for (path, (fb, stats)) in rest.iter().enumerate() {
+            let e = wavetrace::output::metrics::compare(fb, &f64_fb);
+            let name = format!("{} ({})", file.display(), PATHS[path + 1]);
+            eprintln!(
+                "{name}: max {:.2e} mean {:.2e}, {} px off by >1",
+                e.max_abs, e.mean_abs, e.pixels_8bit_off_by_more_than_1
+            );
+            assert_eq!(e.non_finite, 0, "{name}");
+            assert!(e.mean_abs <= SCENE_MEAN_ABS_TOL, "{name}: {e:?}");
+            assert!(
+                share_off(&e) <= SCENE_SHARE_OFF_BY_MORE_THAN_1,
+                "{name}: {e:?}"
+            );
+            let diff = stats
+                .total_shadow_rays()
+                .abs_diff(f64_stats.total_shadow_rays());
+            assert!(
+                diff as f64
+                    <= SCENE_SHARE_OFF_BY_MORE_THAN_1 * f64_stats.total_shadow_rays() as f64,
+                "{name}: {} shadow rays, f64 {}",
+                stats.total_shadow_rays(),
+                f64_stats.total_shadow_rays()
+            );
+        }
     }
 }
 
