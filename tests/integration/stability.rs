@@ -1714,7 +1714,10 @@ const SCENE_SHARE_OFF_BY_MORE_THAN_1: f64 = 1e-3;
 #[test]
 fn stability_scenes_shade_like_f64() {
     let stability = scenes_dir().join("stability");
-    for file in shipped_scene_paths().into_iter().filter(|f| f.starts_with(&stability)) {
+    for file in shipped_scene_paths()
+        .into_iter()
+        .filter(|f| f.starts_with(&stability))
+    {
         // translated_1e5.toml has its own bounds (`translated_by_1e5_*`): its f64 image is off too.
         if file.ends_with("translated_1e5.toml") {
             continue;
