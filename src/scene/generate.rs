@@ -368,6 +368,187 @@ pub fn grid(p: &GridParams, out: &mut Spheres) -> Result<(), String> {
     Ok(())
 }
 
+// ---------------------------------------------------------------------------------------------
+// Dense field (the anchor scene of ../shared/anchors/SCENE.md).
+
+/// SCENE.md's "field": `count` spheres in layers of cells filling the box
+/// `[-W, W] × [0, H] × [-W, W]`, picked by Knuth's algorithm S, plus the ground sphere of radius
+/// 1e4 as the last sphere. Reproduces `gen_spheres.c` exactly: same spheres, same order.
+#[derive(Debug, Clone, PartialEq)]
+pub struct DenseFieldParams {
+    pub count: u64,
+    pub seed: u64,
+    pub diffuse_material: u32,
+    pub mirror_material: u32,
+    /// The ground sphere's material; `None` leaves the ground out (SCENE.md's no-ground variant).
+    pub ground_material: Option<u32>,
+}
+
+/// SCENE.md's box half-width `W` and height `H`.
+const DENSE_W: f64 = 100.0;
+const DENSE_H: f64 = 8.0;
+/// The ground sphere of SCENE.md section 3: centre (0, −1e4, 0), radius 1e4.
+const DENSE_GROUND: [f64; 4] = [0.0, -10000.0, 0.0, 10000.0];
+
+/// One sphere of the dense field in the generator's f64, before the `%.6f` text is read as f32.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct DenseSphere {
+    /// `x y z radius`.
+    pub xyzr: [f64; 4],
+    pub mirror: bool,
+}
+
+/// SCENE.md's sequential splitmix64 (`state` advances by the golden gamma per call).
+struct SplitMix(u64);
+
+impl SplitMix {
+    #[inline]
+    fn next(&mut self) -> u64 {
+        self.0 = self.0.wrapping_add(GOLDEN);
+        mix64(self.0)
+    }
+
+    /// `(next() >> 40) · 2⁻²⁴`: 24 bits, exact in f64.
+    #[inline]
+    fn unit(&mut self) -> f64 {
+        (self.next() >> 40) as f64 * (1.0 / 16_777_216.0)
+    }
+}
+
+/// Layers `m`, columns `n` and cells `M = n·n·m` for `count` spheres (SCENE.md section 2).
+pub fn dense_field_layout(count: u64) -> (u64, u64, u64) {
+    let cube = |m: u64| (2 * m - 1).pow(3);
+    let mut m = 1u64;
+    while 625 * cube(m + 1) <= 8 * count {
+        m += 1;
+    }
+    let mut n = 1u64;
+    while n * n * m < count {
+        n += 1;
+    }
+    (m, n, n * n * m)
+}
+
+/// The dense field's spheres in f64, field spheres in SCENE.md's order then the ground (if
+/// `ground`). Sequential: algorithm S draws one number per visited cell, so a sphere's draws
+/// depend on every earlier selection. Rust does not contract `a * b + c` into FMA, so this is
+/// the same double arithmetic as `gcc -ffp-contract=off`.
+pub fn dense_field_f64(count: u64, seed: u64, ground: bool) -> Vec<DenseSphere> {
+    let (m, n, cells) = dense_field_layout(count);
+    let cx = 2.0 * DENSE_W / n as f64;
+    let cy = DENSE_H / m as f64;
+    let cz = cx;
+    let cmin = cx.min(cy);
+    let mut rng = SplitMix(seed);
+    let mut out = Vec::with_capacity(count as usize + ground as usize);
+    let mut k = 0u64;
+    'cells: for iy in 0..m {
+        for iz in 0..n {
+            for ix in 0..n {
+                if out.len() as u64 == count {
+                    break 'cells;
+                }
+                let selected = out.len() as u64;
+                let pick = rng.next() % (cells - k) < count - selected;
+                k += 1;
+                if !pick {
+                    continue;
+                }
+                let r = cmin * (0.20 + 0.25 * rng.unit());
+                let x = -DENSE_W + ix as f64 * cx + r + rng.unit() * (cx - 2.0 * r);
+                let y = iy as f64 * cy + r + rng.unit() * (cy - 2.0 * r);
+                let z = -DENSE_W + iz as f64 * cz + r + rng.unit() * (cz - 2.0 * r);
+                let mirror = rng.next() >> 63 == 1;
+                out.push(DenseSphere {
+                    xyzr: [x, y, z, r],
+                    mirror,
+                });
+            }
+        }
+    }
+    if ground {
+        out.push(DenseSphere {
+            xyzr: DENSE_GROUND,
+            mirror: false,
+        });
+    }
+    out
+}
+
+/// `v` as SCENE.md's file holds it: printed with `%.6f`, then parsed into f32. Going through the
+/// decimal text is what makes the spheres equal the file's: rounding the f64 straight to f32
+/// differs from the file in the last bit for most coordinates of magnitude above 1.
+fn via_decimal(v: f64, buf: &mut String) -> f32 {
+    use std::fmt::Write;
+    buf.clear();
+    // Rust's `{:.6}` is exact decimal rounding like C's printf (ties at 6 decimals need an odd
+    // multiple of 2⁻⁷, which the generator's 24-bit draws never produce away from the ground).
+    write!(buf, "{v:.6}").expect("writing to a String cannot fail");
+    buf.parse().expect("a formatted f64 parses as f32")
+}
+
+/// The line of `gen_spheres.c`'s output for `s` (with its newline).
+pub fn dense_field_line(s: &DenseSphere) -> String {
+    let [x, y, z, r] = s.xyzr;
+    format!("{x:.6} {y:.6} {z:.6} {r:.6} {}\n", s.mirror as u8)
+}
+
+impl DenseFieldParams {
+    pub fn validate(&self) -> Result<(), String> {
+        if self.count == 0 {
+            return Err("count must be at least 1".into());
+        }
+        Ok(())
+    }
+
+    /// Spheres this generator appends, the ground included.
+    pub fn total(&self) -> u64 {
+        self.count
+            .saturating_add(self.ground_material.is_some() as u64)
+    }
+}
+
+/// Appends the dense field's spheres (and the ground sphere, if it has a material) to `out`.
+pub fn dense_field(p: &DenseFieldParams, out: &mut Spheres) -> Result<(), String> {
+    p.validate()?;
+    check_sphere_budget(p.total(), out.len())?;
+    let spheres = dense_field_f64(p.count, p.seed, p.ground_material.is_some());
+    let start = out.len();
+    grow(out, spheres.len())?;
+    let Spheres {
+        cx,
+        cy,
+        cz,
+        r,
+        material,
+    } = out;
+    let ground_index = p.count as usize;
+    cx[start..]
+        .par_chunks_mut(CHUNK)
+        .zip(cy[start..].par_chunks_mut(CHUNK))
+        .zip(cz[start..].par_chunks_mut(CHUNK))
+        .zip(r[start..].par_chunks_mut(CHUNK))
+        .zip(material[start..].par_chunks_mut(CHUNK))
+        .enumerate()
+        .for_each(|(c, ((((cx, cy), cz), r), m))| {
+            let mut buf = String::with_capacity(32);
+            for i in 0..cx.len() {
+                let k = c * CHUNK + i;
+                let s = &spheres[k];
+                cx[i] = via_decimal(s.xyzr[0], &mut buf);
+                cy[i] = via_decimal(s.xyzr[1], &mut buf);
+                cz[i] = via_decimal(s.xyzr[2], &mut buf);
+                r[i] = via_decimal(s.xyzr[3], &mut buf);
+                m[i] = match (k == ground_index, s.mirror) {
+                    (true, _) => p.ground_material.unwrap_or(p.diffuse_material),
+                    (false, true) => p.mirror_material,
+                    (false, false) => p.diffuse_material,
+                };
+            }
+        });
+    Ok(())
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -393,6 +574,83 @@ mod tests {
         let d2: f64 = (0..3).map(|i| (ca[i] as f64 - cb[i] as f64).powi(2)).sum();
         let rr = s.r[a] as f64 + s.r[b] as f64;
         d2 < rr * rr
+    }
+
+    /// SHA-256 of `gen_spheres N` (SCENE.md section 2), N = 1000 and 100,000.
+    const DENSE_SHA_1000: &str = "14c51f89687e602f680305652efa6856cdc9799aa998863ec84df47abfc2757a";
+    const DENSE_SHA_100K: &str = "57935c09f99c599a41783a58e98c6f3701e397e3850ab63e0b0d54322785ffdd";
+
+    fn dense_sha(count: u64) -> String {
+        use sha2::{Digest, Sha256};
+        let mut h = Sha256::new();
+        for s in dense_field_f64(count, 1, true) {
+            h.update(dense_field_line(&s).as_bytes());
+        }
+        h.finalize().iter().map(|b| format!("{b:02x}")).collect()
+    }
+
+    #[test]
+    fn dense_field_text_matches_scene_md_sha256() {
+        assert_eq!(dense_sha(1000), DENSE_SHA_1000);
+        assert_eq!(dense_sha(100_000), DENSE_SHA_100K);
+    }
+
+    #[test]
+    fn dense_field_layout_matches_scene_md_table() {
+        assert_eq!(dense_field_layout(1000), (1, 32, 1024));
+        assert_eq!(dense_field_layout(100_000), (5, 142, 100_820));
+        assert_eq!(dense_field_layout(1_000_000), (12, 289, 1_002_252));
+    }
+
+    #[test]
+    fn dense_field_spheres_are_the_files_decimals_read_as_f32() {
+        let p = DenseFieldParams {
+            count: 1000,
+            seed: 1,
+            diffuse_material: 3,
+            mirror_material: 4,
+            ground_material: Some(5),
+        };
+        let mut s = Spheres::default();
+        dense_field(&p, &mut s).unwrap();
+        let reference = dense_field_f64(1000, 1, true);
+        assert_eq!(s.len(), 1001);
+        let mut mirrors = 0;
+        for (k, line) in reference.iter().map(dense_field_line).enumerate() {
+            // What a reader of the file gets: each field parsed as f32.
+            let f: Vec<&str> = line.split_whitespace().collect();
+            let v: Vec<f32> = f[..4].iter().map(|x| x.parse().unwrap()).collect();
+            assert_eq!(
+                [s.cx[k], s.cy[k], s.cz[k], s.r[k]],
+                [v[0], v[1], v[2], v[3]],
+                "{k}"
+            );
+            let want = match (k, f[4]) {
+                (1000, _) => 5,
+                (_, "1") => 4,
+                _ => 3,
+            };
+            assert_eq!(s.material[k], want, "sphere {k}");
+            mirrors += (s.material[k] == 4) as u32;
+        }
+        // SCENE.md's table: 497 mirrors at N = 1000.
+        assert_eq!(mirrors, 497);
+        assert_eq!(
+            [s.cx[1000], s.cy[1000], s.r[1000]],
+            [0.0, -10000.0, 10000.0]
+        );
+        // Without a ground material the ground sphere is left out.
+        let mut t = Spheres::default();
+        dense_field(
+            &DenseFieldParams {
+                ground_material: None,
+                ..p
+            },
+            &mut t,
+        )
+        .unwrap();
+        assert_eq!(t.len(), 1000);
+        assert_eq!(t.cx[..], s.cx[..1000]);
     }
 
     #[test]

@@ -13,7 +13,7 @@ use shapes::*;
 
 use super::budget::{self, Estimate};
 use super::check::{Check, color3, finite, finite3, non_negative, positive};
-use super::generate::{self, FieldParams, GridParams};
+use super::generate::{self, DenseFieldParams, FieldParams, GridParams};
 use super::mesh::{self, MAX_ICOSPHERE_SUBDIVISIONS, MAX_TORUS_STEPS, MeshData, Transform};
 use super::sphere_list;
 use super::{
@@ -138,6 +138,7 @@ impl Parsed<'_> {
                 let kind = match g.get_ref() {
                     GeneratorDef::Field(_) => "field",
                     GeneratorDef::Grid(_) => "grid",
+                    GeneratorDef::DenseField(_) => "dense_field",
                 };
                 best = Some((format!("generators[{i}] ({kind}): count {n}"), n));
             }
@@ -172,6 +173,7 @@ fn generator_count(g: &GeneratorDef) -> u64 {
     match g {
         GeneratorDef::Field(f) => f.count,
         GeneratorDef::Grid(g) => g.counts.iter().map(|&c| c as u64).product(),
+        GeneratorDef::DenseField(f) => f.count.saturating_add(f.ground_material.is_some() as u64),
     }
 }
 
@@ -256,6 +258,7 @@ struct Builder<'a> {
 enum Planned {
     Field(FieldParams, Option<u32>),
     Grid(GridParams),
+    DenseField(DenseFieldParams),
 }
 
 impl Planned {
@@ -263,6 +266,7 @@ impl Planned {
         match self {
             Planned::Field(p, _) => p.count,
             Planned::Grid(p) => p.count(),
+            Planned::DenseField(p) => p.total(),
         }
     }
 }
@@ -408,6 +412,10 @@ impl<'a> Builder<'a> {
                     let item = format!("generators[{i}] (grid)");
                     (self.grid(f).map_err(|e| self.err(&span, &item, e))?, item)
                 }
+                GeneratorDef::DenseField(f) => {
+                    let item = format!("generators[{i}] (dense_field)");
+                    (self.dense_field(f).map_err(|e| self.err(&span, &item, e))?, item)
+                }
             };
             budget::check_sphere_budget(generator.count(), planned_spheres)
                 .map_err(|e| self.err(&span, &item, e))?;
@@ -435,6 +443,9 @@ impl<'a> Builder<'a> {
                 }
                 Planned::Grid(p) => {
                     generate::grid(p, &mut spheres).map_err(|e| self.err(span, item, e))?
+                }
+                Planned::DenseField(p) => {
+                    generate::dense_field(p, &mut spheres).map_err(|e| self.err(span, item, e))?
                 }
             }
         }
@@ -643,6 +654,22 @@ impl<'a> Builder<'a> {
             .map(|m| self.resolve("ground_material", m))
             .transpose()?;
         Ok(Planned::Field(p, ground))
+    }
+
+    fn dense_field(&self, f: &DenseFieldDef) -> Check<Planned> {
+        let p = DenseFieldParams {
+            count: f.count,
+            seed: f.seed,
+            diffuse_material: self.resolve("diffuse_material", &f.diffuse_material)?,
+            mirror_material: self.resolve("mirror_material", &f.mirror_material)?,
+            ground_material: f
+                .ground_material
+                .as_ref()
+                .map(|m| self.resolve("ground_material", m))
+                .transpose()?,
+        };
+        p.validate()?;
+        Ok(Planned::DenseField(p))
     }
 
     fn grid(&self, g: &GridDef) -> Check<Planned> {

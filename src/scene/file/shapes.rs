@@ -161,6 +161,21 @@ pub(super) struct SphereListDef {
 pub(super) enum GeneratorDef {
     Field(FieldDef),
     Grid(GridDef),
+    #[serde(rename = "dense_field")]
+    DenseField(DenseFieldDef),
+}
+
+/// `kind = "dense_field"`: SCENE.md's anchor field (`generate::dense_field`).
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+pub(super) struct DenseFieldDef {
+    pub(super) count: u64,
+    #[serde(default = "one_u64")]
+    pub(super) seed: u64,
+    pub(super) diffuse_material: MaterialRef,
+    pub(super) mirror_material: MaterialRef,
+    /// Omitted: no ground sphere (SCENE.md's no-ground variant).
+    pub(super) ground_material: Option<MaterialRef>,
 }
 
 #[derive(Deserialize)]
