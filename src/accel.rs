@@ -8,9 +8,10 @@
 use std::time::{Duration, Instant};
 
 use crate::bvh::traverse::WalkStats;
+use crate::bvh::wide::WideBvh;
 use crate::bvh::{self, BuildParams, Bvh};
 use crate::geometry::aabb::{Aabb, SlabRay8};
-use crate::geometry::sphere::{SphereRay1, SphereRay8};
+use crate::geometry::sphere::{SphereRay1, SphereRay1x8, SphereRay8};
 use crate::geometry::triangle::{self, TriRay1, TriRay8};
 use crate::geometry::{Hit1, Hit8, KernelConfig, Ray1, RayPacket8, plane, sphere};
 use crate::real::Real;
@@ -54,6 +55,9 @@ impl QueryStats {
 pub struct Accel {
     pub scene: Scene,
     pub sphere_bvh: Option<Bvh>,
+    /// The sphere BVH collapsed to 8-wide nodes (same leaves, so the same sphere order), walked
+    /// by single rays: the sparse packets of `closest8_adaptive`/`occluded8_adaptive`.
+    pub sphere_wide: Option<WideBvh>,
     /// One BVH per primitive kind: triangles have their own, over the faces in leaf order. One
     /// shared BVH over spheres and triangles was not tried or measured.
     pub triangle_bvh: Option<Bvh>,
@@ -162,6 +166,7 @@ impl Accel {
             }
             _ => None,
         };
+        let sphere_wide = sphere_bvh.as_ref().map(WideBvh::collapse);
         let triangle_bvh = match search {
             SphereSearch::Bvh if !scene.triangles.is_empty() => {
                 let bounds = triangle_bounds(&scene);
@@ -175,6 +180,7 @@ impl Accel {
         Accel {
             scene,
             sphere_bvh,
+            sphere_wide,
             triangle_bvh,
             kernels,
             build_time: start.elapsed(),
@@ -187,6 +193,7 @@ impl Accel {
     pub fn bytes(&self) -> usize {
         self.scene.bytes()
             + self.sphere_bvh.as_ref().map_or(0, Bvh::bytes)
+            + self.sphere_wide.as_ref().map_or(0, WideBvh::bytes)
             + self.triangle_bvh.as_ref().map_or(0, Bvh::bytes)
     }
 
@@ -215,6 +222,14 @@ impl Accel {
                 }
             }
         }
+        self.closest1_others(ray, stats, &mut hit);
+        hit
+    }
+
+    /// The triangle and plane part of `closest1`, after the spheres: shared with `closest1_wide`
+    /// so that both test the kinds in the same order.
+    #[inline]
+    fn closest1_others<R: Real>(&self, ray: &Ray1<R>, stats: &mut QueryStats, hit: &mut Hit1<R>) {
         let tris = &self.scene.triangles;
         if !tris.is_empty() {
             let pre = TriRay1::new(ray.dir);
@@ -223,7 +238,7 @@ impl Accel {
                 Some(bvh) => bvh.closest1(
                     ray.origin,
                     ray.dir,
-                    &mut hit,
+                    hit,
                     &mut stats.closest,
                     |first, count, hit| {
                         tests += count as u64;
@@ -235,7 +250,7 @@ impl Accel {
                 None => {
                     tests += tris.len() as u64;
                     for i in 0..tris.len() {
-                        triangle::intersect1(ray, &pre, tris, i, &mut hit);
+                        triangle::intersect1(ray, &pre, tris, i, hit);
                     }
                 }
             }
@@ -244,9 +259,49 @@ impl Accel {
         let planes = &self.scene.planes;
         stats.plane_tests += planes.len() as u64;
         for i in 0..planes.len() {
-            plane::intersect1(ray, planes, i, &mut hit);
+            plane::intersect1(ray, planes, i, hit);
         }
+    }
+
+    /// `closest1::<f32>` with the spheres searched through the wide BVH (one ray against 8
+    /// child boxes, 8 spheres per leaf test). The same hit bit for bit: the same kernels lane by
+    /// lane, and the tie rule of `Hit1::closer` makes the visiting order irrelevant.
+    #[inline]
+    pub fn closest1_wide(&self, ray: &Ray1<f32>, stats: &mut QueryStats) -> Hit1<f32> {
+        let Some(wide) = &self.sphere_wide else {
+            return self.closest1(ray, stats);
+        };
+        let mut hit = Hit1::miss(ray.tmax);
+        let spheres = &self.scene.spheres;
+        let formula = self.kernels.sphere_formula;
+        let ray8 = SphereRay1x8::new(ray, &SphereRay1::new(ray.dir));
+        let slab = SlabRay8::new(ray8.origin, ray8.dir, crate::scene::ApproxMath::Exact);
+        wide.closest1(&slab, &mut hit, &mut stats.closest, |first, count, hit| {
+            sphere::intersect1x8(&ray8, spheres, first, count, formula, hit)
+        });
+        self.closest1_others(ray, stats, &mut hit);
         hit
+    }
+
+    /// `occluded1::<f32>` with the spheres searched through the wide BVH.
+    #[inline]
+    pub fn occluded1_wide(&self, ray: &Ray1<f32>, stats: &mut QueryStats) -> bool {
+        let Some(wide) = &self.sphere_wide else {
+            return self.occluded1(ray, stats);
+        };
+        let planes = &self.scene.planes;
+        stats.plane_tests += planes.len() as u64;
+        if (0..planes.len()).any(|i| plane::occluded1(ray, planes, i)) {
+            return true;
+        }
+        let spheres = &self.scene.spheres;
+        let formula = self.kernels.sphere_formula;
+        let ray8 = SphereRay1x8::new(ray, &SphereRay1::new(ray.dir));
+        let slab = SlabRay8::new(ray8.origin, ray8.dir, crate::scene::ApproxMath::Exact);
+        let tmax = ray.tmax;
+        wide.occluded1(&slab, tmax, &mut stats.occluded, |first, count| {
+            sphere::occluded1x8(&ray8, spheres, first, count, tmax, formula)
+        }) || self.triangles_occluded1(ray, stats)
     }
 
     /// Whether a triangle blocks `ray` in `(0, ray.tmax)`.
@@ -435,7 +490,7 @@ impl Accel {
         let mut t = simd::to_array(p.tmax);
         let mut prim = simd::u_to_array(simd::u_splat(crate::scene::prim_id::MISS));
         simd::for_each_lane(bits, |lane| {
-            let h = self.closest1(&p.lane(lane), stats);
+            let h = self.closest1_wide(&p.lane(lane), stats);
             t[lane] = h.t;
             prim[lane] = h.prim;
         });
@@ -454,7 +509,7 @@ impl Accel {
         }
         let mut blocked = 0u32;
         simd::for_each_lane(bits, |lane| {
-            if self.occluded1(&p.lane(lane), stats) {
+            if self.occluded1_wide(&p.lane(lane), stats) {
                 blocked |= 1 << lane;
             }
         });

@@ -2,11 +2,13 @@
 //! permuted into leaf order, so that a leaf is a contiguous SoA range.
 //!
 //! `build` makes it (binned SAH, parallel), `traverse` walks it (ordered single-ray and 8-wide
-//! packet traversal, closest-hit and any-hit). The node format knows nothing about spheres: a
+//! packet traversal, closest-hit and any-hit); `wide` collapses it into an 8-wide BVH for
+//! single rays. The node format knows nothing about spheres: a
 //! leaf is a range `[first, first + count)` of whatever primitive arrays the BVH was built over.
 
 pub mod build;
 pub mod traverse;
+pub mod wide;
 
 use crate::geometry::aabb::Aabb;
 
@@ -103,6 +105,35 @@ impl Bvh {
 
     pub fn bytes(&self) -> usize {
         self.pairs.len() * std::mem::size_of::<NodePair>()
+    }
+
+    /// The tree's SAH cost in primitive tests per ray that enters the root: every interior node
+    /// costs `traversal_cost` and every leaf its primitive count, each weighted by its surface
+    /// area relative to the root's (the probability that a random line through the root enters
+    /// it). The measure the builder minimizes, so that builds can be compared.
+    pub fn sah_cost(&self, params: BuildParams) -> f64 {
+        let nodes = self.nodes();
+        let Some(root) = nodes.first() else {
+            return 0.0;
+        };
+        let root_area = root.bounds().half_area() as f64;
+        if root_area <= 0.0 {
+            return root.count as f64;
+        }
+        let mut cost = 0.0f64;
+        let mut stack = vec![0usize];
+        while let Some(i) = stack.pop() {
+            let n = &nodes[i];
+            let area = n.bounds().half_area() as f64 / root_area;
+            if n.is_leaf() {
+                cost += area * n.count as f64;
+            } else {
+                cost += area * params.traversal_cost as f64;
+                let l = n.left_first as usize;
+                stack.extend([l, l + 1]);
+            }
+        }
+        cost
     }
 
     /// Checks the invariants traversal relies on: every child box lies inside its parent's, every

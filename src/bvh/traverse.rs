@@ -82,7 +82,8 @@ impl Bvh {
                 }
                 sp -= 1;
                 let (i, tnear) = stack[sp];
-                if tnear < hit.t {
+                // `<=`: a primitive at exactly `hit.t` can still win by the tie rule.
+                if tnear <= hit.t {
                     node = &nodes[i as usize];
                     break;
                 }
@@ -155,6 +156,10 @@ impl Bvh {
             return;
         }
         let inf = simd::splat(f32::INFINITY);
+        // The far child's entry distance for lanes that do not enter it: NaN fails every
+        // comparison, so those lanes never reopen it (with `<=` below, `inf` would for lanes
+        // that have no hit yet).
+        let never = simd::splat(f32::NAN);
         let (_, root_hit) = slab8(ray, &nodes[0].bounds(), hit.t);
         if simd::none(simd::and(root_hit, active)) {
             return;
@@ -183,9 +188,9 @@ impl Bvh {
                         simd::mask_bits(simd::and(both, simd::le(tl, tr))).count_ones();
                     let right_nearer = simd::mask_bits(both).count_ones() - left_nearer;
                     let (near, far, tfar) = if left_nearer >= right_nearer {
-                        (l, l + 1, simd::select(mr, tr, inf))
+                        (l, l + 1, simd::select(mr, tr, never))
                     } else {
-                        (l + 1, l, simd::select(ml, tl, inf))
+                        (l + 1, l, simd::select(ml, tl, never))
                     };
                     stack[sp] = (far as u32, tfar);
                     sp += 1;
@@ -206,7 +211,7 @@ impl Bvh {
                 }
                 sp -= 1;
                 let (i, tnear) = stack[sp];
-                if simd::any(simd::and(active, simd::lt(tnear, hit.t))) {
+                if simd::any(simd::and(active, simd::le(tnear, hit.t))) {
                     node = &nodes[i as usize];
                     break;
                 }

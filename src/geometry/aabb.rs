@@ -159,12 +159,19 @@ impl SlabRay8 {
 /// bit. `min`/`max` here drop a NaN operand the way `f32::min`/`max` do.
 #[inline]
 pub fn slab8(ray: &SlabRay8, b: &Aabb, tmax: F8) -> (F8, Mask8) {
-    let t1x = (simd::splat(b.min[0]) - ray.origin.x) * ray.inv_dir.x;
-    let t2x = (simd::splat(b.max[0]) - ray.origin.x) * ray.inv_dir.x;
-    let t1y = (simd::splat(b.min[1]) - ray.origin.y) * ray.inv_dir.y;
-    let t2y = (simd::splat(b.max[1]) - ray.origin.y) * ray.inv_dir.y;
-    let t1z = (simd::splat(b.min[2]) - ray.origin.z) * ray.inv_dir.z;
-    let t2z = (simd::splat(b.max[2]) - ray.origin.z) * ray.inv_dir.z;
+    slab8_boxes(ray, Vec3x8::splat(b.min), Vec3x8::splat(b.max), tmax)
+}
+
+/// `slab8` with a box per lane: eight rays against eight boxes, or (with the ray splatted) one
+/// ray against the eight child boxes of a wide BVH node (`bvh::wide`).
+#[inline]
+pub fn slab8_boxes(ray: &SlabRay8, min: Vec3x8, max: Vec3x8, tmax: F8) -> (F8, Mask8) {
+    let t1x = (min.x - ray.origin.x) * ray.inv_dir.x;
+    let t2x = (max.x - ray.origin.x) * ray.inv_dir.x;
+    let t1y = (min.y - ray.origin.y) * ray.inv_dir.y;
+    let t2y = (max.y - ray.origin.y) * ray.inv_dir.y;
+    let t1z = (min.z - ray.origin.z) * ray.inv_dir.z;
+    let t2z = (max.z - ray.origin.z) * ray.inv_dir.z;
     // `fast_min`/`fast_max` are single instructions that return the second operand on NaN. No
     // slab distance is NaN here: `safe_rcp` keeps `inv_dir` finite, so `(b − o) · inv_dir` is
     // finite or ±inf for any finite origin; and for those inputs they equal `f32::min`/`max`,

@@ -44,6 +44,16 @@ impl<R: Real> Hit1<R> {
     pub fn is_hit(&self) -> bool {
         self.prim != prim_id::MISS
     }
+
+    /// The hit update's rule, shared by every traversal: a candidate at `t` on `prim` replaces
+    /// this hit when it is nearer, or at exactly the same `t` when its id is lower (the tie rule
+    /// that makes the closest hit independent of the order primitives are tested in, so that the
+    /// binary and wide BVH walks agree). A miss never ties: ids are compared plus one, wrapping,
+    /// so `MISS` compares as 0 and a candidate at exactly `tmax` is still rejected.
+    #[inline]
+    pub fn closer(&self, t: R, prim: u32) -> bool {
+        t < self.t || (t == self.t && prim.wrapping_add(1) < self.prim.wrapping_add(1))
+    }
 }
 
 /// Eight rays in SoA form with an active mask. Kernels never change an inactive lane's result.
@@ -69,6 +79,19 @@ impl Hit8 {
             t: tmax,
             prim: crate::simd::u_splat(prim_id::MISS),
         }
+    }
+
+    /// `Hit1::closer` for eight lanes against one primitive: the lanes whose candidate `t`
+    /// replaces the current hit (before any validity or activity mask).
+    #[inline]
+    pub fn closer(&self, t: F8, prim: u32) -> Mask8 {
+        let one = crate::simd::u_splat(1);
+        let lower_id =
+            crate::simd::u_lt(crate::simd::u_splat(prim.wrapping_add(1)), self.prim + one);
+        crate::simd::or(
+            crate::simd::lt(t, self.t),
+            crate::simd::and(crate::simd::eq(t, self.t), lower_id),
+        )
     }
 
     /// Lane `i` as a scalar hit.

@@ -197,12 +197,13 @@ pub fn intersect1_pre<R: Real>(
     hit: &mut Hit1<R>,
 ) {
     let (c, r) = center1::<R>(s, i);
+    let id = prim_id::SPHERE | i as u32;
     if let Some(t) = sphere_t1(ray.origin, ray.dir, pre, c, r, formula)
         && t > R::ZERO
-        && t < hit.t
+        && hit.closer(t, id)
     {
         hit.t = t;
-        hit.prim = prim_id::SPHERE | i as u32;
+        hit.prim = id;
     }
 }
 
@@ -224,14 +225,117 @@ pub fn intersect8_pre(
 ) {
     let (c, r) = center8(s, i);
     let (t, valid) = sphere_t8(p.origin, p.dir, pre, c, r, formula);
+    let id = prim_id::SPHERE | i as u32;
     let closer = simd::and(
         simd::and(p.active, valid),
-        simd::and(simd::gt(t, simd::splat(0.0)), simd::lt(t, hit.t)),
+        simd::and(simd::gt(t, simd::splat(0.0)), hit.closer(t, id)),
     );
     if simd::any(closer) {
         hit.t = simd::select(closer, t, hit.t);
-        hit.prim = simd::select_u(closer, simd::u_splat(prim_id::SPHERE | i as u32), hit.prim);
+        hit.prim = simd::select_u(closer, simd::u_splat(id), hit.prim);
     }
+}
+
+/// Spheres `first..first + count` (at most 8) as the lanes of one `sphere_t8` call; lanes past
+/// `count` repeat sphere `first` and are masked out by the returned lane mask.
+#[inline]
+fn gather8(s: &Spheres, first: usize, count: usize) -> (Vec3x8, F8, u32) {
+    let n = count.min(simd::LANES);
+    let load = |v: &[f32]| {
+        let mut a = [v[first]; simd::LANES];
+        a[..n].copy_from_slice(&v[first..first + n]);
+        F8::new(a)
+    };
+    (
+        Vec3x8::new(load(&s.cx), load(&s.cy), load(&s.cz)),
+        load(&s.r),
+        (1u32 << n) - 1,
+    )
+}
+
+/// One f32 ray splatted across 8 lanes, for the 1-ray × 8-sphere tests. `pre` is the scalar
+/// ray's `SphereRay1`, splatted, so every lane computes exactly what `sphere_t1::<f32>` does.
+#[derive(Clone, Copy, Debug)]
+pub struct SphereRay1x8 {
+    pub origin: Vec3x8,
+    pub dir: Vec3x8,
+    pub pre: SphereRay8,
+}
+
+impl SphereRay1x8 {
+    #[inline]
+    pub fn new(ray: &Ray1<f32>, pre: &SphereRay1<f32>) -> Self {
+        let v = |v: glam::Vec3A| Vec3x8::splat([v.x, v.y, v.z]);
+        SphereRay1x8 {
+            origin: v(ray.origin),
+            dir: v(ray.dir),
+            pre: SphereRay8 {
+                a: simd::splat(pre.a),
+                inv_a: simd::splat(pre.inv_a),
+            },
+        }
+    }
+}
+
+/// `intersect1_pre::<f32>` over spheres `first..first + count` in one 8-wide kernel call per 8
+/// spheres: the wide BVH's leaf test. `sphere_t8` runs the scalar kernel's operations lane by
+/// lane, and the candidates are applied in index order through `Hit1::closer`, so the result is
+/// bit for bit `intersect1_pre` over the same spheres.
+#[inline]
+pub fn intersect1x8(
+    ray: &SphereRay1x8,
+    s: &Spheres,
+    first: usize,
+    count: usize,
+    formula: SphereFormula,
+    hit: &mut Hit1<f32>,
+) {
+    for start in (first..first + count).step_by(simd::LANES) {
+        let (c, r, lanes) = gather8(s, start, first + count - start);
+        let (t, valid) = sphere_t8(ray.origin, ray.dir, &ray.pre, c, r, formula);
+        let cand = simd::and(
+            valid,
+            simd::and(
+                simd::gt(t, simd::splat(0.0)),
+                simd::le(t, simd::splat(hit.t)),
+            ),
+        );
+        let bits = simd::mask_bits(cand) & lanes;
+        if bits != 0 {
+            let t = simd::to_array(t);
+            simd::for_each_lane(bits, |k| {
+                let id = prim_id::SPHERE | (start + k) as u32;
+                if hit.closer(t[k], id) {
+                    hit.t = t[k];
+                    hit.prim = id;
+                }
+            });
+        }
+    }
+}
+
+/// `occluded1_pre::<f32>` over spheres `first..first + count`, 8 per kernel call.
+#[inline]
+pub fn occluded1x8(
+    ray: &SphereRay1x8,
+    s: &Spheres,
+    first: usize,
+    count: usize,
+    tmax: f32,
+    formula: SphereFormula,
+) -> bool {
+    (first..first + count).step_by(simd::LANES).any(|start| {
+        let (c, r, lanes) = gather8(s, start, first + count - start);
+        let (t, valid) = sphere_t8(ray.origin, ray.dir, &ray.pre, c, r, formula);
+        let blocked = simd::and(
+            valid,
+            simd::and(
+                simd::gt(t, simd::splat(0.0)),
+                simd::lt(t, simd::splat(tmax)),
+            ),
+        );
+        simd::mask_bits(blocked) & lanes != 0
+    })
 }
 
 /// Any hit of one ray against sphere `i` in `(0, ray.tmax)`.

@@ -257,6 +257,7 @@ impl Ctx<'_> {
         let lane_dx = simd::from_array(std::array::from_fn(|i| (i % PACKET_W) as f32));
         let lane_dy = simd::from_array(std::array::from_fn(|i| (i / PACKET_W) as f32));
         let mut timer = self.timing.then(std::time::Instant::now);
+        let mut walked = stats.queries.closest;
         for by in (0..TILE.min(band_rows)).step_by(PACKET_H) {
             for bx in (0..TILE).step_by(PACKET_W) {
                 let (x0, yb) = (tx0 + bx, by);
@@ -287,6 +288,7 @@ impl Ctx<'_> {
             }
         }
         let mut depth = 0;
+        stats.record_wave_walk(0, &mut walked);
         if let Some(t) = &mut timer {
             stats.wave_nanos[0] += t.elapsed().as_nanos() as u64;
             *t = std::time::Instant::now();
@@ -314,6 +316,7 @@ impl Ctx<'_> {
                     stats,
                 );
             }
+            stats.record_wave_walk(depth, &mut walked);
             if let Some(t) = &mut timer {
                 stats.wave_nanos[depth] += t.elapsed().as_nanos() as u64;
                 *t = std::time::Instant::now();

@@ -2,6 +2,7 @@
 //! Each worker fills its own `Stats`; they are merged at the end, so counting costs no sharing.
 
 use crate::accel::QueryStats;
+use crate::bvh::traverse::WalkStats;
 
 /// Bounces a `Stats` can hold: depth 0 (primary) to 64, the largest accepted `max_depth`.
 pub const MAX_WAVES: usize = super::policy::MAX_DEPTH_LIMIT as usize + 1;
@@ -17,6 +18,9 @@ pub struct Stats {
     /// Shadow packets cast from wave `k` (packet path only).
     pub shadow_packets: [u64; MAX_WAVES],
     pub queries: QueryStats,
+    /// The closest-hit part of `queries` by wave (packet path only): nodes and leaves visited
+    /// by the rays of wave `k`.
+    pub wave_walks: [WalkStats; MAX_WAVES],
     /// Packet path with timing on (`bench`): nanoseconds spent in wave `k` (tracing and shading,
     /// shadow packets included), summed over threads.
     pub wave_nanos: [u64; MAX_WAVES],
@@ -32,6 +36,7 @@ impl Default for Stats {
             packets: [0; MAX_WAVES],
             shadow_packets: [0; MAX_WAVES],
             queries: QueryStats::default(),
+            wave_walks: [WalkStats::default(); MAX_WAVES],
             wave_nanos: [0; MAX_WAVES],
             shadow_nanos: [0; MAX_WAVES],
         }
@@ -47,9 +52,20 @@ impl Stats {
             self.shadow_packets[k] += o.shadow_packets[k];
             self.wave_nanos[k] += o.wave_nanos[k];
             self.shadow_nanos[k] += o.shadow_nanos[k];
+            self.wave_walks[k].nodes += o.wave_walks[k].nodes;
+            self.wave_walks[k].leaves += o.wave_walks[k].leaves;
         }
         self.queries.merge(&o.queries);
         self
+    }
+
+    /// Adds the closest-hit walks since `mark` to wave `k` and moves `mark` to now.
+    #[inline]
+    pub fn record_wave_walk(&mut self, k: usize, mark: &mut WalkStats) {
+        let now = self.queries.closest;
+        self.wave_walks[k].nodes += now.nodes - mark.nodes;
+        self.wave_walks[k].leaves += now.leaves - mark.leaves;
+        *mark = now;
     }
 
     pub fn primary_rays(&self) -> u64 {

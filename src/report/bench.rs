@@ -57,6 +57,14 @@ pub struct ClassFigure {
     pub packets: u64,
     /// From the instrumented frame (packet mode only).
     pub mrays_per_s: Option<f64>,
+    /// Wall time of this class in the instrumented frame (packet mode only): its summed
+    /// thread time divided by the thread count.
+    pub ms: Option<f64>,
+    /// BVH nodes visited per ray of this class (leaves included; packet mode: a packet's visits
+    /// divided by its active lanes; wide-BVH walks count one visit per wide node).
+    pub nodes_per_ray: Option<f64>,
+    /// Leaves opened per ray of this class.
+    pub leaves_per_ray: Option<f64>,
 }
 
 #[derive(Serialize, Debug, Clone)]
@@ -85,6 +93,10 @@ pub struct BenchReport {
     pub leaves_per_closest_ray: f64,
     pub bvh_nodes: usize,
     pub bvh_depth: u32,
+    /// SAH cost of the sphere BVH (`Bvh::sah_cost`, in sphere tests per ray through the root).
+    pub sah_cost: Option<f64>,
+    /// Nodes of the 8-wide sphere BVH walked by single rays.
+    pub wide_nodes: usize,
     pub memory_bytes: usize,
     pub bytes_per_sphere: f64,
 }
@@ -118,6 +130,10 @@ fn report(name: &str, scene: Scene, a: &BenchArgs) -> BenchReport {
     // Instrumented times are summed over threads; divide by the thread count for wall time.
     let mrays =
         |rays: u64, nanos: u64| (nanos > 0).then(|| rays as f64 / (nanos as f64 / threads) * 1e3);
+    let wall_ms = |nanos: u64| (nanos > 0).then(|| nanos as f64 / threads / 1e6);
+    let per_ray = |count: u64, rays: u64| {
+        (a.mode == Mode::Packet && rays > 0).then(|| count as f64 / rays as f64)
+    };
     let mut classes = Vec::new();
     for k in 0..=stats.deepest_wave() {
         let t = timed.as_ref();
@@ -136,6 +152,9 @@ fn report(name: &str, scene: Scene, a: &BenchArgs) -> BenchReport {
                     t.wave_nanos[k].saturating_sub(t.shadow_nanos[k]),
                 )
             }),
+            ms: t.and_then(|t| wall_ms(t.wave_nanos[k].saturating_sub(t.shadow_nanos[k]))),
+            nodes_per_ray: per_ray(stats.wave_walks[k].nodes, stats.rays[k]),
+            leaves_per_ray: per_ray(stats.wave_walks[k].leaves, stats.rays[k]),
         });
     }
     let shadow_rays = stats.total_shadow_rays();
@@ -148,6 +167,11 @@ fn report(name: &str, scene: Scene, a: &BenchArgs) -> BenchReport {
         mrays_per_s: timed
             .as_ref()
             .and_then(|t| mrays(shadow_rays, t.shadow_nanos.iter().sum())),
+        ms: timed
+            .as_ref()
+            .and_then(|t| wall_ms(t.shadow_nanos.iter().sum())),
+        nodes_per_ray: per_ray(stats.queries.occluded.nodes, shadow_rays),
+        leaves_per_ray: per_ray(stats.queries.occluded.leaves, shadow_rays),
     });
     let closest_rays = stats.rays.iter().sum::<u64>().max(1);
     let frame_median = median(&frame_times);
@@ -174,6 +198,11 @@ fn report(name: &str, scene: Scene, a: &BenchArgs) -> BenchReport {
         leaves_per_closest_ray: stats.queries.closest.leaves as f64 / closest_rays as f64,
         bvh_nodes: accel.sphere_bvh.as_ref().map_or(0, |b| b.node_count()),
         bvh_depth: accel.sphere_bvh.as_ref().map_or(0, |b| b.depth),
+        sah_cost: accel
+            .sphere_bvh
+            .as_ref()
+            .map(|b| b.sah_cost(a.overrides.build_params())),
+        wide_nodes: accel.sphere_wide.as_ref().map_or(0, |w| w.nodes.len()),
         memory_bytes: accel.bytes(),
         bytes_per_sphere: accel.bytes() as f64 / spheres.max(1) as f64,
     }
@@ -185,11 +214,13 @@ fn print_report(r: &BenchReport) {
         r.scene, r.spheres, r.width, r.height, r.max_depth, r.mode, r.threads
     );
     println!(
-        "BVH build: median {:.1} ms over {} builds ({} nodes, depth {})",
+        "BVH build: median {:.1} ms over {} builds ({} nodes, depth {}, SAH cost {}; {} wide nodes)",
         r.build_ms_median,
         r.build_ms_all.len(),
         r.bvh_nodes,
-        r.bvh_depth
+        r.bvh_depth,
+        r.sah_cost.map_or("-".into(), |c| format!("{c:.2}")),
+        r.wide_nodes
     );
     println!(
         "frame: median {:.2} ms, min {:.2} ms, max {:.2} ms over {} frames ({:.1} fps)",
@@ -214,6 +245,12 @@ fn print_report(r: &BenchReport) {
         let mut line = format!("{:>9}: {:>9} rays", c.class, c.rays);
         if let Some(m) = c.mrays_per_s {
             line += &format!(", {m:7.1} Mrays/s");
+        }
+        if let Some(ms) = c.ms {
+            line += &format!(", {ms:6.1} ms");
+        }
+        if let (Some(n), Some(l)) = (c.nodes_per_ray, c.leaves_per_ray) {
+            line += &format!(", {n:5.2} nodes/ray ({l:.2} leaves)");
         }
         if let Some(o) = c.occupancy {
             line += &format!(", {:>8} packets, occupancy {:5.1}%", c.packets, 100.0 * o);

@@ -117,6 +117,12 @@ pub fn run(a: &InfoArgs) -> Result<()> {
             String::new()
         }
     );
+    if let Some(b) = &accel.sphere_bvh {
+        println!(
+            "sphere BVH: SAH cost {:.2}",
+            b.sah_cost(a.overrides.build_params())
+        );
+    }
     if let Some(b) = &accel.triangle_bvh {
         // Its bytes are in the total above (and so in the per-sphere figure of a mixed scene).
         println!(

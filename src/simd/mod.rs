@@ -111,6 +111,17 @@ pub fn ge(a: F8, b: F8) -> Mask8 {
     a.simd_ge(b)
 }
 
+#[inline]
+pub fn eq(a: F8, b: F8) -> Mask8 {
+    a.simd_eq(b)
+}
+
+/// Unsigned `a < b` on `u32` lanes, as a float mask.
+#[inline]
+pub fn u_lt(a: U8, b: U8) -> Mask8 {
+    F8::from_bits(a.simd_lt(b))
+}
+
 /// Lane-wise `m ? a : b`. Lanes of `b` where `m` is false come back bit for bit.
 #[inline]
 pub fn select(m: Mask8, a: F8, b: F8) -> F8 {

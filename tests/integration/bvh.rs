@@ -33,6 +33,12 @@ fn validate(label: &str, accel: &Accel, params: BuildParams) {
         "{label}: depth {}",
         bvh.depth
     );
+    let wide = accel
+        .sphere_wide
+        .as_ref()
+        .unwrap_or_else(|| panic!("{label}: a sphere BVH but no wide BVH"));
+    wide.validate(&sphere_bounds(&accel.scene))
+        .unwrap_or_else(|e| panic!("{label}: invalid wide BVH over {n} spheres: {e}"));
     let biggest = bvh.nodes().iter().map(|node| node.count).max().unwrap_or(0);
     assert!(
         biggest as usize <= params.max_leaf,
@@ -308,4 +314,63 @@ fn bvh_culls_nothing_it_should_hit_for_rays_aimed_at_every_sphere() {
             )
         });
     }
+}
+
+/// The wide BVH's checker must catch what it claims to: a child box that no longer holds its
+/// primitives, a leaf dropped, and a slot mask with a hole.
+#[test]
+fn wide_bvh_validate_detects_broken_trees() {
+    let a = accel(random_sphere_scene(2000, 5, false));
+    let bounds = sphere_bounds(&a.scene);
+    let wide = a.sphere_wide.clone().expect("wide BVH");
+    wide.validate(&bounds).expect("the built wide BVH is valid");
+    assert!(wide.nodes.len() > 10, "{} wide nodes", wide.nodes.len());
+    let leaf_slot = |w: &bvh::wide::WideBvh| {
+        w.nodes
+            .iter()
+            .enumerate()
+            .find_map(|(i, n)| (0..8).find(|&s| n.count[s] > 0).map(|s| (i, s)))
+            .unwrap()
+    };
+    let mut shrunk = wide.clone();
+    let (i, s) = leaf_slot(&shrunk);
+    shrunk.nodes[i].max[0][s] = shrunk.nodes[i].min[0][s];
+    assert!(
+        shrunk
+            .validate(&bounds)
+            .unwrap_err()
+            .contains("does not contain")
+    );
+    let mut dropped = wide.clone();
+    let (i, s) = leaf_slot(&dropped);
+    dropped.nodes[i].count[s] -= 1;
+    assert!(
+        dropped
+            .validate(&bounds)
+            .unwrap_err()
+            .contains("reached 0 times")
+    );
+    let mut holed = wide.clone();
+    holed.nodes[0].slots &= !1;
+    assert!(holed.validate(&bounds).unwrap_err().contains("slots"));
+}
+
+/// The wide BVH is no deeper than the binary one (the adversarial huge-sphere case that forces
+/// median splits), so its stack bound holds.
+#[test]
+fn wide_bvh_depth_stays_within_its_stack() {
+    let mut s = random_sphere_scene(5000, 9, false);
+    s.spheres.push([0.0, 0.0, 0.0], 1e6, 0);
+    let a = accel(s);
+    let (b, w) = (
+        a.sphere_bvh.as_ref().unwrap(),
+        a.sphere_wide.as_ref().unwrap(),
+    );
+    w.validate(&sphere_bounds(&a.scene)).unwrap();
+    assert!(
+        w.depth <= b.depth,
+        "wide depth {} > binary {}",
+        w.depth,
+        b.depth
+    );
 }

@@ -408,7 +408,27 @@ pub fn compare_queries(accel: &Accel, rays: &[Ray1<f32>]) -> Result<Tally, Strin
                     describe_t(h1.t)
                 ));
             }
+            // The wide BVH's single-ray walk: the same kernels lane by lane and the tie rule, so
+            // the same primitive and the same t bits, no tolerance.
+            let hw = accel.closest1_wide(r, &mut qs);
+            if hw.prim != h1.prim || hw.t.to_bits() != h1.t.to_bits() {
+                return Err(format!(
+                    "{}\n  closest1_wide: {} at t = {}\n  closest1: {} at t = {}",
+                    where_(),
+                    describe_prim(hw.prim),
+                    describe_t(hw.t),
+                    describe_prim(h1.prim),
+                    describe_t(h1.t)
+                ));
+            }
             let o1 = accel.occluded1(r, &mut qs);
+            let ow = accel.occluded1_wide(r, &mut qs);
+            if ow != o1 {
+                return Err(format!(
+                    "{}\n  occluded1_wide: {ow}, occluded1: {o1}",
+                    where_()
+                ));
+            }
             if o1 != (o8 >> i & 1 == 1) {
                 return Err(format!(
                     "{}\n  occluded8: {}, occluded1: {o1} (closest hit {} at t = {})",
@@ -891,4 +911,66 @@ fn planes_are_tested_only_when_the_scene_has_some() {
             );
         }
     }
+}
+
+/// The dense field (SCENE.md), 100,000 spheres in 5 layers: every adversarial ray set through
+/// the packet walk, the binary single-ray walk and the wide single-ray walk.
+#[test]
+fn packet_and_wide_queries_match_scalar_on_dense_field_100k() {
+    check_all_ray_sets(
+        "dense_field_100k",
+        shipped("dense_field_100k.toml"),
+        0xd3,
+        2048,
+    );
+}
+
+/// The tie rule: spheres at exactly the same place give exactly the same `t`, and every walk
+/// (binary single-ray, wide single-ray, packet) must return the lowest id among them, whatever
+/// order its traversal met them in.
+#[test]
+fn equal_t_goes_to_the_lowest_sphere_id_in_every_walk() {
+    let mut scene = random_sphere_scene(300, 21, false);
+    let s = &mut scene.spheres;
+    for k in 0..40 {
+        // Three copies of sphere k, far apart in index so that they land in different leaves.
+        let (c, r, m) = (s.center(k), s.r[k], s.material[k]);
+        s.push(c, r, m);
+        s.push(c, r, m);
+    }
+    let a = accel(scene);
+    let mut rng = Rng::new(77);
+    let (lo, hi) = sphere_extent(&a.scene);
+    let mut qs = QueryStats::default();
+    let mut ties = 0;
+    for _ in 0..4000 {
+        let origin = rng.point_in(lo - Vec3A::splat(5.0), hi + Vec3A::splat(5.0));
+        let target = rng.point_in(lo, hi);
+        let r = ray(origin, (target - origin).normalize(), f32::INFINITY);
+        let h1 = a.closest1(&r, &mut qs);
+        if !h1.is_hit() {
+            continue;
+        }
+        let i = (h1.prim & prim_id::INDEX_MASK) as usize;
+        let sp = &a.scene.spheres;
+        let twins: Vec<usize> = (0..sp.len())
+            .filter(|&j| sp.center(j) == sp.center(i) && sp.r[j] == sp.r[i])
+            .collect();
+        assert_eq!(
+            i, twins[0],
+            "closest1 took {i} of the equal spheres {twins:?}"
+        );
+        ties += (twins.len() > 1) as usize;
+        let hw = a.closest1_wide(&r, &mut qs);
+        let h8 = a.closest8(&RayPacket8::from_rays(&[r; LANES], 0xff), &mut qs);
+        for (what, h) in [("closest1_wide", hw), ("closest8", h8.lane(3))] {
+            assert_eq!(
+                (h.prim, h.t.to_bits()),
+                (h1.prim, h1.t.to_bits()),
+                "{what} differs from closest1 for {}",
+                describe_ray(&r)
+            );
+        }
+    }
+    assert!(ties > 100, "only {ties} rays met a set of equal spheres");
 }

@@ -1,0 +1,345 @@
+//! An 8-wide BVH collapsed from the binary one, walked by one ray at a time: the ray is splatted
+//! across the 8 lanes and tested against a node's 8 child boxes in one slab test, and a leaf's
+//! (up to 8) primitives are handed to the caller in one call, for a 1-ray × 8-primitive test.
+//!
+//! The leaves are the binary tree's leaves (same primitive ranges), so the primitive order, and
+//! therefore every primitive id, is shared with the binary BVH.
+
+use super::{Bvh, Node};
+use crate::geometry::Hit1;
+use crate::geometry::aabb::{Aabb, SlabRay8, slab8_boxes};
+use crate::simd::{self, F8, LANES, Vec3x8};
+
+/// Children per node.
+pub const WIDTH: usize = LANES;
+
+/// Stack entries the walks hold: a node pushes at most `WIDTH − 1` entries beyond the one it
+/// continues with, and the wide tree is no deeper than the binary one (`super::STACK_SIZE`).
+pub const WIDE_STACK: usize = (WIDTH - 1) * super::STACK_SIZE + 1;
+
+/// One node: the 8 child boxes in SoA form (one `F8` per bound), then the children. 256 bytes,
+/// four cache lines; the slab test reads the first three.
+#[derive(Clone, Copy, Debug, PartialEq)]
+#[repr(C, align(64))]
+pub struct WideNode {
+    /// `min[axis][slot]`, `max[axis][slot]`. Unused slots hold `Aabb::EMPTY`'s bounds and are
+    /// masked out by `slots` (an empty box's slab test would pass: its `±inf` bounds give
+    /// `tnear = 0`).
+    pub min: [[f32; WIDTH]; 3],
+    pub max: [[f32; WIDTH]; 3],
+    /// Interior child: its node index. Leaf child: its first primitive.
+    pub child: [u32; WIDTH],
+    /// Leaf child: its primitive count (1 or more). Interior child: 0.
+    pub count: [u32; WIDTH],
+    /// Slots in use (slot `i` is bit `i`); used slots come first.
+    pub slots: u32,
+}
+
+impl WideNode {
+    const EMPTY: WideNode = WideNode {
+        min: [[f32::INFINITY; WIDTH]; 3],
+        max: [[f32::NEG_INFINITY; WIDTH]; 3],
+        child: [0; WIDTH],
+        count: [0; WIDTH],
+        slots: 0,
+    };
+
+    pub fn child_bounds(&self, slot: usize) -> Aabb {
+        Aabb {
+            min: [self.min[0][slot], self.min[1][slot], self.min[2][slot]],
+            max: [self.max[0][slot], self.max[1][slot], self.max[2][slot]],
+        }
+    }
+
+    #[inline]
+    fn boxes(&self) -> (Vec3x8, Vec3x8) {
+        let v = |a: &[f32; WIDTH]| F8::new(*a);
+        (
+            Vec3x8::new(v(&self.min[0]), v(&self.min[1]), v(&self.min[2])),
+            Vec3x8::new(v(&self.max[0]), v(&self.max[1]), v(&self.max[2])),
+        )
+    }
+}
+
+/// A wide BVH. Node 0 is the root; its slots hold the binary root's children (or the root leaf).
+#[derive(Clone, Debug, Default)]
+pub struct WideBvh {
+    pub nodes: Vec<WideNode>,
+    /// Levels from the root node to the deepest wide node.
+    pub depth: u32,
+    pub prim_count: usize,
+    /// Box of everything (the binary root's).
+    pub bounds: Option<Aabb>,
+}
+
+/// Counters a wide walk adds to (the same meaning as `traverse::WalkStats`).
+pub use super::traverse::WalkStats;
+
+impl WideBvh {
+    /// Collapses `bvh`: each wide node takes a binary node's two children, then repeatedly opens
+    /// its interior child of largest surface area until it has 8 children or only leaves (the
+    /// greedy SAH-driven collapse of Wald et al. 2008, "Getting rid of packets").
+    pub fn collapse(bvh: &Bvh) -> WideBvh {
+        let nodes = bvh.nodes();
+        if nodes.is_empty() {
+            return WideBvh::default();
+        }
+        let mut out = WideBvh {
+            nodes: Vec::with_capacity(bvh.node_count() / 4 + 1),
+            depth: 0,
+            prim_count: bvh.prim_count,
+            bounds: Some(nodes[0].bounds()),
+        };
+        out.depth = collapse_rec(nodes, 0, &mut out.nodes);
+        out
+    }
+
+    pub fn bytes(&self) -> usize {
+        self.nodes.len() * std::mem::size_of::<WideNode>()
+    }
+
+    /// Checks what the walks rely on: every child box lies inside the box its parent holds for
+    /// it (the root's inside `bounds`), every leaf's primitives lie inside its box, every
+    /// primitive is in exactly one leaf, and the depth fits `WIDE_STACK`. `prim_bounds` are the
+    /// primitives' boxes in leaf order.
+    pub fn validate(&self, prim_bounds: &[Aabb]) -> Result<(), String> {
+        if prim_bounds.len() != self.prim_count {
+            return Err(format!(
+                "built over {} primitives, validated against {}",
+                self.prim_count,
+                prim_bounds.len()
+            ));
+        }
+        let Some(root_box) = self.bounds else {
+            return if self.prim_count == 0 && self.nodes.is_empty() {
+                Ok(())
+            } else {
+                Err("no root box but nodes or primitives".into())
+            };
+        };
+        let mut seen = vec![0u8; self.prim_count];
+        let mut max_depth = 0u32;
+        let mut stack = vec![(0usize, root_box, 1u32)];
+        while let Some((i, parent_box, depth)) = stack.pop() {
+            let node = self.nodes.get(i).ok_or(format!("node {i} out of range"))?;
+            max_depth = max_depth.max(depth);
+            let used = node.slots.count_ones() as usize;
+            if used == 0 || node.slots != (1u32 << used) - 1 {
+                return Err(format!("node {i} has slots {:#b}", node.slots));
+            }
+            for s in 0..used {
+                let b = node.child_bounds(s);
+                if !parent_box.contains(&b) {
+                    return Err(format!("node {i} slot {s} is not inside its parent's box"));
+                }
+                let (first, count) = (node.child[s] as usize, node.count[s] as usize);
+                if count == 0 {
+                    if first <= i {
+                        return Err(format!("node {i} slot {s} points back to node {first}"));
+                    }
+                    stack.push((first, b, depth + 1));
+                    continue;
+                }
+                if first + count > self.prim_count {
+                    return Err(format!(
+                        "node {i} slot {s}: leaf {first}+{count} out of range"
+                    ));
+                }
+                for p in first..first + count {
+                    seen[p] += 1;
+                    if !b.contains(&prim_bounds[p]) {
+                        return Err(format!("node {i} slot {s} does not contain primitive {p}"));
+                    }
+                }
+            }
+        }
+        if let Some(p) = seen.iter().position(|&s| s != 1) {
+            return Err(format!("primitive {p} reached {} times", seen[p]));
+        }
+        if max_depth != self.depth {
+            return Err(format!("depth {max_depth}, recorded {}", self.depth));
+        }
+        if (max_depth as usize) * (WIDTH - 1) + 1 > WIDE_STACK {
+            return Err(format!("depth {max_depth} exceeds stack {WIDE_STACK}"));
+        }
+        Ok(())
+    }
+
+    /// Closest-hit walk of one f32 ray, nearest child first. `leaf(first, count, hit)` tests the
+    /// leaf's primitives (at most 8) and records a closer hit; `hit.t` starts at the ray's
+    /// `tmax`. Boxes entered at exactly `hit.t` are still opened, so that a primitive tying with
+    /// the current hit can win by the tie rule (`Hit1::closer`).
+    #[inline]
+    pub fn closest1(
+        &self,
+        ray: &SlabRay8,
+        hit: &mut Hit1<f32>,
+        stats: &mut WalkStats,
+        mut leaf: impl FnMut(usize, usize, &mut Hit1<f32>),
+    ) {
+        if self.nodes.is_empty() {
+            return;
+        }
+        // Pending children: (child, count, entry distance); `count > 0` marks a leaf.
+        let mut stack = Stack::<(u32, u32, f32)>::new((0, 0, 0.0));
+        let mut sp = 1usize;
+        while sp > 0 {
+            sp -= 1;
+            let (child, count, tnear) = stack.get(sp);
+            if tnear > hit.t {
+                continue;
+            }
+            stats.nodes += 1;
+            if count > 0 {
+                stats.leaves += 1;
+                leaf(child as usize, count as usize, hit);
+                continue;
+            }
+            let node = &self.nodes[child as usize];
+            let (min, max) = node.boxes();
+            let (t, m) = slab8_boxes(ray, min, max, simd::splat(hit.t));
+            let mut bits = simd::mask_bits(m) & node.slots;
+            if bits == 0 {
+                continue;
+            }
+            let t = simd::to_array(t);
+            // Push the entered children farthest first, so the nearest is popped next: an
+            // insertion sort of at most 8 into the stack's top.
+            let base = sp;
+            while bits != 0 {
+                let s = bits.trailing_zeros() as usize;
+                bits &= bits - 1;
+                let e = (node.child[s], node.count[s], t[s]);
+                let mut j = sp;
+                while j > base && stack.get(j - 1).2 < e.2 {
+                    stack.set(j, stack.get(j - 1));
+                    j -= 1;
+                }
+                stack.set(j, e);
+                sp += 1;
+            }
+        }
+    }
+
+    /// Any-hit walk of one f32 ray over `(0, tmax)`; `leaf(first, count)` returns true when one
+    /// of the leaf's primitives blocks the ray, which ends the walk. Children are taken in slot
+    /// order: any-hit needs no distance order.
+    #[inline]
+    pub fn occluded1(
+        &self,
+        ray: &SlabRay8,
+        tmax: f32,
+        stats: &mut WalkStats,
+        mut leaf: impl FnMut(usize, usize) -> bool,
+    ) -> bool {
+        if self.nodes.is_empty() {
+            return false;
+        }
+        let tmax8 = simd::splat(tmax);
+        let mut stack = Stack::<(u32, u32)>::new((0, 0));
+        let mut sp = 1usize;
+        while sp > 0 {
+            sp -= 1;
+            let (child, count) = stack.get(sp);
+            stats.nodes += 1;
+            if count > 0 {
+                stats.leaves += 1;
+                if leaf(child as usize, count as usize) {
+                    return true;
+                }
+                continue;
+            }
+            let node = &self.nodes[child as usize];
+            let (min, max) = node.boxes();
+            let (_, m) = slab8_boxes(ray, min, max, tmax8);
+            let mut bits = simd::mask_bits(m) & node.slots;
+            while bits != 0 {
+                // Highest slot pushed first, so the lowest is taken first.
+                let s = 31 - bits.leading_zeros() as usize;
+                bits &= !(1 << s);
+                stack.set(sp, (node.child[s], node.count[s]));
+                sp += 1;
+            }
+        }
+        false
+    }
+}
+
+/// A walk's stack of `WIDE_STACK` entries, left uninitialized: zeroing 449 entries (5.4 KB for
+/// the closest-hit walk) on every query would cost more than a short walk does. Only entries
+/// that were written are read (every walk reads below its stack pointer, and writes an entry
+/// before moving the pointer past it); indices are checked in debug builds.
+struct Stack<T: Copy> {
+    entries: [std::mem::MaybeUninit<T>; WIDE_STACK],
+}
+
+impl<T: Copy> Stack<T> {
+    /// A stack whose entry 0 is `first`.
+    #[inline]
+    fn new(first: T) -> Self {
+        let mut s = Stack {
+            entries: [std::mem::MaybeUninit::uninit(); WIDE_STACK],
+        };
+        s.entries[0].write(first);
+        s
+    }
+
+    #[inline]
+    fn get(&self, i: usize) -> T {
+        // SAFETY: the walks read only entries they wrote (see the type's doc).
+        unsafe { self.entries[i].assume_init() }
+    }
+
+    #[inline]
+    fn set(&mut self, i: usize, v: T) {
+        self.entries[i].write(v);
+    }
+}
+
+/// Builds the wide node for binary node `b` (and its subtree) at the end of `out`; returns the
+/// depth of the wide subtree.
+fn collapse_rec(nodes: &[Node], b: usize, out: &mut Vec<WideNode>) -> u32 {
+    let mut kids: Vec<usize> = if nodes[b].is_leaf() {
+        vec![b]
+    } else {
+        let l = nodes[b].left_first as usize;
+        vec![l, l + 1]
+    };
+    while kids.len() < WIDTH {
+        let open = kids
+            .iter()
+            .enumerate()
+            .filter(|(_, k)| !nodes[**k].is_leaf())
+            .max_by(|a, b| {
+                let area = |i: usize| nodes[i].bounds().half_area();
+                area(*a.1).total_cmp(&area(*b.1))
+            })
+            .map(|(i, _)| i);
+        let Some(i) = open else { break };
+        let l = nodes[kids[i]].left_first as usize;
+        kids[i] = l;
+        kids.insert(i + 1, l + 1);
+    }
+    let index = out.len();
+    out.push(WideNode::EMPTY);
+    let mut node = WideNode::EMPTY;
+    let mut depth = 1;
+    for (s, &k) in kids.iter().enumerate() {
+        let n = &nodes[k];
+        for a in 0..3 {
+            node.min[a][s] = n.min[a];
+            node.max[a][s] = n.max[a];
+        }
+        if n.is_leaf() {
+            node.child[s] = n.left_first;
+            node.count[s] = n.count;
+        } else {
+            node.child[s] = out.len() as u32;
+            node.count[s] = 0;
+            depth = depth.max(1 + collapse_rec(nodes, k, out));
+        }
+    }
+    node.slots = (1u32 << kids.len()) - 1;
+    out[index] = node;
+    depth
+}
