@@ -1,7 +1,8 @@
 //! Ray-class throughput, single thread, packet against scalar, on the same rays through the same
 //! `Accel`: `primary`, `shadow`, `bounce1`, `bounce2` on a brute-force scene of 64 spheres, on
-//! `hundred_spheres.toml` and on `million_spheres.toml` (BVH). Each benchmark first checks that
-//! both forms give the same hits.
+//! `hundred_spheres.toml`, `million_spheres.toml` and `dense_field_100k.toml` (BVH), plus the
+//! single-ray walk of the 8-wide BVH (`wide`). Each benchmark first checks that the forms give
+//! the same hits.
 
 use criterion::{BenchmarkId, Criterion, Throughput, criterion_group, criterion_main};
 use std::hint::black_box;
@@ -62,6 +63,8 @@ fn check_closest(accel: &Accel, rays: &[Ray1<f32>], packets: &[RayPacket8]) {
         let h8 = accel.closest8(p, &mut q);
         for lane in 0..(rays.len() - 8 * k).min(8) {
             let h1 = accel.closest1(&rays[8 * k + lane], &mut q);
+            let hw = accel.closest1_wide(&rays[8 * k + lane], &mut q);
+            assert_eq!(hw, h1, "ray {}: wide != scalar", 8 * k + lane);
             let h = h8.lane(lane);
             assert!(
                 h.prim == h1.prim && h.t.to_bits() == h1.t.to_bits(),
@@ -124,6 +127,22 @@ fn bench_scene(c: &mut Criterion, name: &str, accel: &Accel) {
                 black_box(n)
             })
         });
+        if accel.sphere_wide.is_some() {
+            group.bench_function(BenchmarkId::new("wide", name), |b| {
+                b.iter(|| {
+                    let mut q = QueryStats::default();
+                    let mut n = 0u32;
+                    for r in rays.iter() {
+                        n += if shadow {
+                            accel.occluded1_wide(r, &mut q) as u32
+                        } else {
+                            accel.closest1_wide(r, &mut q).is_hit() as u32
+                        };
+                    }
+                    black_box(n)
+                })
+            });
+        }
         group.bench_function(BenchmarkId::new("packet", name), |b| {
             b.iter(|| {
                 let mut q = QueryStats::default();
@@ -159,6 +178,13 @@ fn rays(c: &mut Criterion) {
             BuildParams::default(),
         );
         bench_scene(c, "million", &million);
+        drop(million);
+        let dense = Accel::new(
+            shipped("dense_field_100k.toml", 640, 360),
+            SphereSearch::Bvh,
+            BuildParams::default(),
+        );
+        bench_scene(c, "dense100k", &dense);
     }
 }
 

@@ -86,6 +86,16 @@ pub const SORT_WAVES: bool = false;
 /// many nodes as one ray's (2.65 per lane against 17.7 per ray when full, ~21 per packet
 /// either way), and an 8-wide box test costs about what a scalar one does, so splitting the
 /// packet only multiplies the walks. Embree's switch pays off with wider nodes, not here.
+///
+/// With wider nodes (the 8-wide `bvh::wide` walk, one ray against 8 child boxes and 8 spheres
+/// per leaf test) it still does not pay on this machine. dense_field 1M, 1280×720, 2 threads,
+/// CPU time per frame, three alternating rounds (the machine was heavily shared, so wall times
+/// were 2–5× the quiet ones): 0 → 400, 464, 384 ms (median 400); 4 → 402, 494, 428 ms (428); 8
+/// → 540, 532, 460 ms (532). Instruction counts (callgrind, dense_field_100k at 320×180, 1
+/// thread, render part): 0 → 159.5 M, 1 → 156.0 M, 2 → 152.5 M, 4 → 149.8 M, 8 → 162.6 M. So a
+/// sparse packet's lanes walked one by one execute up to 6% fewer instructions but take more
+/// time: each lane fetches the nodes the packet fetched once (a wide node is 4 cache lines), and
+/// the 1M-sphere tree (11 MB binary + 11 MB wide) does not fit the caches.
 pub const SINGLE_RAY_MAX_LANES: u32 = 0;
 
 /// The box of every sphere, in the scene's current order.

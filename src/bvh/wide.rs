@@ -299,27 +299,47 @@ impl<T: Copy> Stack<T> {
 /// Builds the wide node for binary node `b` (and its subtree) at the end of `out`; returns the
 /// depth of the wide subtree.
 fn collapse_rec(nodes: &[Node], b: usize, out: &mut Vec<WideNode>) -> u32 {
-    let mut kids: Vec<usize> = if nodes[b].is_leaf() {
-        vec![b]
+    // The children so far and their areas, in a fixed array: a `Vec` per node made the collapse
+    // of the 1M-sphere tree cost about a third of the binary build.
+    let mut kids = [0usize; WIDTH];
+    let mut area = [0.0f32; WIDTH];
+    let mut n = 0;
+    let add = |k: usize, kids: &mut [usize; WIDTH], area: &mut [f32; WIDTH], n: &mut usize| {
+        kids[*n] = k;
+        area[*n] = if nodes[k].is_leaf() {
+            f32::NEG_INFINITY
+        } else {
+            nodes[k].bounds().half_area()
+        };
+        *n += 1;
+    };
+    if nodes[b].is_leaf() {
+        add(b, &mut kids, &mut area, &mut n);
     } else {
         let l = nodes[b].left_first as usize;
-        vec![l, l + 1]
-    };
-    while kids.len() < WIDTH {
-        let open = kids
-            .iter()
-            .enumerate()
-            .filter(|(_, k)| !nodes[**k].is_leaf())
-            .max_by(|a, b| {
-                let area = |i: usize| nodes[i].bounds().half_area();
-                area(*a.1).total_cmp(&area(*b.1))
-            })
-            .map(|(i, _)| i);
-        let Some(i) = open else { break };
-        let l = nodes[kids[i]].left_first as usize;
-        kids[i] = l;
-        kids.insert(i + 1, l + 1);
+        add(l, &mut kids, &mut area, &mut n);
+        add(l + 1, &mut kids, &mut area, &mut n);
     }
+    while n < WIDTH {
+        // The interior child of largest area (leaves carry -inf and are never opened).
+        let (i, a) = (0..n).fold((0, f32::NEG_INFINITY), |best, i| {
+            if area[i] > best.1 { (i, area[i]) } else { best }
+        });
+        if a == f32::NEG_INFINITY {
+            break;
+        }
+        let l = nodes[kids[i]].left_first as usize;
+        // The opened child's slot takes its left child; its right child goes last.
+        n -= 1;
+        let last = kids[n];
+        if i != n {
+            kids[i] = last;
+            area[i] = area[n];
+        }
+        add(l, &mut kids, &mut area, &mut n);
+        add(l + 1, &mut kids, &mut area, &mut n);
+    }
+    let kids = &kids[..n];
     let index = out.len();
     out.push(WideNode::EMPTY);
     let mut node = WideNode::EMPTY;

@@ -238,13 +238,15 @@ pub fn intersect8_pre(
 
 /// Spheres `first..first + count` (at most 8) as the lanes of one `sphere_t8` call; lanes past
 /// `count` repeat sphere `first` and are masked out by the returned lane mask.
-#[inline]
+#[inline(always)]
 fn gather8(s: &Spheres, first: usize, count: usize) -> (Vec3x8, F8, u32) {
     let n = count.min(simd::LANES);
-    let load = |v: &[f32]| {
-        let mut a = [v[first]; simd::LANES];
-        a[..n].copy_from_slice(&v[first..first + n]);
-        F8::new(a)
+    // Where 8 spheres follow `first`, load them all (lanes past `count` are the next leaf's
+    // spheres, masked out): one unaligned load instead of a variable-length copy, which compiled
+    // to a `memcpy` call per bound and leaf.
+    let load = |v: &[f32]| match v.get(first..first + simd::LANES) {
+        Some(w) => F8::new(w.try_into().expect("8 lanes")),
+        None => F8::new(std::array::from_fn(|k| v[first + k.min(n - 1)])),
     };
     (
         Vec3x8::new(load(&s.cx), load(&s.cy), load(&s.cz)),
