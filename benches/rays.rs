@@ -88,7 +88,9 @@ fn check_occluded(accel: &Accel, rays: &[Ray1<f32>], packets: &[RayPacket8]) {
     }
 }
 
-fn bench_scene(c: &mut Criterion, name: &str, accel: &Accel) {
+fn bench_scene(c: &mut Criterion, name: &str, accel: &mut Accel) {
+    accel.build_wide();
+    let accel = &*accel;
     let sets = record_rays(accel);
     let mut classes: Vec<(String, &Vec<Ray1<f32>>, bool)> = Vec::new();
     for (k, rays) in sets.closest.iter().enumerate().take(3) {
@@ -164,27 +166,27 @@ fn bench_scene(c: &mut Criterion, name: &str, accel: &Accel) {
 fn rays(c: &mut Criterion) {
     // The queries run on the benchmark's own thread: single-threaded by construction.
     {
-        let brute = Accel::new(brute_64(), SphereSearch::BruteForce, BuildParams::default());
-        bench_scene(c, "brute64", &brute);
-        let hundred = Accel::new(
+        let mut brute = Accel::new(brute_64(), SphereSearch::BruteForce, BuildParams::default());
+        bench_scene(c, "brute64", &mut brute);
+        let mut hundred = Accel::new(
             shipped("hundred_spheres.toml", 320, 180),
             SphereSearch::Bvh,
             BuildParams::default(),
         );
-        bench_scene(c, "hundred", &hundred);
-        let million = Accel::new(
+        bench_scene(c, "hundred", &mut hundred);
+        let mut million = Accel::new(
             shipped("million_spheres.toml", 640, 360),
             SphereSearch::Bvh,
             BuildParams::default(),
         );
-        bench_scene(c, "million", &million);
+        bench_scene(c, "million", &mut million);
         drop(million);
-        let dense = Accel::new(
+        let mut dense = Accel::new(
             shipped("dense_field_100k.toml", 640, 360),
             SphereSearch::Bvh,
             BuildParams::default(),
         );
-        bench_scene(c, "dense100k", &dense);
+        bench_scene(c, "dense100k", &mut dense);
     }
 }
 

@@ -56,7 +56,9 @@ pub struct Accel {
     pub scene: Scene,
     pub sphere_bvh: Option<Bvh>,
     /// The sphere BVH collapsed to 8-wide nodes (same leaves, so the same sphere order), walked
-    /// by single rays: the sparse packets of `closest8_adaptive`/`occluded8_adaptive`.
+    /// by single rays: the sparse packets of `closest8_adaptive`/`occluded8_adaptive`. Built on
+    /// request (`build_wide`) only: the default renderer does not use it (see
+    /// `SINGLE_RAY_MAX_LANES`), and it costs 12 bytes per sphere and a collapse pass.
     pub sphere_wide: Option<WideBvh>,
     /// One BVH per primitive kind: triangles have their own, over the faces in leaf order. One
     /// shared BVH over spheres and triangles was not tried or measured.
@@ -176,7 +178,6 @@ impl Accel {
             }
             _ => None,
         };
-        let sphere_wide = sphere_bvh.as_ref().map(WideBvh::collapse);
         let triangle_bvh = match search {
             SphereSearch::Bvh if !scene.triangles.is_empty() => {
                 let bounds = triangle_bounds(&scene);
@@ -190,12 +191,21 @@ impl Accel {
         Accel {
             scene,
             sphere_bvh,
-            sphere_wide,
+            sphere_wide: None,
             triangle_bvh,
             kernels,
             build_time: start.elapsed(),
             single_ray_max_lanes: SINGLE_RAY_MAX_LANES,
             sort_waves: SORT_WAVES,
+        }
+    }
+
+    /// Collapses the sphere BVH into `sphere_wide` (once); its time is added to `build_time`.
+    pub fn build_wide(&mut self) {
+        if self.sphere_wide.is_none() {
+            let start = Instant::now();
+            self.sphere_wide = self.sphere_bvh.as_ref().map(WideBvh::collapse);
+            self.build_time += start.elapsed();
         }
     }
 

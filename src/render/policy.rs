@@ -359,6 +359,9 @@ impl SceneOverrides {
         let mut accel = Accel::new(scene, self.search(), self.build_params());
         if let Some(n) = self.single_ray_max_lanes {
             accel.single_ray_max_lanes = n.min(8);
+            if n > 0 {
+                accel.build_wide();
+            }
         }
         if self.sort_waves {
             accel.sort_waves = true;

@@ -139,7 +139,8 @@ fn bvh_is_valid_for_every_leaf_cap() {
             max_leaf,
             ..BuildParams::default()
         };
-        let a = Accel::new(scene.clone(), wavetrace::accel::SphereSearch::Bvh, params);
+        let mut a = Accel::new(scene.clone(), wavetrace::accel::SphereSearch::Bvh, params);
+        a.build_wide();
         validate(&format!("max_leaf {max_leaf}"), &a, params);
     }
 }

@@ -36,8 +36,11 @@ pub fn resized(mut s: Scene, w: u32, h: u32) -> Scene {
     s
 }
 
+/// The scene with its sphere BVH and the 8-wide copy (so that the tests reach the wide walks).
 pub fn accel(scene: Scene) -> Accel {
-    Accel::new(scene, SphereSearch::Bvh, BuildParams::default())
+    let mut a = Accel::new(scene, SphereSearch::Bvh, BuildParams::default());
+    a.build_wide();
+    a
 }
 
 pub fn brute(scene: Scene) -> Accel {
