@@ -3,7 +3,8 @@
 //! (up to 8) primitives are handed to the caller in one call, for a 1-ray × 8-primitive test.
 //!
 //! The leaves are the binary tree's leaves (same primitive ranges), so the primitive order, and
-//! therefore every primitive id, is shared with the binary BVH.
+//! therefore every primitive id, is shared with the binary BVH. Measured slower than the packet
+//! walk on the dense field (see `accel::SINGLE_RAY_MAX_LANES`), so it is built only on request.
 
 use super::{Bvh, Node};
 use crate::geometry::Hit1;
