@@ -295,7 +295,12 @@ impl Accel {
         let spheres = &self.scene.spheres;
         let formula = self.kernels.sphere_formula;
         let ray8 = SphereRay1x8::new(ray, &SphereRay1::new(ray.dir));
-        let slab = SlabRay8::new(ray8.origin, ray8.dir, crate::scene::ApproxMath::Exact);
+        // The single-ray walk is exact like the scalar reference; the box test only culls.
+        let exact = crate::geometry::KernelConfig {
+            approx_math: crate::scene::ApproxMath::Exact,
+            ..self.kernels
+        };
+        let slab = SlabRay8::new(ray8.origin, ray8.dir, &exact);
         wide.closest1(&slab, &mut hit, &mut stats.closest, |first, count, hit| {
             sphere::intersect1x8(&ray8, spheres, first, count, formula, hit)
         });
@@ -317,7 +322,12 @@ impl Accel {
         let spheres = &self.scene.spheres;
         let formula = self.kernels.sphere_formula;
         let ray8 = SphereRay1x8::new(ray, &SphereRay1::new(ray.dir));
-        let slab = SlabRay8::new(ray8.origin, ray8.dir, crate::scene::ApproxMath::Exact);
+        // The single-ray walk is exact like the scalar reference; the box test only culls.
+        let exact = crate::geometry::KernelConfig {
+            approx_math: crate::scene::ApproxMath::Exact,
+            ..self.kernels
+        };
+        let slab = SlabRay8::new(ray8.origin, ray8.dir, &exact);
         let tmax = ray.tmax;
         wide.occluded1(&slab, tmax, &mut stats.occluded, |first, count| {
             sphere::occluded1x8(&ray8, spheres, first, count, tmax, formula)

@@ -414,7 +414,10 @@ impl<'a> Builder<'a> {
                 }
                 GeneratorDef::DenseField(f) => {
                     let item = format!("generators[{i}] (dense_field)");
-                    (self.dense_field(f).map_err(|e| self.err(&span, &item, e))?, item)
+                    (
+                        self.dense_field(f).map_err(|e| self.err(&span, &item, e))?,
+                        item,
+                    )
                 }
             };
             budget::check_sphere_budget(generator.count(), planned_spheres)
