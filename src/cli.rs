@@ -1,5 +1,5 @@
-//! The command line: arguments and dispatch of `render`, `info`, `compare`, `bench` and
-//! `accuracy`; each command's body lives with what it produces (`output`, `report`).
+//! The command line: arguments and dispatch of `render`, `info`, `compare`, `bench`,
+//! `accuracy` and `view`; each command's body lives with what it produces (`output`, `report`).
 //!
 //! `main` is thin: it parses, runs, prints the error and maps it to an exit code (0 success, 1 a
 //! failed check such as `compare --max-error`, 2 bad input; clap's own usage errors are 2 too).
@@ -35,6 +35,8 @@ pub enum Command {
     Bench(report::bench::BenchArgs),
     /// Measure speed against error for each speed/accuracy knob, against the f64 reference.
     Accuracy(report::accuracy::AccuracyArgs),
+    /// Open an interactive window that renders the scene continuously (packet path).
+    View(crate::view::ViewArgs),
 }
 
 /// Parses the command line, runs it, and maps the outcome to an exit code.
@@ -57,5 +59,6 @@ pub fn run(cli: Cli) -> Result<()> {
         Command::Bench(a) if a.scaling => report::scaling::run(&a),
         Command::Bench(a) => report::bench::run(&a),
         Command::Accuracy(a) => report::accuracy::run(&a),
+        Command::View(a) => crate::view::run(&a),
     }
 }

@@ -8,6 +8,7 @@
 //! - `render`: the knobs (`policy`), the camera, the packet wavefront, the scalar reference;
 //! - `output`: image files written atomically, framebuffer metrics, interruption;
 //! - `report`: `bench`, scaling and accuracy reports, tables and plots, built on the above;
+//! - `view`: the interactive viewer (window, camera controls, overlay) and `bench --orbit`;
 //! - `cli`: arguments and dispatch.
 
 pub mod scene;
@@ -25,6 +26,8 @@ pub mod render;
 pub mod output;
 
 pub mod report;
+
+pub mod view;
 
 pub mod cli;
 pub mod error;

@@ -96,16 +96,26 @@ pub fn with_threads<T: Send>(
     threads: Option<usize>,
     f: impl FnOnce() -> crate::error::Result<T> + Send,
 ) -> crate::error::Result<T> {
-    use crate::error::Error;
     match threads {
         None => f(),
+        Some(_) => thread_pool(threads)?.install(f),
+    }
+}
+
+/// A rayon pool of `threads` workers (all cores when `None`), with `--threads` checked. The
+/// viewer owns one, since its window loop must stay on the main thread.
+pub fn thread_pool(threads: Option<usize>) -> crate::error::Result<rayon::ThreadPool> {
+    use crate::error::Error;
+    match threads {
         Some(0) => Err(Error::input("--threads 0: need at least one thread")),
         Some(n) if n > 1024 => Err(Error::input(format!("--threads {n}: at most 1024"))),
-        Some(n) => rayon::ThreadPoolBuilder::new()
-            .num_threads(n)
-            .build()
-            .map_err(|e| Error::input(format!("cannot start {n} threads: {e}")))?
-            .install(f),
+        t => {
+            let n = t.unwrap_or(0);
+            rayon::ThreadPoolBuilder::new()
+                .num_threads(n)
+                .build()
+                .map_err(|e| Error::input(format!("cannot start {n} threads: {e}")))
+        }
     }
 }
 

@@ -40,6 +40,10 @@ pub struct BenchArgs {
     /// Time build and frame over N = 1e3, 1e4, 1e5, 1e6 field spheres at 1 and 2 threads.
     #[arg(long)]
     pub scaling: bool,
+    /// Time N frames along an orbit around the look-at point (the viewer's real-time figure):
+    /// median, p95 and max frame time.
+    #[arg(long, value_name = "N")]
+    pub orbit: Option<usize>,
     /// Where --scaling writes its table (.md) and plot (.png).
     #[arg(long, default_value = "bench-out")]
     pub out: PathBuf,
@@ -240,6 +244,9 @@ pub fn run(a: &BenchArgs) -> Result<()> {
             "--frames {}: must be between 1 and 10000",
             a.frames
         )));
+    }
+    if let Some(n) = a.orbit {
+        return crate::view::orbit::run(a, path, n);
     }
     let scene = a.overrides.load(path)?;
     let r = with_threads(a.threads, || {

@@ -25,6 +25,17 @@ pub fn median(v: &[f64]) -> f64 {
     }
 }
 
+/// The nearest-rank percentile `q` (0..=1) of `v`; NaN when empty.
+pub fn percentile(v: &[f64], q: f64) -> f64 {
+    if v.is_empty() {
+        return f64::NAN;
+    }
+    let mut s = v.to_vec();
+    s.sort_by(f64::total_cmp);
+    let rank = (q * s.len() as f64).ceil() as usize;
+    s[rank.clamp(1, s.len()) - 1]
+}
+
 /// CPU time this process has used (user + system), from /proc/self/stat; `None` elsewhere.
 /// On a shared machine wall time includes the time other processes took; CPU time does not.
 pub fn process_cpu_time() -> Option<Duration> {

@@ -13,3 +13,4 @@ mod reliability;
 mod simd;
 mod stability;
 mod tolerance;
+mod view;
