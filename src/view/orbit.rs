@@ -32,6 +32,9 @@ pub struct OrbitReport {
     pub mrays_per_s: f64,
     /// Frames per second at the median frame time.
     pub fps_median: f64,
+    /// CPU time per orbit frame over all threads (10 ms resolution over the whole orbit): on a
+    /// shared machine wall time includes other processes' time, CPU time does not.
+    pub cpu_ms_per_frame: Option<f64>,
 }
 
 fn check_frames(n: usize) -> Result<()> {
@@ -58,6 +61,7 @@ pub fn orbit(accel: &mut Accel, mode: Mode, n: usize, scene: &str) -> Result<Orb
     let _ = render::render(accel, mode, &|| {});
     let mut times = Vec::with_capacity(n);
     let mut rays = 0u64;
+    let cpu_start = crate::bench::process_cpu_time();
     for k in 0..n {
         accel.scene.camera = orbit_camera(home, k, n);
         let start = Instant::now();
@@ -65,6 +69,10 @@ pub fn orbit(accel: &mut Accel, mode: Mode, n: usize, scene: &str) -> Result<Orb
         times.push(start.elapsed().as_secs_f64() * 1e3);
         rays += stats.total_rays();
     }
+    let cpu = match (cpu_start, crate::bench::process_cpu_time()) {
+        (Some(a), Some(b)) => Some((b - a).as_secs_f64() * 1e3 / n as f64),
+        _ => None,
+    };
     accel.scene.camera = home;
     let median = crate::report::timing::median(&times);
     Ok(OrbitReport {
@@ -81,6 +89,7 @@ pub fn orbit(accel: &mut Accel, mode: Mode, n: usize, scene: &str) -> Result<Orb
         frame_ms_max: times.iter().copied().fold(f64::NAN, f64::max),
         mrays_per_s: rays as f64 / (times.iter().sum::<f64>() * 1e-3) / 1e6,
         fps_median: 1e3 / median,
+        cpu_ms_per_frame: cpu,
         frame_ms_all: times,
     })
 }
@@ -94,6 +103,9 @@ pub fn print(r: &OrbitReport) {
         "orbit: {} frames around the look-at point: median {:.1} ms ({:.1} fps), p95 {:.1} ms, max {:.1} ms, {:.1} Mrays/s",
         r.frames, r.frame_ms_median, r.fps_median, r.frame_ms_p95, r.frame_ms_max, r.mrays_per_s
     );
+    if let Some(c) = r.cpu_ms_per_frame {
+        println!("cpu time per frame: {c:.1} ms over all threads");
+    }
 }
 
 /// The `bench --orbit` hook: builds the accelerator and prints the report (text or `--json`).
