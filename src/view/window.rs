@@ -30,6 +30,19 @@ use crate::render::Mode;
 /// so that they read steadily.
 const OVERLAY_WINDOW: Duration = Duration::from_secs(1);
 
+/// `1234567` as `1,234,567`, for the overlay.
+fn thousands(n: u64) -> String {
+    let digits = n.to_string();
+    let mut out = String::new();
+    for (i, c) in digits.chars().enumerate() {
+        if i > 0 && (digits.len() - i) % 3 == 0 {
+            out.push(',');
+        }
+        out.push(c);
+    }
+    out
+}
+
 /// What the viewer is asked to do, from the command line.
 pub struct Options {
     pub title: String,
@@ -270,15 +283,17 @@ impl App {
         let mut lines = vec![
             format!(
                 "{} · {} spheres · {} threads",
-                self.opts.scene_name, self.sphere_count, self.opts.threads
+                self.opts.scene_name,
+                thousands(self.sphere_count as u64),
+                self.opts.threads
             ),
             format!("{mode} · {w}×{h}{scale}"),
             format!("{ms:.1} ms/frame · {fps:.1} fps · {mrays:.1} Mrays/s"),
             format!(
                 "rays per frame: {} primary · {} shadow · {} reflection",
-                s.primary_rays(),
-                s.total_shadow_rays(),
-                s.reflection_rays()
+                thousands(s.primary_rays()),
+                thousands(s.total_shadow_rays()),
+                thousands(s.reflection_rays())
             ),
             frame.request.knobs.describe(),
         ];
