@@ -61,7 +61,7 @@ pub fn orbit(accel: &mut Accel, mode: Mode, n: usize, scene: &str) -> Result<Orb
     let _ = render::render(accel, mode, &|| {});
     let mut times = Vec::with_capacity(n);
     let mut rays = 0u64;
-    let cpu_start = crate::bench::process_cpu_time();
+    let cpu_start = crate::report::timing::process_cpu_time();
     for k in 0..n {
         accel.scene.camera = orbit_camera(home, k, n);
         let start = Instant::now();
@@ -69,7 +69,7 @@ pub fn orbit(accel: &mut Accel, mode: Mode, n: usize, scene: &str) -> Result<Orb
         times.push(start.elapsed().as_secs_f64() * 1e3);
         rays += stats.total_rays();
     }
-    let cpu = match (cpu_start, crate::bench::process_cpu_time()) {
+    let cpu = match (cpu_start, crate::report::timing::process_cpu_time()) {
         (Some(a), Some(b)) => Some((b - a).as_secs_f64() * 1e3 / n as f64),
         _ => None,
     };
