@@ -217,6 +217,14 @@ impl CameraController {
         }
     }
 
+    /// The window lost the keyboard and pointer: no key or button stays held (their releases
+    /// would go to another window).
+    pub fn on_focus_lost(&mut self) {
+        self.held = [false; 6];
+        self.drag = None;
+        self.shift = false;
+    }
+
     pub fn on_shift(&mut self, pressed: bool) {
         self.shift = pressed;
     }

@@ -449,6 +449,7 @@ impl ApplicationHandler<Box<Frame>> for App {
                     self.fail(event_loop, e);
                 }
             }
+            WindowEvent::Focused(false) => self.ctl.on_focus_lost(),
             WindowEvent::ModifiersChanged(m) => self.ctl.on_shift(m.state().shift_key()),
             WindowEvent::MouseInput { state, button, .. } => {
                 let b = match button {

@@ -141,6 +141,13 @@ fn fly_keys_move_camera_and_look_at_together_while_held() {
     let before = c.camera();
     c.advance(1.0);
     assert_eq!(c.camera(), before, "released keys do not move");
+    // A key held when the window loses focus never sees its release: losing focus ends it.
+    c.on_fly_key(FlyKey::Left, true);
+    c.on_button(Button::Left, true);
+    c.on_focus_lost();
+    assert!(!c.is_interacting());
+    c.advance(1.0);
+    assert_eq!(c.camera(), before);
 }
 
 #[test]
