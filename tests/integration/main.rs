@@ -14,3 +14,4 @@ mod reliability;
 mod simd;
 mod stability;
 mod tolerance;
+mod view;
