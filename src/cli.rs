@@ -25,7 +25,7 @@ pub struct Cli {
 
 #[derive(Subcommand, Debug)]
 pub enum Command {
-    /// Render a scene to a PNG (8-bit sRGB) or PFM (linear float) file.
+    /// Render a scene to a PNG (8-bit sRGB), PFM or EXR (linear float) file.
     Render(output::render_file::RenderArgs),
     /// Describe a scene: primitive and material counts, lights, camera, memory.
     Info(report::info::InfoArgs),

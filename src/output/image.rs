@@ -1,4 +1,4 @@
-//! Output: 8-bit sRGB PNG (clamped to [0, 1]) and float PFM for exact comparisons, written
+//! Output: 8-bit sRGB PNG (clamped to [0, 1]), and linear float PFM and OpenEXR, written
 //! atomically (a temporary file in the target's directory, then a rename), so a failed or
 //! interrupted run never leaves a partial file under the requested name.
 
@@ -36,6 +36,8 @@ pub fn to_srgb8_image(fb: &Framebuffer) -> Vec<u8> {
 pub enum Format {
     Png,
     Pfm,
+    /// OpenEXR, linear RGB 32-bit float (through the `image` crate's `exr`).
+    Exr,
 }
 
 pub fn format_of(path: &Path) -> Result<Format> {
@@ -47,8 +49,9 @@ pub fn format_of(path: &Path) -> Result<Format> {
     {
         Some("png") => Ok(Format::Png),
         Some("pfm") => Ok(Format::Pfm),
+        Some("exr") => Ok(Format::Exr),
         _ => Err(Error::input(format!(
-            "{}: unsupported output format (use .png for 8-bit sRGB or .pfm for linear float)",
+            "{}: unsupported output format (use .png for 8-bit sRGB, .pfm or .exr for linear float)",
             path.display()
         ))),
     }
@@ -117,6 +120,26 @@ pub fn encode_pfm(fb: &Framebuffer) -> Vec<u8> {
     out
 }
 
+/// Encodes the linear framebuffer as OpenEXR: RGB, 32-bit float, top row first, the values
+/// exactly as rendered.
+pub fn encode_exr(fb: &Framebuffer) -> Result<Vec<u8>> {
+    let bytes: Vec<u8> = fb
+        .pixels
+        .iter()
+        .flat_map(|p| p.iter().flat_map(|c| c.to_ne_bytes()))
+        .collect();
+    let mut out = std::io::Cursor::new(Vec::new());
+    image::codecs::openexr::OpenExrEncoder::new(&mut out)
+        .write_image(
+            &bytes,
+            fb.width,
+            fb.height,
+            image::ExtendedColorType::Rgb32F,
+        )
+        .map_err(|e| Error::input(format!("EXR encoding failed: {e}")))?;
+    Ok(out.into_inner())
+}
+
 /// Reads a PFM written by `encode_pfm` (used by tests and `compare`).
 pub fn decode_pfm(bytes: &[u8]) -> Result<Framebuffer> {
     let bad = || Error::input("not a PFM file wavetrace can read");
@@ -160,6 +183,7 @@ pub fn write_framebuffer(path: &Path, fb: &Framebuffer) -> Result<()> {
     let bytes = match format_of(path)? {
         Format::Png => encode_png(fb.width, fb.height, &to_srgb8_image(fb))?,
         Format::Pfm => encode_pfm(fb),
+        Format::Exr => encode_exr(fb)?,
     };
     write_atomic(path, &bytes)
 }

@@ -38,6 +38,9 @@ pub fn run(a: &RenderArgs) -> Result<()> {
     let start = Instant::now();
     let scene = a.overrides.load(&a.scene)?;
     let load_time = start.elapsed();
+    if !a.quiet {
+        crate::scene::light_check::print_warnings(&scene);
+    }
     let (w, h) = (scene.camera.width, scene.camera.height);
     let say = |s: String| {
         if !a.quiet {
@@ -50,7 +53,9 @@ pub fn run(a: &RenderArgs) -> Result<()> {
         counts_line(&scene)
     ));
     say(format!(
-        "resolution: {w}x{h}, max depth {}, mode {}, {} threads",
+        "resolution: {w}x{h}, {} sample{} per pixel, max depth {}, mode {}, {} threads",
+        scene.settings.samples,
+        if scene.settings.samples == 1 { "" } else { "s" },
         scene.settings.max_depth,
         a.mode.name(),
         threads_in_use()

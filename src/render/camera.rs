@@ -1,12 +1,20 @@
-//! The pinhole camera: one primary ray through each pixel centre, scalar and 8-wide.
+//! The camera: primary rays through each pixel (pinhole or orthographic), scalar and 8-wide; the
+//! sub-pixel sample pattern; and `fit`, which moves the camera to frame the geometry.
 //!
 //! The basis and scale factors are computed once in the renderer's precision; both forms then use
 //! the same operations, so the f32 scalar and packet paths shoot bit-identical primary rays.
 
 use crate::geometry::KernelConfig;
 use crate::real::{Real, Vec3R};
-use crate::scene::Camera;
+use crate::scene::{Camera, Projection, Scene};
 use crate::simd::{self, F8, Vec3x8};
+
+/// The most samples per pixel `[render] samples` accepts: 16×16 strata. More buys nothing a
+/// box filter can show and multiplies the frame time.
+pub const MAX_SAMPLES: u32 = 256;
+
+/// The share of the frame's tighter side that `fit` fills: 5% margin on each side.
+pub const FIT_FILL: f64 = 0.9;
 
 /// The camera reduced to what ray generation needs, in precision `R`.
 #[derive(Clone, Copy, Debug)]
@@ -18,10 +26,31 @@ pub struct CameraBasis<R: Real> {
     /// `2 / width` and `2 / height`.
     pub inv_w2: R,
     pub inv_h2: R,
-    /// `tan(vfov / 2) · aspect` and `tan(vfov / 2)`.
+    /// Perspective: `tan(vfov / 2) · aspect` and `tan(vfov / 2)`. Orthographic: half the view's
+    /// width and height in world units.
     pub scale_x: R,
     pub scale_y: R,
+    /// Orthographic: every ray runs along `forward` from its own point on the image plane.
+    pub orthographic: bool,
 }
+
+/// Sub-pixel position of sample `s` of `n`, in [0, 1)²: the 2-D Hammersley set, x = (s + ½)/n,
+/// y = the base-2 radical inverse of s shifted by 1/(2n). For n a power of two it is a (0, m, 2)
+/// net: every 1/n-wide column, row and elementary rectangle holds one sample (stratified); for
+/// other n the columns still are. n = 1 gives the pixel centre. Fixed, so frames are
+/// deterministic and independent of the thread count.
+pub fn sample_offset(s: u32, n: u32) -> [f32; 2] {
+    debug_assert!(s < n);
+    let radical_inverse = (s.reverse_bits() as f64) / (1u64 << 32) as f64;
+    let nf = n as f64;
+    [
+        ((s as f64 + 0.5) / nf) as f32,
+        (radical_inverse + 0.5 / nf) as f32,
+    ]
+}
+
+/// The pixel centre, the one sample of `samples = 1`.
+pub const CENTER: [f32; 2] = [0.5, 0.5];
 
 impl<R: Real> CameraBasis<R> {
     pub fn new(cam: &Camera) -> Self {
@@ -30,8 +59,11 @@ impl<R: Real> CameraBasis<R> {
         let forward = R::normalize(v(cam.look_at) - origin);
         let right = R::normalize(R::cross(forward, v(cam.up)));
         let up = R::cross(right, forward);
-        let tan_half = ((cam.vfov_deg as f64).to_radians() * 0.5).tan();
         let aspect = cam.width as f64 / cam.height as f64;
+        let (half_h, orthographic) = match cam.projection {
+            Projection::Perspective => (((cam.vfov_deg as f64).to_radians() * 0.5).tan(), false),
+            Projection::Orthographic { view_height } => (view_height as f64 * 0.5, true),
+        };
         CameraBasis {
             origin,
             forward,
@@ -39,20 +71,41 @@ impl<R: Real> CameraBasis<R> {
             up,
             inv_w2: R::from_f64(2.0 / cam.width as f64),
             inv_h2: R::from_f64(2.0 / cam.height as f64),
-            scale_x: R::from_f64(tan_half * aspect),
-            scale_y: R::from_f64(tan_half),
+            scale_x: R::from_f64(half_h * aspect),
+            scale_y: R::from_f64(half_h),
+            orthographic,
         }
     }
 
-    /// The unit direction through the centre of pixel `(x, y)`; y grows downwards.
+    /// Image-plane coordinates in [-1, 1]·scale of the point `off` inside pixel `(x, y)`.
     #[inline]
-    pub fn dir1(&self, x: u32, y: u32) -> R::V {
-        let half = R::from_f32(0.5);
-        let px = R::from_f64(x as f64) + half;
-        let py = R::from_f64(y as f64) + half;
+    fn screen1(&self, x: u32, y: u32, off: [f32; 2]) -> (R, R) {
+        let px = R::from_f64(x as f64) + R::from_f32(off[0]);
+        let py = R::from_f64(y as f64) + R::from_f32(off[1]);
         let sx = (px * self.inv_w2 - R::ONE) * self.scale_x;
         let sy = (R::ONE - py * self.inv_h2) * self.scale_y;
-        R::normalize(self.forward + self.right * sx + self.up * sy)
+        (sx, sy)
+    }
+
+    /// The unit direction through the centre of pixel `(x, y)`; y grows downwards. Perspective
+    /// only (an orthographic ray's direction is `forward`): see `primary1`.
+    #[inline]
+    pub fn dir1(&self, x: u32, y: u32) -> R::V {
+        self.primary1(x, y, CENTER).1
+    }
+
+    /// The primary ray (origin, unit direction) through the point `off` of pixel `(x, y)`.
+    #[inline]
+    pub fn primary1(&self, x: u32, y: u32, off: [f32; 2]) -> (R::V, R::V) {
+        let (sx, sy) = self.screen1(x, y, off);
+        if self.orthographic {
+            (self.origin + self.right * sx + self.up * sy, self.forward)
+        } else {
+            (
+                self.origin,
+                R::normalize(self.forward + self.right * sx + self.up * sy),
+            )
+        }
     }
 }
 
@@ -61,26 +114,133 @@ impl CameraBasis<f32> {
     /// the speed-against-error knob); exact math gives `dir8`.
     #[inline]
     pub fn dir8_with(&self, x: F8, y: F8, kernels: &KernelConfig) -> Vec3x8 {
-        kernels.normalize8(self.unnormalized8(x, y))
+        self.primary8(x, y, CENTER, kernels).1
     }
 
     /// `dir1` for eight pixels at once; lane for lane bit-identical to it.
     #[inline]
     pub fn dir8(&self, x: F8, y: F8) -> Vec3x8 {
-        self.unnormalized8(x, y).normalize()
+        self.primary8(x, y, CENTER, &KernelConfig::default()).1
     }
 
+    /// `primary1` for eight pixels at once, lane for lane bit-identical to it with exact math.
+    /// Pixel coordinates are whole numbers in f32.
     #[inline]
-    fn unnormalized8(&self, x: F8, y: F8) -> Vec3x8 {
-        let half = simd::splat(0.5);
+    pub fn primary8(
+        &self,
+        x: F8,
+        y: F8,
+        off: [f32; 2],
+        kernels: &KernelConfig,
+    ) -> (Vec3x8, Vec3x8) {
         let one = simd::splat(1.0);
-        let px = x + half;
-        let py = y + half;
+        let px = x + simd::splat(off[0]);
+        let py = y + simd::splat(off[1]);
         let sx = (px * simd::splat(self.inv_w2) - one) * simd::splat(self.scale_x);
         let sy = (one - py * simd::splat(self.inv_h2)) * simd::splat(self.scale_y);
-        let f = Vec3x8::splat([self.forward.x(), self.forward.y(), self.forward.z()]);
-        let r = Vec3x8::splat([self.right.x(), self.right.y(), self.right.z()]);
-        let u = Vec3x8::splat([self.up.x(), self.up.y(), self.up.z()]);
-        f + r * sx + u * sy
+        let splat3 = |v: <f32 as Real>::V| Vec3x8::splat([v.x(), v.y(), v.z()]);
+        let (o, f, r, u) = (
+            splat3(self.origin),
+            splat3(self.forward),
+            splat3(self.right),
+            splat3(self.up),
+        );
+        if self.orthographic {
+            return (o + r * sx + u * sy, f);
+        }
+        let d = f + r * sx + u * sy;
+        (o, kernels.normalize8(d))
     }
+}
+
+/// Moves `scene`'s camera so that every sphere and triangle fits in the frame with the
+/// [`FIT_FILL`] margin, keeping its view direction, `up`, field of view and resolution. Planes
+/// are infinite and do not count. Orthographic cameras get a new `view_height` as well.
+///
+/// Perspective: each side plane of the view frustum must have every sphere (centre c, radius ρ;
+/// a triangle vertex is ρ = 0) on its inner side by ρ. In camera coordinates (a, b, z) along
+/// right, up, forward, with t = tan(half angle)·FIT_FILL and s = √(1 + t²), the right and left
+/// planes through the eye E require E_a − t·E_z ≥ max(a − t·z + ρ·s) =: A and
+/// E_a + t·E_z ≤ min(a + t·z − ρ·s) =: B, tight at E_a = (A + B)/2, E_z = (B − A)/(2t); the same
+/// for up/down. The eye takes the smaller E_z (further back) of the two pairs, centred on both.
+pub fn fit(scene: &mut Scene) -> Result<(), String> {
+    let cam = &scene.camera;
+    let v64 = |a: [f32; 3]| glam::DVec3::new(a[0] as f64, a[1] as f64, a[2] as f64);
+    let forward = (v64(cam.look_at) - v64(cam.position)).normalize();
+    let right = forward.cross(v64(cam.up)).normalize();
+    let up = right.cross(forward);
+    let aspect = cam.width as f64 / cam.height as f64;
+
+    // Every finite primitive as (centre, radius) in camera coordinates.
+    let s = &scene.spheres;
+    let t = &scene.triangles;
+    let to_cam = |p: glam::DVec3| glam::DVec3::new(p.dot(right), p.dot(up), p.dot(forward));
+    let items = (0..s.len())
+        .map(|i| (to_cam(v64(s.center(i))), s.r[i] as f64))
+        .chain((0..t.vertex_count()).map(|v| (to_cam(v64(t.position(v as u32))), 0.0)));
+    if s.is_empty() && t.vertex_count() == 0 {
+        return Err(
+            "fit: the scene has no spheres or triangles to frame (planes are infinite)".into(),
+        );
+    }
+    let (eye, view_height) = match cam.projection {
+        Projection::Perspective => {
+            let ty = ((cam.vfov_deg as f64).to_radians() * 0.5).tan() * FIT_FILL;
+            let tx = ty * aspect;
+            let (sx, sy) = ((1.0 + tx * tx).sqrt(), (1.0 + ty * ty).sqrt());
+            let inf = f64::INFINITY;
+            let (mut a_lo, mut a_hi, mut b_lo, mut b_hi) = (-inf, inf, -inf, inf);
+            for (c, r) in items {
+                a_lo = a_lo.max(c.x - tx * c.z + r * sx);
+                a_hi = a_hi.min(c.x + tx * c.z - r * sx);
+                b_lo = b_lo.max(c.y - ty * c.z + r * sy);
+                b_hi = b_hi.min(c.y + ty * c.z - r * sy);
+            }
+            let ez = ((a_hi - a_lo) / (2.0 * tx)).min((b_hi - b_lo) / (2.0 * ty));
+            let eye = glam::DVec3::new(0.5 * (a_lo + a_hi), 0.5 * (b_lo + b_hi), ez);
+            (eye, None)
+        }
+        Projection::Orthographic { .. } => {
+            let mut lo = glam::DVec3::splat(f64::INFINITY);
+            let mut hi = glam::DVec3::splat(f64::NEG_INFINITY);
+            for (c, r) in items {
+                lo = lo.min(c - glam::DVec3::splat(r));
+                hi = hi.max(c + glam::DVec3::splat(r));
+            }
+            let size = hi - lo;
+            let height = (size.y.max(size.x / aspect) / FIT_FILL).max(f64::MIN_POSITIVE);
+            // The image plane in front of everything, by a margin that does not matter (rays
+            // are parallel), so one view height.
+            let eye = glam::DVec3::new(0.5 * (lo.x + hi.x), 0.5 * (lo.y + hi.y), lo.z - height);
+            (eye, Some(height))
+        }
+    };
+    if !(eye.is_finite()) {
+        return Err("fit: the geometry's extent is not finite".into());
+    }
+    let world = right * eye.x + up * eye.y + forward * eye.z;
+    // look_at only gives the direction: one unit ahead, or more so that f32 keeps the direction
+    // where the coordinates are large.
+    let ahead = world.abs().max_element().max(1.0);
+    let look_at = world + forward * ahead;
+    let to_f32 = |v: glam::DVec3, what: &str| -> Result<[f32; 3], String> {
+        let out = [v.x as f32, v.y as f32, v.z as f32];
+        if out.iter().all(|c| c.is_finite()) {
+            Ok(out)
+        } else {
+            Err(format!("fit: the {what} is too large for f32"))
+        }
+    };
+    let cam = &mut scene.camera;
+    cam.position = to_f32(world, "camera position")?;
+    cam.look_at = to_f32(look_at, "look-at point")?;
+    if let Some(h) = view_height {
+        let h = h as f32;
+        if !(h.is_finite() && h > 0.0) {
+            return Err("fit: the view height is not representable".into());
+        }
+        cam.projection = Projection::Orthographic { view_height: h };
+    }
+    cam.fit = false;
+    Ok(())
 }

@@ -9,7 +9,7 @@
 //! wave is empty or `max_depth` is reached. Every pixel receives exactly one contribution, so
 //! the image is bit-identical for any thread count.
 
-use super::camera::CameraBasis;
+use super::camera::{CENTER, CameraBasis, sample_offset};
 use super::stats::Stats;
 use super::wave::WaveQueue;
 use super::{Framebuffer, SHADOW_TMAX_SCALE, TILE};
@@ -29,6 +29,8 @@ struct Buffers {
     next: WaveQueue,
     /// Scratch for `WaveQueue::sort_by_octant`.
     scratch: WaveQueue,
+    /// One sample of a band when `samples` > 1 (empty otherwise).
+    sample: Vec<[f32; 3]>,
 }
 
 impl Buffers {
@@ -37,6 +39,7 @@ impl Buffers {
             current: WaveQueue::with_capacity(TILE * TILE),
             next: WaveQueue::with_capacity(TILE * TILE),
             scratch: WaveQueue::with_capacity(TILE * TILE),
+            sample: Vec::new(),
         }
     }
 }
@@ -88,10 +91,12 @@ impl Ctx<'_> {
         simd::for_each_lane(hit_bits, |lane| {
             let id = prim[lane];
             let i = (id & prim_id::INDEX_MASK) as usize;
+            let mut sphere = None;
             let material = match id & !prim_id::INDEX_MASK {
                 prim_id::SPHERE => {
                     c[lane] = s.center(i);
                     r[lane] = s.r[i];
+                    sphere = Some(i);
                     s.material[i]
                 }
                 prim_id::TRIANGLE => {
@@ -112,7 +117,10 @@ impl Ctx<'_> {
                 }
             };
             let m = &scene.materials[material as usize];
-            color[lane] = m.color;
+            color[lane] = match sphere {
+                Some(i) => s.tint(i, m.color),
+                None => m.color,
+            };
             if m.kind == MaterialKind::Mirror {
                 mirror_bits |= 1 << lane;
             }
@@ -241,7 +249,10 @@ impl Ctx<'_> {
         next.push(keep, &origin, &dir, &new_weight, pixel);
     }
 
-    /// Renders tile `(tx0, ty0)` of the band whose first row is `y0` into `band`.
+    /// Renders tile `(tx0, ty0)` of the band whose first row is `y0` into `band`: one sample per
+    /// pixel written in place, or `samples` of them, each traced into the scratch band and added
+    /// up in sample order, then divided by their count (a box filter), exactly as the reference
+    /// sums them.
     fn render_tile(
         &self,
         tx0: usize,
@@ -250,9 +261,48 @@ impl Ctx<'_> {
         buf: &mut Buffers,
         stats: &mut Stats,
     ) {
+        let n = self.accel.scene.settings.samples.max(1);
+        if n == 1 {
+            self.trace_tile(tx0, y0, CENTER, band, buf, stats);
+            return;
+        }
+        let mut sample = std::mem::take(&mut buf.sample);
+        sample.resize(band.len(), [0.0; 3]);
+        let (x_end, rows) = ((tx0 + TILE).min(self.width), band.len() / self.width);
+        let tile = |row: usize| row * self.width + tx0..row * self.width + x_end;
+        for s in 0..n {
+            for row in 0..rows {
+                sample[tile(row)].fill([0.0; 3]);
+            }
+            self.trace_tile(tx0, y0, sample_offset(s, n), &mut sample, buf, stats);
+            for row in 0..rows {
+                for (acc, c) in band[tile(row)].iter_mut().zip(&sample[tile(row)]) {
+                    *acc = [acc[0] + c[0], acc[1] + c[1], acc[2] + c[2]];
+                }
+            }
+        }
+        let nf = n as f32;
+        for row in 0..rows {
+            for acc in &mut band[tile(row)] {
+                *acc = [acc[0] / nf, acc[1] / nf, acc[2] / nf];
+            }
+        }
+        buf.sample = sample;
+    }
+
+    /// Traces the sample at sub-pixel position `off` of every pixel of the tile into `band`,
+    /// which must hold zero there.
+    fn trace_tile(
+        &self,
+        tx0: usize,
+        y0: usize,
+        off: [f32; 2],
+        band: &mut [[f32; 3]],
+        buf: &mut Buffers,
+        stats: &mut Stats,
+    ) {
         let band_rows = band.len() / self.width;
         buf.next.clear();
-        let origin = Vec3x8::splat([self.cam.origin.x, self.cam.origin.y, self.cam.origin.z]);
         let one = Vec3x8::splat([1.0; 3]);
         let lane_dx = simd::from_array(std::array::from_fn(|i| (i % PACKET_W) as f32));
         let lane_dy = simd::from_array(std::array::from_fn(|i| (i / PACKET_W) as f32));
@@ -274,9 +324,10 @@ impl Ctx<'_> {
                 }
                 let xs = simd::splat(x0 as f32) + lane_dx;
                 let ys = simd::splat((y0 + yb) as f32) + lane_dy;
+                let (origin, dir) = self.cam.primary8(xs, ys, off, &self.accel.kernels);
                 let packet = RayPacket8 {
                     origin,
-                    dir: self.cam.dir8_with(xs, ys, &self.accel.kernels),
+                    dir,
                     tmax: simd::splat(f32::INFINITY),
                     active: simd::mask_from_bits(bits),
                 };
@@ -379,7 +430,6 @@ pub fn primary_ids(accel: &Accel) -> Vec<u32> {
     let (w, h) = (cam.width as usize, cam.height as usize);
     let basis = CameraBasis::<f32>::new(cam);
     let mut ids = vec![prim_id::MISS; w * h];
-    let origin = Vec3x8::splat([basis.origin.x, basis.origin.y, basis.origin.z]);
     ids.par_chunks_mut(w * PACKET_H)
         .enumerate()
         .for_each(|(row_pair, rows)| {
@@ -395,9 +445,10 @@ pub fn primary_ids(accel: &Accel) -> Vec<u32> {
                 let ys = simd::from_array(std::array::from_fn(|i| {
                     (row_pair * PACKET_H + i / PACKET_W) as f32
                 }));
+                let (origin, dir) = basis.primary8(xs, ys, CENTER, &accel.kernels);
                 let packet = RayPacket8 {
                     origin,
-                    dir: basis.dir8_with(xs, ys, &accel.kernels),
+                    dir,
                     tmax: simd::splat(f32::INFINITY),
                     active: simd::mask_from_bits(bits),
                 };

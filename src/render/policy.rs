@@ -79,6 +79,8 @@ pub struct Settings {
     pub approx_math: ApproxMath,
     /// Reflection rays whose largest colour-weight component is below this are dropped (0 = keep all).
     pub weight_cutoff: f32,
+    /// Samples per pixel (1 = the pixel centre), on `render::camera::sample_offset`'s pattern.
+    pub samples: u32,
 }
 
 impl Default for Settings {
@@ -90,6 +92,7 @@ impl Default for Settings {
             offset: OffsetMode::Scaled,
             approx_math: ApproxMath::Exact,
             weight_cutoff: 0.0,
+            samples: 1,
         }
     }
 }
@@ -104,6 +107,7 @@ pub struct KnobValues {
     pub epsilon: Option<f64>,
     pub approx_math: Option<ApproxMath>,
     pub weight_cutoff: Option<f64>,
+    pub samples: Option<u32>,
 }
 
 /// How a knob is named in messages: the file's key (`max_depth`) or the flag (`--max-depth`).
@@ -161,6 +165,13 @@ impl Settings {
         }
         if let Some(w) = k.weight_cutoff {
             self.weight_cutoff = check::non_negative(&name("weight_cutoff"), w)?;
+        }
+        if let Some(n) = k.samples {
+            let max = crate::render::camera::MAX_SAMPLES;
+            if n == 0 || n > max {
+                return Err(format!("{} must be in 1..={max}, got {n}", name("samples")));
+            }
+            self.samples = n;
         }
         Ok(())
     }
@@ -290,6 +301,13 @@ pub struct SceneOverrides {
     /// Regroup reflection waves by direction octant before tracing them (tuning).
     #[arg(long, hide = true)]
     pub sort_waves: bool,
+    /// Move the camera (keeping its direction and field of view) so that all spheres and
+    /// triangles fill the frame with a small margin, as `[camera] fit = true`.
+    #[arg(long)]
+    pub fit: bool,
+    /// Samples per pixel (1..=256), stratified, box-filtered; as `[render] samples`.
+    #[arg(long)]
+    pub samples: Option<u32>,
 }
 
 impl SceneOverrides {
@@ -302,6 +320,7 @@ impl SceneOverrides {
             epsilon: self.epsilon,
             approx_math: self.approx_math,
             weight_cutoff: self.weight_cutoff,
+            samples: self.samples,
         }
     }
 
@@ -327,6 +346,9 @@ impl SceneOverrides {
         }
         if let Some(h) = self.height {
             scene.camera.height = h;
+        }
+        if self.fit {
+            scene.camera.fit = true;
         }
         scene
             .settings
@@ -377,6 +399,11 @@ impl SceneOverrides {
         };
         let mut scene = crate::scene::load::load_with(path, &opts)?;
         self.apply(&mut scene)?;
+        // After the overrides: the frame's aspect is final.
+        if scene.camera.fit {
+            crate::render::camera::fit(&mut scene)
+                .map_err(|e| Error::input(format!("{}: camera: {e}", path.display())))?;
+        }
         Ok(scene)
     }
 }

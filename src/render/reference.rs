@@ -6,7 +6,7 @@
 //! loop that carries the product of mirror colours as a weight: `c1·(c2·L)` becomes `(c1·c2)·L`,
 //! which is also the order in which the packet path's reflection wave multiplies.
 
-use super::camera::CameraBasis;
+use super::camera::{CENTER, CameraBasis, sample_offset};
 use super::stats::Stats;
 use super::{Framebuffer, SHADOW_TMAX_SCALE, TILE};
 use crate::accel::Accel;
@@ -15,7 +15,9 @@ use crate::real::{Real, Vec3R};
 use crate::scene::{MaterialKind, prim_id};
 use rayon::prelude::*;
 
-/// The radiance along the primary ray of pixel `(x, y)`, at precision `R`.
+/// The radiance of pixel `(x, y)` at precision `R`: its one primary ray through the centre, or
+/// the box-filtered mean of `samples` rays on the `sample_offset` pattern, summed in sample order
+/// and divided by the count, as the packet path does.
 pub fn trace_pixel<R: Real>(
     accel: &Accel,
     cam: &CameraBasis<R>,
@@ -23,12 +25,26 @@ pub fn trace_pixel<R: Real>(
     y: u32,
     stats: &mut Stats,
 ) -> R::V {
-    let ray = Ray1 {
-        origin: cam.origin,
-        dir: cam.dir1(x, y),
+    let n = accel.scene.settings.samples.max(1);
+    if n == 1 {
+        return trace1(accel, primary(cam, x, y, CENTER), stats);
+    }
+    let mut sum = R::v(R::ZERO, R::ZERO, R::ZERO);
+    for s in 0..n {
+        sum = sum + trace1(accel, primary(cam, x, y, sample_offset(s, n)), stats);
+    }
+    let nf = R::from_f64(n as f64);
+    R::v(sum.x() / nf, sum.y() / nf, sum.z() / nf)
+}
+
+/// The primary ray through the point `off` of pixel `(x, y)`.
+fn primary<R: Real>(cam: &CameraBasis<R>, x: u32, y: u32, off: [f32; 2]) -> Ray1<R> {
+    let (origin, dir) = cam.primary1(x, y, off);
+    Ray1 {
+        origin,
+        dir,
         tmax: R::INFINITY,
-    };
-    trace1(accel, ray, stats)
+    }
 }
 
 /// Receives every ray the reference casts, with its wave (bounce) number; used to record the
@@ -87,8 +103,12 @@ pub fn trace1_logged<R: Real>(
             }
         };
         let scale = crate::geometry::offset::hit_scale1(&accel.scene, &ray, &hit);
-        let material = &scene.materials[material as usize];
-        let color = R::v_f32(material.color);
+        let material_index = material;
+        let material = &scene.materials[material_index as usize];
+        let color = R::v_f32(match hit.prim & !prim_id::INDEX_MASK {
+            prim_id::SPHERE => scene.spheres.tint(index, material.color),
+            _ => material.color,
+        });
         match material.kind {
             MaterialKind::Diffuse => {
                 let mut sum = zero;
@@ -176,11 +196,7 @@ pub fn primary_ids<R: Real>(accel: &Accel) -> Vec<u32> {
     (0..n)
         .into_par_iter()
         .map(|k| {
-            let ray = Ray1 {
-                origin: cam.origin,
-                dir: cam.dir1((k % w) as u32, (k / w) as u32),
-                tmax: R::INFINITY,
-            };
+            let ray = primary(&cam, (k % w) as u32, (k / w) as u32, CENTER);
             accel
                 .closest1(&ray, &mut crate::accel::QueryStats::default())
                 .prim
@@ -221,11 +237,7 @@ pub fn record_rays(accel: &Accel) -> RaySets {
     let mut stats = Stats::default();
     for y in 0..h {
         for x in 0..w {
-            let ray = Ray1 {
-                origin: cam.origin,
-                dir: cam.dir1(x, y),
-                tmax: f32::INFINITY,
-            };
+            let ray = primary(&cam, x, y, CENTER);
             trace1_logged(accel, ray, &mut stats, &mut sets);
         }
     }
@@ -235,11 +247,7 @@ pub fn record_rays(accel: &Accel) -> RaySets {
             for lane in 0..8 {
                 let (x, y) = (bx + lane % 4, by + lane / 4);
                 if x < w && y < h {
-                    blocked.push(Ray1 {
-                        origin: cam.origin,
-                        dir: cam.dir1(x, y),
-                        tmax: f32::INFINITY,
-                    });
+                    blocked.push(primary(&cam, x, y, CENTER));
                 }
             }
         }

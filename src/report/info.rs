@@ -35,6 +35,7 @@ pub fn counts_line(scene: &Scene) -> String {
 pub fn run(a: &InfoArgs) -> Result<()> {
     let start = Instant::now();
     let scene = a.overrides.load(&a.scene)?;
+    crate::scene::light_check::print_warnings(&scene);
     let load_time = start.elapsed();
     let mut by_kind = [[0usize; 2]; 2]; // [spheres, planes] x [diffuse, mirror]
     let kind = |m: u32| match scene.materials[m as usize].kind {
@@ -87,12 +88,19 @@ pub fn run(a: &InfoArgs) -> Result<()> {
         );
     }
     let c = &scene.camera;
+    let view = match c.projection {
+        crate::scene::Projection::Perspective => format!("vfov {}°", c.vfov_deg),
+        crate::scene::Projection::Orthographic { view_height } => {
+            format!("orthographic, view height {view_height}")
+        }
+    };
     println!(
-        "camera: at {:?} looking at {:?}, up {:?}, vfov {}°, {}x{}",
-        c.position, c.look_at, c.up, c.vfov_deg, c.width, c.height
+        "camera: at {:?} looking at {:?}, up {:?}, {view}, {}x{}",
+        c.position, c.look_at, c.up, c.width, c.height
     );
     println!(
-        "render: max depth {}, background {:?}, sphere formula {:?}, offset {:?}, math {:?}, weight cutoff {}",
+        "render: {} samples per pixel, max depth {}, background {:?}, sphere formula {:?}, offset {:?}, math {:?}, weight cutoff {}",
+        scene.settings.samples,
         scene.settings.max_depth,
         scene.settings.background,
         scene.settings.sphere_formula,

@@ -87,7 +87,7 @@ impl Estimate {
         let mut parts = vec![format!("{} spheres × {BYTES_PER_SPHERE} B", self.spheres)];
         if self.list_bytes > 0 {
             parts.push(format!(
-                "{} of sphere-list text",
+                "{} of sphere-list or particle-file text",
                 format_bytes(self.list_bytes)
             ));
         }

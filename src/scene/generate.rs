@@ -250,6 +250,13 @@ fn grow(out: &mut Spheres, n: usize) -> Result<(), String> {
     out.cz.resize(len, 0.0);
     out.r.resize(len, 0.0);
     out.material.resize(len, 0);
+    if out.has_colors() {
+        // Generated spheres have no colour of their own: white leaves their material's.
+        for c in &mut out.rgb {
+            c.try_reserve_exact(n).map_err(fail)?;
+            c.resize(len, 1.0);
+        }
+    }
     Ok(())
 }
 
@@ -269,6 +276,7 @@ pub fn field(p: &FieldParams, out: &mut Spheres) -> Result<(), String> {
         cz,
         r,
         material,
+        ..
     } = out;
     cx[start..]
         .par_chunks_mut(CHUNK)

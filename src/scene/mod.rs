@@ -7,10 +7,13 @@
 
 pub mod budget;
 pub(crate) mod check;
+pub mod elements;
 pub mod file;
 pub mod generate;
+pub mod light_check;
 pub mod load;
 pub mod mesh;
+pub mod particles;
 pub mod sphere_list;
 
 pub use file::load_str;
@@ -55,6 +58,9 @@ pub struct Spheres {
     pub cz: Vec<f32>,
     pub r: Vec<f32>,
     pub material: Vec<u32>,
+    /// Per-sphere colour (red, green, blue), multiplying the material's colour; empty unless some
+    /// sphere has one (then a sphere without one holds 1, 1, 1, which leaves its material as is).
+    pub rgb: [Vec<f32>; 3],
 }
 
 impl Spheres {
@@ -73,10 +79,16 @@ impl Spheres {
             cz: Vec::with_capacity(n),
             r: Vec::with_capacity(n),
             material: Vec::with_capacity(n),
+            rgb: Default::default(),
         }
     }
 
     pub fn push(&mut self, center: [f32; 3], radius: f32, material: u32) {
+        if self.has_colors() {
+            for c in &mut self.rgb {
+                c.push(1.0);
+            }
+        }
         self.cx.push(center[0]);
         self.cy.push(center[1]);
         self.cz.push(center[2]);
@@ -84,11 +96,54 @@ impl Spheres {
         self.material.push(material);
     }
 
+    /// `push` with a per-sphere colour; the first one creates the colour arrays, white (the
+    /// identity) for the spheres before it.
+    pub fn push_colored(&mut self, center: [f32; 3], radius: f32, material: u32, rgb: [f32; 3]) {
+        for k in 0..3 {
+            self.rgb[k].resize(self.r.len(), 1.0);
+            self.rgb[k].push(rgb[k]);
+        }
+        self.cx.push(center[0]);
+        self.cy.push(center[1]);
+        self.cz.push(center[2]);
+        self.r.push(radius);
+        self.material.push(material);
+    }
+
+    /// Whether the spheres carry per-sphere colours.
+    #[inline]
+    pub fn has_colors(&self) -> bool {
+        !self.rgb[0].is_empty()
+    }
+
+    /// The colour sphere `i` is shaded with: its material's colour `base`, times its own colour if
+    /// it has one. In f32, so that the packet and reference paths share the product bit for bit.
+    #[inline]
+    pub fn tint(&self, i: usize, base: [f32; 3]) -> [f32; 3] {
+        if self.has_colors() {
+            [
+                base[0] * self.rgb[0][i],
+                base[1] * self.rgb[1][i],
+                base[2] * self.rgb[2][i],
+            ]
+        } else {
+            base
+        }
+    }
+
     pub fn center(&self, i: usize) -> [f32; 3] {
         [self.cx[i], self.cy[i], self.cz[i]]
     }
 
     pub fn append(&mut self, other: &mut Spheres) {
+        if other.has_colors() || self.has_colors() {
+            for k in 0..3 {
+                // A side without colours is white.
+                self.rgb[k].resize(self.r.len(), 1.0);
+                other.rgb[k].resize(other.r.len(), 1.0);
+                self.rgb[k].append(&mut other.rgb[k]);
+            }
+        }
         self.cx.append(&mut other.cx);
         self.cy.append(&mut other.cy);
         self.cz.append(&mut other.cz);
@@ -107,11 +162,16 @@ impl Spheres {
         self.cz = gather(&self.cz, order);
         self.r = gather(&self.r, order);
         self.material = gather(&self.material, order);
+        if self.has_colors() {
+            for k in 0..3 {
+                self.rgb[k] = gather(&self.rgb[k], order);
+            }
+        }
     }
 
-    /// Bytes held by the SoA arrays (not counting spare capacity).
+    /// Bytes held by the SoA arrays (not counting spare capacity): 20 per sphere, 32 with colours.
     pub fn bytes(&self) -> usize {
-        self.len() * (4 * 4 + 4)
+        self.len() * (4 * 4 + 4) + self.rgb.iter().map(|c| c.len() * 4).sum::<usize>()
     }
 }
 
@@ -318,7 +378,18 @@ impl Light {
     }
 }
 
-/// A pinhole camera.
+/// How the camera maps pixels to rays.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub enum Projection {
+    /// A pinhole at `position`, with the vertical field of view `vfov_deg`.
+    #[default]
+    Perspective,
+    /// Parallel rays along the view direction from a plane through `position`, `view_height`
+    /// world units tall (the field of view is not used).
+    Orthographic { view_height: f32 },
+}
+
+/// The camera: a pinhole (or an orthographic view) from `position` towards `look_at`.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Camera {
     pub position: [f32; 3],
@@ -327,6 +398,10 @@ pub struct Camera {
     pub vfov_deg: f32,
     pub width: u32,
     pub height: u32,
+    pub projection: Projection,
+    /// Move the camera to frame the geometry (`fit = true`, `--fit`); done by the loading path
+    /// once the resolution is final, see `render::camera::fit`.
+    pub fit: bool,
 }
 
 /// A validated scene, ready to render.

@@ -1,5 +1,5 @@
-//! Plain-text sphere lists: one sphere per line, `x y z radius material_index`, with blank lines
-//! and `#` comments. Large files are cut at line boundaries and the pieces parsed in parallel,
+//! Plain-text sphere lists: one sphere per line, `x y z radius material_index [r g b]`, with
+//! blank lines and `#` comments; the optional colour (each in [0, 1]) multiplies the material's. Large files are cut at line boundaries and the pieces parsed in parallel,
 //! then appended in file order, so the result does not depend on the thread count.
 
 use std::path::Path;
@@ -117,10 +117,10 @@ fn parse_piece(text: &str, material_count: usize) -> std::result::Result<Piece, 
             Some(p) => &line[..p],
             None => line,
         };
-        let mut tokens = [""; 5];
+        let mut tokens = [""; 8];
         let mut n = 0;
         for tok in data.split_ascii_whitespace() {
-            if n < 5 {
+            if n < 8 {
                 tokens[n] = tok;
             }
             n += 1;
@@ -128,9 +128,9 @@ fn parse_piece(text: &str, material_count: usize) -> std::result::Result<Piece, 
         if n == 0 {
             continue;
         }
-        if n != 5 {
+        if n != 5 && n != 8 {
             return Err(err(format!(
-                "expected 5 fields `x y z radius material_index`, found {n}"
+                "expected 5 fields `x y z radius material_index` or 8 with a colour `r g b`, found {n}"
             )));
         }
         let mut v = [0f32; 4];
@@ -164,7 +164,30 @@ fn parse_piece(text: &str, material_count: usize) -> std::result::Result<Piece, 
                 if material_count == 1 { "" } else { "s" }
             )));
         }
-        spheres.push([v[0], v[1], v[2]], v[3], material);
+        if n == 5 {
+            spheres.push([v[0], v[1], v[2]], v[3], material);
+            continue;
+        }
+        let mut rgb = [0f32; 3];
+        for k in 0..3 {
+            let tok = tokens[5 + k];
+            let name = ["r", "g", "b"][k];
+            rgb[k] = tok
+                .parse::<f32>()
+                .map_err(|_| err(format!("{name}: cannot parse `{tok}` as a number")))?;
+            // Catches NaN too. 0–255 colours must be scaled, not clamped to white in silence.
+            if !(0.0..=1.0).contains(&rgb[k]) {
+                return Err(err(format!(
+                    "{name} must be in [0, 1], got `{tok}`{}",
+                    if rgb[k] > 1.0 && rgb[k] <= 255.0 {
+                        " (for 0-255 colours divide by 255)"
+                    } else {
+                        ""
+                    }
+                )));
+            }
+        }
+        spheres.push_colored([v[0], v[1], v[2]], v[3], material, rgb);
     }
     Ok(Piece { spheres, lines })
 }
@@ -267,6 +290,37 @@ mod tests {
         assert!(s.cx.iter().enumerate().all(|(i, &x)| x == i as f32));
         big.push_str("1 2\n");
         assert!(err(&big, 1).starts_with("p.txt:200001: expected 5 fields"));
+    }
+
+    #[test]
+    fn colour_columns_are_optional_per_line_and_checked() {
+        let s = parse("0 0 0 1 0\n1 0 0 1 0 0.5 0.25 1\n", 1).unwrap();
+        assert!(s.has_colors());
+        assert_eq!(s.rgb[0], [1.0, 0.5]);
+        assert_eq!(s.rgb[2], [1.0, 1.0]);
+        assert_eq!(s.tint(1, [0.5, 1.0, 0.5]), [0.25, 0.25, 0.5]);
+        // Without colour columns there are no colour arrays (model only what the scene needs).
+        assert!(!parse("0 0 0 1 0\n", 1).unwrap().has_colors());
+        let e = err("0 0 0 1 0 255 0 0\n", 1);
+        assert!(
+            e.starts_with("p.txt:1: r must be in [0, 1], got `255`"),
+            "{e}"
+        );
+        assert!(e.contains("divide by 255"), "{e}");
+        assert!(err("0 0 0 1 0 0 -0.1 0\n", 1).contains("g must be in [0, 1]"));
+        assert!(err("0 0 0 1 0 0 0 nan\n", 1).contains("b must be in [0, 1]"));
+        assert!(err("0 0 0 1 0 0 0 x\n", 1).contains("b: cannot parse `x`"));
+        assert!(err("0 0 0 1 0 0 0\n", 1).contains("found 7"));
+        // Across parallel pieces, a coloured piece after a plain one backfills white.
+        let mut big = String::new();
+        for i in 0..100_000 {
+            big.push_str(&format!("{i} 1 2 0.25 0\n"));
+        }
+        big.push_str("0 0 0 1 0 0.5 0.5 0.5\n");
+        assert!(big.len() > PIECE_BYTES);
+        let s = parse(&big, 1).unwrap();
+        assert_eq!(s.rgb[1].len(), 100_001);
+        assert_eq!((s.rgb[1][0], s.rgb[1][100_000]), (1.0, 0.5));
     }
 
     #[test]

@@ -12,11 +12,11 @@ use wavetrace::accel::{Accel, QueryStats};
 use wavetrace::geometry::offset::offset1;
 use wavetrace::geometry::{Hit1, Ray1, RayPacket8};
 use wavetrace::output::metrics;
-use wavetrace::render::camera::CameraBasis;
+use wavetrace::render::camera::{CENTER, CameraBasis, sample_offset};
 use wavetrace::render::{self, Framebuffer, Mode, SHADOW_TMAX_SCALE, Stats, packet, reference};
 use wavetrace::scene::{
-    self, Camera, Light, Material, MaterialKind, OffsetMode, Planes, Scene, Settings, Spheres,
-    prim_id,
+    self, Camera, Light, Material, MaterialKind, OffsetMode, Planes, Projection, Scene, Settings,
+    Spheres, prim_id,
 };
 use wavetrace::simd::{self, LANES};
 
@@ -117,6 +117,8 @@ pub fn random_sphere_scene(n: usize, seed: u64, with_planes: bool) -> Scene {
             vfov_deg: 40.0,
             width: 96,
             height: 54,
+            projection: Default::default(),
+            fit: false,
         },
         settings: Settings::default(),
     }
@@ -602,10 +604,25 @@ fn primary_ids_match_on_every_shipped_scene() {
 }
 
 /// Traces every pixel's camera ray in the renderer's 4×2 packets and one at a time: the
-/// directions (`dir8` vs `dir1`) and the closest hits must agree bit for bit.
+/// rays (`primary8` vs `primary1`) and the closest hits must agree bit for bit.
 #[test]
 fn primary_t_is_bit_identical_on_every_shipped_scene() {
     for (name, accel) in shipped_accels() {
+        check_primary_t(name, accel);
+    }
+}
+
+/// The orthographic camera's rays (one origin per lane, one direction) at the pixel centre and
+/// off it: `primary8` against `primary1`, and their hits.
+#[test]
+fn orthographic_primary_rays_are_bit_identical() {
+    let mut scene = random_scene_500();
+    scene.camera.projection = Projection::Orthographic { view_height: 24.0 };
+    check_primary_t("random 500, orthographic", &accel(scene));
+}
+
+fn check_primary_t(name: &str, accel: &Accel) {
+    {
         let cam = CameraBasis::<f32>::new(&accel.scene.camera);
         let (w, h) = (accel.scene.camera.width, accel.scene.camera.height);
         let mut qs = QueryStats::default();
@@ -617,21 +634,37 @@ fn primary_t_is_bit_identical_on_every_shipped_scene() {
                 let bits = (0..LANES)
                     .filter(|&i| pix[i].0 < w && pix[i].1 < h)
                     .fold(0u32, |b, i| b | 1 << i);
-                let dir = cam.dir8(
+                // The centre, and an off-centre sample of the `samples` pattern.
+                let off = if (x0 / 4 + y0 / 2) % 2 == 0 {
+                    CENTER
+                } else {
+                    sample_offset(3, 4)
+                };
+                let (origin8, dir) = cam.primary8(
                     simd::from_array(pix.map(|p| p.0 as f32)),
                     simd::from_array(pix.map(|p| p.1 as f32)),
+                    off,
+                    &Default::default(),
                 );
-                let origin = cam.origin;
-                let rays8: [Ray1<f32>; LANES] =
-                    std::array::from_fn(|i| ray(origin, Vec3A::from(dir.lane(i)), f32::INFINITY));
+                let rays8: [Ray1<f32>; LANES] = std::array::from_fn(|i| {
+                    ray(
+                        Vec3A::from(origin8.lane(i)),
+                        Vec3A::from(dir.lane(i)),
+                        f32::INFINITY,
+                    )
+                });
                 let hit8 = accel.closest8(&RayPacket8::from_rays(&rays8, bits), &mut qs);
                 simd::for_each_lane(bits, |i| {
                     let (x, y) = pix[i];
-                    let r1 = ray(origin, cam.dir1(x, y), f32::INFINITY);
-                    let same_dir = (0..3).all(|c| r1.dir[c].to_bits() == rays8[i].dir[c].to_bits());
+                    let (o1, d1) = cam.primary1(x, y, off);
+                    let r1 = ray(o1, d1, f32::INFINITY);
+                    let same = (0..3).all(|c| {
+                        r1.dir[c].to_bits() == rays8[i].dir[c].to_bits()
+                            && r1.origin[c].to_bits() == rays8[i].origin[c].to_bits()
+                    });
                     assert!(
-                        same_dir,
-                        "{name}: pixel ({x}, {y}): dir8 lane {i} {} differs from dir1 {}",
+                        same,
+                        "{name}: pixel ({x}, {y}): primary8 lane {i} {} differs from primary1 {}",
                         describe_ray(&rays8[i]),
                         describe_ray(&r1)
                     );
@@ -890,5 +923,144 @@ fn planes_are_tested_only_when_the_scene_has_some() {
                 "reference plane tests"
             );
         }
+    }
+}
+
+// ----- per-sphere colour, orthographic camera, samples per pixel --------------------------------
+
+/// The random 500-sphere scene (mirrors, planes, two lights) with `f` applied.
+fn variant(f: impl FnOnce(&mut Scene)) -> Scene {
+    let mut s = random_scene_500();
+    f(&mut s);
+    s
+}
+
+/// Random per-sphere colours in [0, 1], the same for the same seed.
+fn colour_spheres(s: &mut Scene) {
+    let mut rng = Rng::new(0xc010_0125);
+    let old = std::mem::take(&mut s.spheres);
+    for i in 0..old.len() {
+        let rgb = [rng.unit(), rng.unit(), rng.unit()];
+        s.spheres
+            .push_colored(old.center(i), old.r[i], old.material[i], rgb);
+    }
+}
+
+/// Renders `scene` with the packet path and the f32 reference on one `Accel`, requires the two
+/// images and the ray counts per class to be identical (no tolerance: the new features add no
+/// operation that the two paths order differently), and returns the packet image.
+fn packet_equals_reference(name: &str, scene: Scene) -> Framebuffer {
+    let accel = accel(scene);
+    let (fp, sp) = render::render(&accel, Mode::Packet, &|| {});
+    let (fr, sr) = render::render(&accel, Mode::Reference, &|| {});
+    assert_eq!(sp.rays, sr.rays, "{name}: rays per bounce differ");
+    assert_eq!(sp.shadow_rays, sr.shadow_rays, "{name}: shadow rays differ");
+    assert!(
+        fp.pixels
+            .iter()
+            .flatten()
+            .zip(fr.pixels.iter().flatten())
+            .all(|(a, b)| a.to_bits() == b.to_bits()),
+        "{name}: packet and f32 reference images differ; {}",
+        first_differing_pixel(&fp, &fr, ("packet", "f32 reference"))
+    );
+    fp
+}
+
+#[test]
+fn per_sphere_colours_orthographic_and_samples_match_the_reference_bit_for_bit() {
+    let plain = packet_equals_reference("plain", variant(|_| {}));
+    let cases: Vec<(&str, Scene)> = vec![
+        ("per-sphere colours", variant(colour_spheres)),
+        (
+            "orthographic",
+            variant(|s| s.camera.projection = Projection::Orthographic { view_height: 24.0 }),
+        ),
+        ("samples = 4", variant(|s| s.settings.samples = 4)),
+        (
+            "samples = 3, orthographic, colours",
+            variant(|s| {
+                s.settings.samples = 3;
+                s.camera.projection = Projection::Orthographic { view_height: 24.0 };
+                colour_spheres(s);
+            }),
+        ),
+    ];
+    for (name, scene) in cases {
+        let img = packet_equals_reference(name, scene);
+        // Each feature changes the image: a path that ignored it would still "match".
+        let changed = img
+            .pixels
+            .iter()
+            .zip(&plain.pixels)
+            .filter(|(a, b)| a != b)
+            .count();
+        assert!(
+            changed > img.pixels.len() / 20,
+            "{name}: only {changed} pixels differ from the plain scene"
+        );
+    }
+}
+
+/// A sphere list with colour columns makes the colour arrays; one without makes none (the
+/// scene models only what it needs), and white colours reproduce the uncoloured image exactly.
+#[test]
+fn white_per_sphere_colours_reproduce_the_plain_image() {
+    let plain = packet_equals_reference("plain", variant(|_| {}));
+    let white = variant(|s| {
+        let old = std::mem::take(&mut s.spheres);
+        for i in 0..old.len() {
+            s.spheres
+                .push_colored(old.center(i), old.r[i], old.material[i], [1.0; 3]);
+        }
+    });
+    assert!(white.spheres.has_colors());
+    assert!(!random_scene_500().spheres.has_colors());
+    assert_eq!(packet_equals_reference("white", white).pixels, plain.pixels);
+}
+
+/// Samples are summed in a fixed order per pixel, so the image does not depend on how many
+/// threads render it.
+#[test]
+fn samples_are_independent_of_the_thread_count() {
+    let a = accel(variant(|s| {
+        s.settings.samples = 4;
+        colour_spheres(s);
+    }));
+    let render_on = |threads: usize| {
+        rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+            .unwrap()
+            .install(|| render::render(&a, Mode::Packet, &|| {}).0)
+    };
+    let one = render_on(1);
+    assert_eq!(one.pixels, render_on(3).pixels);
+    // And the mean of 4 stratified samples is not the centre sample: edges are anti-aliased.
+    let mut centre = a.scene.clone();
+    centre.settings.samples = 1;
+    let c = render::render(&accel(centre), Mode::Packet, &|| {}).0;
+    assert_ne!(one.pixels, c.pixels);
+}
+
+/// The sample pattern: in the unit square, distinct, stratified in x (one per column of width
+/// 1/n) and, for powers of two, in y as well; n = 1 is the pixel centre.
+#[test]
+fn sample_pattern_is_stratified() {
+    assert_eq!(sample_offset(0, 1), CENTER);
+    for n in [2u32, 3, 4, 5, 8, 16, 64, 256] {
+        let pts: Vec<[f32; 2]> = (0..n).map(|s| sample_offset(s, n)).collect();
+        for axis in 0..2 {
+            if axis == 1 && !n.is_power_of_two() {
+                continue;
+            }
+            let mut cells: Vec<u32> = pts.iter().map(|p| (p[axis] * n as f32) as u32).collect();
+            cells.sort_unstable();
+            assert_eq!(cells, (0..n).collect::<Vec<_>>(), "n = {n}, axis {axis}");
+        }
+        assert!(
+            pts.iter().flatten().all(|&c| (0.0..1.0).contains(&c)),
+            "n = {n}"
+        );
     }
 }

@@ -8,6 +8,7 @@ mod equivalence;
 mod kernels;
 mod mesh;
 mod model;
+mod particles;
 mod props;
 mod reliability;
 mod simd;

@@ -107,6 +107,8 @@ fn build_scene(spheres: &[([f32; 3], f32)], planes: &[([f32; 3], f32)]) -> Scene
             vfov_deg: 40.0,
             width: 8,
             height: 8,
+            projection: Default::default(),
+            fit: false,
         },
         settings: Settings {
             sphere_formula: SphereFormula::Robust,

@@ -102,6 +102,8 @@ fn scene_of(spheres: &[Sphere], planes: &[([f32; 3], f32)], settings: Settings) 
             vfov_deg: 40.0,
             width: 8,
             height: 8,
+            projection: Default::default(),
+            fit: false,
         },
         settings,
     }
@@ -1527,6 +1529,8 @@ fn facing_mirrors_terminate_at_depth_16() {
         vfov_deg: 60.0,
         width: 32,
         height: 18,
+        projection: Default::default(),
+        fit: false,
     };
     let n = 32 * 18;
     for (path, (fb, stats)) in render3(s).iter().enumerate() {

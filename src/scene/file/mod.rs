@@ -17,8 +17,8 @@ use super::generate::{self, FieldParams, GridParams};
 use super::mesh::{self, MAX_ICOSPHERE_SUBDIVISIONS, MAX_TORUS_STEPS, MeshData, Transform};
 use super::sphere_list;
 use super::{
-    Camera, Light, MAX_RESOLUTION, Material, MaterialKind, MeshInfo, Planes, Scene, Settings,
-    Shading, Spheres, Triangles, prim_id,
+    Camera, Light, MAX_RESOLUTION, Material, MaterialKind, MeshInfo, Planes, Projection, Scene,
+    Settings, Shading, Spheres, Triangles, elements, particles, prim_id,
 };
 use crate::error::{Error, Result};
 use crate::render::policy::{KnobValues, Spelling};
@@ -102,6 +102,21 @@ impl Parsed<'_> {
         )
     }
 
+    /// Atoms of the `[[particles]]` files and the bytes held while reading the largest one (its
+    /// text and `pdbtbx`'s structure), estimated from the files' sizes (`particles::estimate`).
+    fn planned_particles(&self, base_dir: &Path) -> (u64, u64) {
+        let mut atoms = 0u64;
+        let mut held = 0u64;
+        for p in &self.def.particles {
+            if let Some((n, text)) = particles::estimate(&base_dir.join(&p.get_ref().path)) {
+                atoms = atoms.saturating_add(n);
+                let parse = n.saturating_mul(particles::PARSED_BYTES_PER_ATOM);
+                held = held.max(text.saturating_add(parse));
+            }
+        }
+        (atoms, held)
+    }
+
     /// What the scene will cost, before anything is generated or read: inline and generated
     /// primitives exactly, sphere lists and OBJ files from their sizes (`budget`), the pixels of
     /// a `width`×`height` image.
@@ -110,11 +125,14 @@ impl Parsed<'_> {
         let (lists, objs) = self.input_paths();
         let list_bytes = lists.iter().filter_map(size).fold(0, u64::saturating_add);
         let obj_bytes = objs.iter().filter_map(size).fold(0, u64::saturating_add);
+        // Particle files are read one at a time: the largest one's parse is the peak.
+        let (atoms, particle_bytes) = self.planned_particles(base_dir);
         Estimate {
             spheres: self
                 .planned_spheres()
-                .saturating_add(list_bytes / budget::SPHERE_LIST_BYTES_PER_LINE),
-            list_bytes,
+                .saturating_add(list_bytes / budget::SPHERE_LIST_BYTES_PER_LINE)
+                .saturating_add(atoms),
+            list_bytes: list_bytes.max(particle_bytes),
             triangles: self
                 .planned_triangles()
                 .saturating_add(obj_bytes / budget::OBJ_BYTES_PER_TRIANGLE),
@@ -163,7 +181,14 @@ impl Parsed<'_> {
                 .all(|c| matches!(c, Component::Normal(_) | Component::CurDir))
         };
         let (lists, objs) = self.input_paths();
-        lists.iter().all(inside) && objs.iter().all(inside)
+        let particle_files = self
+            .def
+            .particles
+            .iter()
+            .map(|p| p.get_ref().path.as_path());
+        lists.iter().all(inside)
+            && objs.iter().all(inside)
+            && particle_files.collect::<Vec<_>>().iter().all(inside)
     }
 }
 
@@ -425,6 +450,16 @@ impl<'a> Builder<'a> {
             }
         }
 
+        let mut cpk = HashMap::new();
+        for (i, p) in def.particles.iter().enumerate() {
+            let item = format!("particles[{i}]");
+            self.particles(p.get_ref(), &mut materials, &mut cpk, &mut spheres)
+                .map_err(|e| self.err(&p.span(), &item, e))?;
+            if spheres.len() > prim_id::MAX_INDEX {
+                return Err(self.err(&p.span(), &item, too_many(spheres.len())));
+            }
+        }
+
         for (span, item, generator) in &plan {
             match generator {
                 Planned::Field(p, ground) => {
@@ -471,6 +506,75 @@ impl<'a> Builder<'a> {
             camera,
             settings,
         })
+    }
+
+    /// Reads one `[[particles]]` file and appends a sphere per atom. An element's material is the
+    /// one `materials` maps it to, else its CPK diffuse material, created on first use and shared
+    /// by every particle file of the scene (`cpk`: symbol → material index).
+    fn particles(
+        &self,
+        p: &ParticlesDef,
+        materials: &mut Vec<Material>,
+        cpk: &mut HashMap<String, u32>,
+        out: &mut Spheres,
+    ) -> Check<()> {
+        let scale = positive("radius_scale", p.radius_scale)?;
+        let key = |field: &str, k: &str| {
+            elements::canonical_symbol(k)
+                .ok_or_else(|| format!("{field}: `{k}` is not an element symbol"))
+        };
+        let mut radii = HashMap::new();
+        for (k, &r) in &p.radii {
+            let symbol = key("radii", k)?;
+            radii.insert(symbol, positive(&format!("radii.{k}"), r)?);
+        }
+        let mut mapped = HashMap::new();
+        for (k, m) in &p.materials {
+            let symbol = key("materials", k)?;
+            mapped.insert(symbol, self.resolve(&format!("materials.{k}"), m)?);
+        }
+        let atoms = particles::load(&self.base_dir.join(&p.path)).map_err(|e| e.to_string())?;
+        // Per element of the file: its radius and material.
+        let mut per_element = Vec::with_capacity(atoms.symbols.len());
+        for symbol in &atoms.symbols {
+            let radius = radii
+                .get(symbol)
+                .copied()
+                .unwrap_or_else(|| elements::vdw_radius(symbol))
+                * scale;
+            if !(radius.is_finite() && radius > 0.0) {
+                return Err(format!(
+                    "the radius of {symbol} times radius_scale is not finite"
+                ));
+            }
+            let hydrogen = symbol == "H";
+            let material = match mapped.get(symbol) {
+                Some(&m) => m,
+                // Dropped atoms get no material (the index is never used).
+                None if hydrogen && !p.hydrogens => u32::MAX,
+                None => *cpk.entry(symbol.clone()).or_insert_with(|| {
+                    materials.push(Material {
+                        kind: MaterialKind::Diffuse,
+                        color: elements::cpk_albedo(symbol),
+                    });
+                    (materials.len() - 1) as u32
+                }),
+            };
+            per_element.push((radius, material, hydrogen));
+        }
+        out.cx.reserve(atoms.len());
+        out.cy.reserve(atoms.len());
+        out.cz.reserve(atoms.len());
+        out.r.reserve(atoms.len());
+        out.material.reserve(atoms.len());
+        for (pos, &e) in atoms.position.iter().zip(&atoms.element) {
+            let (radius, material, hydrogen) = per_element[e as usize];
+            if hydrogen && !p.hydrogens {
+                continue;
+            }
+            out.push(*pos, radius, material);
+        }
+        Ok(())
     }
 
     /// Validates, makes or loads, and appends one `[[meshes]]` entry.
@@ -568,10 +672,44 @@ impl<'a> Builder<'a> {
                     "up {up:?} is parallel to the view direction (look_at - position)"
                 ));
             }
-            let vfov = finite("vfov", c.vfov)?;
-            if !(vfov > 0.0 && vfov < 180.0) {
-                return Err(format!("vfov must be in (0, 180) degrees, got {}", c.vfov));
-            }
+            let vfov = match (c.vfov, c.projection) {
+                (Some(v), _) => {
+                    let vfov = finite("vfov", v)?;
+                    if !(vfov > 0.0 && vfov < 180.0) {
+                        return Err(format!("vfov must be in (0, 180) degrees, got {v}"));
+                    }
+                    vfov
+                }
+                (None, ProjectionDef::Perspective) => {
+                    return Err(
+                        "missing field `vfov`: a perspective camera needs its vertical \
+                        field of view in degrees"
+                            .into(),
+                    );
+                }
+                // Not used by the orthographic projection; kept sensible for `info`.
+                (None, ProjectionDef::Orthographic) => 40.0,
+            };
+            let projection = match (c.projection, c.view_height) {
+                (ProjectionDef::Perspective, Some(_)) => {
+                    return Err("view_height applies to projection = \"orthographic\" only".into());
+                }
+                (ProjectionDef::Perspective, None) => Projection::Perspective,
+                (ProjectionDef::Orthographic, Some(h)) => Projection::Orthographic {
+                    view_height: positive("view_height", h)?,
+                },
+                // `fit` sets it; 1 until then.
+                (ProjectionDef::Orthographic, None) if c.fit => {
+                    Projection::Orthographic { view_height: 1.0 }
+                }
+                (ProjectionDef::Orthographic, None) => {
+                    return Err(
+                        "an orthographic camera needs view_height (world units across \
+                        the image height) or fit = true"
+                            .into(),
+                    );
+                }
+            };
             for (name, v) in [("width", c.width), ("height", c.height)] {
                 if v == 0 || v > MAX_RESOLUTION {
                     return Err(format!("{name} must be in 1..={MAX_RESOLUTION}, got {v}"));
@@ -584,6 +722,8 @@ impl<'a> Builder<'a> {
                 vfov_deg: vfov,
                 width: c.width,
                 height: c.height,
+                projection,
+                fit: c.fit,
             })
         };
         check().map_err(|e| self.err(&span, "camera", e))
@@ -601,6 +741,7 @@ impl<'a> Builder<'a> {
             epsilon: r.epsilon,
             approx_math: r.approx_math,
             weight_cutoff: r.weight_cutoff,
+            samples: r.samples,
         };
         let mut check = || -> Check<()> {
             if let Some(b) = r.background {

@@ -2,6 +2,7 @@
 //! are read as f64 so that overflow of f32 can be reported; every item is `Spanned` so that its
 //! errors can name a line.
 
+use std::collections::BTreeMap;
 use std::path::PathBuf;
 
 use serde::Deserialize;
@@ -29,6 +30,31 @@ pub(super) struct SceneDef {
     pub(super) generators: Vec<Spanned<GeneratorDef>>,
     #[serde(default)]
     pub(super) meshes: Vec<Spanned<MeshDef>>,
+    #[serde(default)]
+    pub(super) particles: Vec<Spanned<ParticlesDef>>,
+}
+
+/// `[[particles]]`: a PDB, mmCIF or XYZ file (optionally gzipped), one sphere per atom.
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+pub(super) struct ParticlesDef {
+    pub(super) path: PathBuf,
+    /// Multiplies every radius (after `radii`).
+    #[serde(default = "one")]
+    pub(super) radius_scale: f64,
+    /// Element → radius in Å, replacing Bondi's.
+    #[serde(default)]
+    pub(super) radii: BTreeMap<String, f64>,
+    /// Element → a scene material, replacing the element's CPK diffuse material.
+    #[serde(default)]
+    pub(super) materials: BTreeMap<String, MaterialRef>,
+    /// `false` drops hydrogen (and deuterium) atoms.
+    #[serde(default = "yes")]
+    pub(super) hydrogens: bool,
+}
+
+pub(super) fn yes() -> bool {
+    true
 }
 
 /// `[[meshes]]`: `obj = "file.obj"` or `kind = "icosphere" | "torus"` with its parameters.
@@ -92,9 +118,24 @@ pub(super) struct CameraDef {
     pub(super) look_at: [f64; 3],
     #[serde(default = "default_up")]
     pub(super) up: [f64; 3],
-    pub(super) vfov: f64,
+    /// Required by the perspective projection.
+    pub(super) vfov: Option<f64>,
     pub(super) width: u32,
     pub(super) height: u32,
+    #[serde(default)]
+    pub(super) projection: ProjectionDef,
+    /// Orthographic: world units across the image height (optional with `fit`).
+    pub(super) view_height: Option<f64>,
+    #[serde(default)]
+    pub(super) fit: bool,
+}
+
+#[derive(Deserialize, Clone, Copy, Default, PartialEq)]
+#[serde(rename_all = "lowercase")]
+pub(super) enum ProjectionDef {
+    #[default]
+    Perspective,
+    Orthographic,
 }
 
 #[derive(Deserialize)]
@@ -107,6 +148,7 @@ pub(super) struct RenderDef {
     pub(super) epsilon: Option<f64>,
     pub(super) approx_math: Option<ApproxMath>,
     pub(super) weight_cutoff: Option<f64>,
+    pub(super) samples: Option<u32>,
 }
 
 #[derive(Deserialize, Clone, Copy)]
