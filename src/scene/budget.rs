@@ -112,7 +112,7 @@ impl Estimate {
         }
         if self.list_bytes > 0 {
             parts.push(format!(
-                "{} of sphere-list text",
+                "{} of sphere-list or particle-file text",
                 format_bytes(self.list_bytes)
             ));
         }
