@@ -1,6 +1,8 @@
 //! The light-level check of `info` and `render`: a point light whose irradiance at the centre of
 //! the scene's bounds would make the image almost black or almost white is named, with the
-//! intensity that would bring that irradiance to 1.
+//! intensity that would bring that irradiance to 1. The camera's look-at point is checked too and
+//! a light that is well placed there is not named: a field that runs to the horizon or stands on
+//! a ground sphere of radius 1e4 has its bounds' centre far from anything the camera frames.
 
 use super::Scene;
 
@@ -46,17 +48,19 @@ pub fn light_warnings(scene: &Scene) -> Vec<String> {
     let centre = [0, 1, 2].map(|k| 0.5 * (lo[k] + hi[k]));
     let mut out = Vec::new();
     for (i, l) in scene.lights.iter().enumerate() {
-        let d2: f64 = (0..3)
-            .map(|k| (l.position[k] as f64 - centre[k]).powi(2))
-            .sum();
+        let dist2 =
+            |p: [f64; 3]| -> f64 { (0..3).map(|k| (l.position[k] as f64 - p[k]).powi(2)).sum() };
+        let d2 = dist2(centre);
         let colour = l.color.iter().fold(0f32, |a, &c| a.max(c)) as f64;
         if d2 == 0.0 || colour == 0.0 {
             continue;
         }
         let e = colour * l.intensity as f64 / d2;
-        let verdict = if e < DARK_IRRADIANCE {
+        let look_at = scene.camera.look_at.map(|c| c as f64);
+        let e_look = colour * l.intensity as f64 / dist2(look_at);
+        let verdict = if e < DARK_IRRADIANCE && e_look < DARK_IRRADIANCE {
             "almost black"
-        } else if e > BRIGHT_IRRADIANCE {
+        } else if e > BRIGHT_IRRADIANCE && e_look > BRIGHT_IRRADIANCE {
             "almost white"
         } else {
             continue;
@@ -110,8 +114,9 @@ mod tests {
                 intensity,
             }],
             camera: crate::scene::Camera {
-                position: [0.0, 0.0, -10.0],
-                look_at: [0.0; 3],
+                position: [1.0, 0.0, -10.0],
+                // The bounds' centre, so that both checked points agree.
+                look_at: [1.0, 0.0, 0.0],
                 up: [0.0, 1.0, 0.0],
                 vfov_deg: 40.0,
                 width: 8,
@@ -153,5 +158,17 @@ mod tests {
             light_warnings(&scene_with(10.0, 100.0 / 32.0 * 0.99)).len(),
             1
         );
+    }
+
+    #[test]
+    fn dark_bounds_centre_is_not_named_when_the_look_at_point_is_lit() {
+        // The dense field's case: a ground sphere of radius 1e4 puts the bounds' centre 1e4 below
+        // a light that lights what the camera looks at.
+        let mut s = scene_with(10.0, 100.0);
+        s.spheres.push([1.0, -10_000.0, 0.0], 10_000.0, 0);
+        s.camera.look_at = [1.0, 9.0, 0.0];
+        assert!(light_warnings(&s).is_empty(), "{:?}", light_warnings(&s));
+        s.camera.look_at = [1.0, -9_000.0, 0.0];
+        assert_eq!(light_warnings(&s).len(), 1);
     }
 }
