@@ -10,7 +10,7 @@
 //! with coordinate magnitude, as Wächter & Binder's (Ray Tracing Gems, ch. 6) does, but is also
 //! large enough near a huge sphere whose centre is far from the hit point, and no larger than the
 //! error needs: Wächter & Binder's 256 ULPs moved origins by 2 world units at 1e5 and 7.8e-3 at
-//! 450, which lost contact shadows (tests/stability.rs `translated_by_1e5_*`), while their
+//! 450, which lost contact shadows (tests/integration/stability.rs `translated_by_1e5_*`), while their
 //! absolute step near the origin was too small under a sphere of radius 1e4 (`huge_floor_*`).
 //!
 //! A fixed `Epsilon` breaks at both ends: it is too small at 1e4 scale and swallows the geometry
@@ -23,7 +23,7 @@ use crate::simd::{self, F8, Vec3x8};
 
 /// The offset in units of `ε · max(|P|∞, s)`. The hit point and the kernel's `O − C` each carry
 /// a few ε of relative error (Ray Tracing Gems ch. 7 bounds the robust sphere root at a few
-/// ULPs). Measured with tests/stability.rs: 1 let reflection and shadow rays re-hit their own
+/// ULPs). Measured with tests/integration/stability.rs: 1 let reflection and shadow rays re-hit their own
 /// sphere; 2 was the smallest power of two with no re-hit; 4 keeps a 2× margin over that; 8
 /// left the scene translated by 1e5 with 2.8× the mean image error of the f64 reference
 /// (contact shadows lost), where 4 stays within 2×.

@@ -2,7 +2,7 @@
 //! legend, optional log axes and labelled points, drawn by `plotters` into an RGB buffer.
 //!
 //! Text goes through `ab_glyph` with DejaVu Sans embedded (the `dejavu` crate), so plotting needs
-//! no system font library; the PNG is encoded by `image_io` and written atomically.
+//! no system font library; the PNG is encoded by `output::image` and written atomically.
 
 use std::ops::Range;
 use std::path::Path;

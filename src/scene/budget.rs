@@ -260,7 +260,7 @@ pub fn check_scene_memory(what: &str, scene: &Scene, max_memory: Option<u64>) ->
     check_memory(what, &Estimate::of_scene(scene), max_memory)
 }
 
-// The per-sphere memory figure has one source, `limits`, which also checks whole renders.
+// The per-sphere memory figure has one source, this module, which also checks whole renders.
 
 /// `MemAvailable` from `/proc/meminfo`, in bytes; `None` where it cannot be read (not Linux).
 pub fn available_memory_bytes() -> Option<u64> {
@@ -361,7 +361,7 @@ mod tests {
 
     #[test]
     fn budget_names_both_numbers() {
-        // More than any machine has: 1e9 spheres is 176 GB by the estimate in `limits`, but the index
+        // More than any machine has: 1e9 spheres is 176 GB by the estimate here, but the index
         // limit catches it on small machines too. Either way the count is named.
         let err = check_sphere_budget(prim_id::MAX_INDEX as u64 + 1, 0).unwrap_err();
         assert!(err.contains("count 1073741824"), "{err}");

@@ -774,7 +774,7 @@ fn packet_image_and_ray_counts_match_f32_reference_on_every_shipped_scene() {
 
 /// `scenes/stability/` holds the hard numerical cases, which exist to show f32 error (and one
 /// known bug); they take part in every packet-versus-f32 and BVH test, but not in the f32-versus-
-/// f64 bounds, which `tests/stability.rs` checks case by case.
+/// f64 bounds, which `tests/integration/stability.rs` checks case by case.
 fn is_stability_scene(name: &str) -> bool {
     name.starts_with("stability")
 }
