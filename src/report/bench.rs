@@ -296,14 +296,7 @@ pub fn run(a: &BenchArgs) -> Result<()> {
     let r = with_threads(a.threads, || {
         Ok(report(&path.display().to_string(), scene, a))
     })?;
-    if a.json {
-        println!(
-            "{}",
-            serde_json::to_string_pretty(&r).expect("report serializes")
-        );
-    } else {
-        print_report(&r);
-    }
+    crate::report::print_report(a.json, &r, print_report);
     Ok(())
 }
 

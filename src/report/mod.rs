@@ -44,3 +44,15 @@ pub fn machine_name() -> String {
         model.unwrap_or_else(|| std::env::consts::ARCH.to_string())
     )
 }
+
+/// Prints a report as pretty JSON (`--json`) or through its text printer.
+pub fn print_report<R: serde::Serialize>(json: bool, report: &R, text: impl FnOnce(&R)) {
+    if json {
+        println!(
+            "{}",
+            serde_json::to_string_pretty(report).expect("report serializes")
+        );
+    } else {
+        text(report);
+    }
+}

@@ -116,13 +116,6 @@ pub fn run(a: &crate::report::bench::BenchArgs, path: &std::path::Path, n: usize
         let mut accel = a.overrides.accel(scene);
         orbit(&mut accel, a.mode, n, &path.display().to_string())
     })?;
-    if a.json {
-        println!(
-            "{}",
-            serde_json::to_string_pretty(&r).expect("report serializes")
-        );
-    } else {
-        print(&r);
-    }
+    crate::report::print_report(a.json, &r, print);
     Ok(())
 }
