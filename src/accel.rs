@@ -283,6 +283,19 @@ impl Accel {
         }
     }
 
+    /// One ray splatted for the wide walk: its 1 × 8-sphere terms and its slab terms. The
+    /// single-ray walk is exact like the scalar reference; the box test only culls.
+    #[inline]
+    fn wide_ray(&self, ray: &Ray1<f32>) -> (SphereRay1x8, SlabRay8) {
+        let ray8 = SphereRay1x8::new(ray, &SphereRay1::new(ray.dir));
+        let exact = crate::geometry::KernelConfig {
+            approx_math: crate::scene::ApproxMath::Exact,
+            ..self.kernels
+        };
+        let slab = SlabRay8::new(ray8.origin, ray8.dir, &exact);
+        (ray8, slab)
+    }
+
     /// `closest1::<f32>` with the spheres searched through the wide BVH (one ray against 8
     /// child boxes, 8 spheres per leaf test). The same hit bit for bit: the same kernels lane by
     /// lane, and the tie rule of `Hit1::closer` makes the visiting order irrelevant.
@@ -294,13 +307,7 @@ impl Accel {
         let mut hit = Hit1::miss(ray.tmax);
         let spheres = &self.scene.spheres;
         let formula = self.kernels.sphere_formula;
-        let ray8 = SphereRay1x8::new(ray, &SphereRay1::new(ray.dir));
-        // The single-ray walk is exact like the scalar reference; the box test only culls.
-        let exact = crate::geometry::KernelConfig {
-            approx_math: crate::scene::ApproxMath::Exact,
-            ..self.kernels
-        };
-        let slab = SlabRay8::new(ray8.origin, ray8.dir, &exact);
+        let (ray8, slab) = self.wide_ray(ray);
         wide.closest1(&slab, &mut hit, &mut stats.closest, |first, count, hit| {
             sphere::intersect1x8(&ray8, spheres, first, count, formula, hit)
         });
@@ -321,13 +328,7 @@ impl Accel {
         }
         let spheres = &self.scene.spheres;
         let formula = self.kernels.sphere_formula;
-        let ray8 = SphereRay1x8::new(ray, &SphereRay1::new(ray.dir));
-        // The single-ray walk is exact like the scalar reference; the box test only culls.
-        let exact = crate::geometry::KernelConfig {
-            approx_math: crate::scene::ApproxMath::Exact,
-            ..self.kernels
-        };
-        let slab = SlabRay8::new(ray8.origin, ray8.dir, &exact);
+        let (ray8, slab) = self.wide_ray(ray);
         let tmax = ray.tmax;
         wide.occluded1(&slab, tmax, &mut stats.occluded, |first, count| {
             sphere::occluded1x8(&ray8, spheres, first, count, tmax, formula)
