@@ -32,6 +32,40 @@ pub struct Node {
 
 const _: () = assert!(std::mem::size_of::<Node>() == 32);
 
+/// A walk's stack of `N` entries, left uninitialized. Initializing it on every query costs more
+/// than a short walk: the packet walk's 64 entries of (node, 8 entry distances) are 4 KB, which
+/// LLVM even wrote with 72 scatter instructions per query. Replacing that initialization with
+/// this type made million_spheres 11% faster (1 thread, 640×360, min of 10 frames, four
+/// alternating rounds: 44.5–45.2 → 40.0–40.5 ms); the wide walks' 449-entry stacks (5.4 KB) were
+/// already left uninitialized. Only entries that were written are read: every walk reads below its
+/// stack pointer and writes an entry before moving the pointer past it; indices are checked.
+pub(crate) struct WalkStack<T: Copy, const N: usize> {
+    entries: [std::mem::MaybeUninit<T>; N],
+}
+
+impl<T: Copy, const N: usize> WalkStack<T, N> {
+    /// A stack whose entry 0 is `first`.
+    #[inline(always)]
+    pub(crate) fn new(first: T) -> Self {
+        let mut s = WalkStack {
+            entries: [std::mem::MaybeUninit::uninit(); N],
+        };
+        s.entries[0].write(first);
+        s
+    }
+
+    #[inline(always)]
+    pub(crate) fn get(&self, i: usize) -> T {
+        // SAFETY: the walks read only entries they wrote (see the type's doc).
+        unsafe { self.entries[i].assume_init() }
+    }
+
+    #[inline(always)]
+    pub(crate) fn set(&mut self, i: usize, v: T) {
+        self.entries[i].write(v);
+    }
+}
+
 impl Node {
     pub const EMPTY: Node = Node {
         min: [f32::INFINITY; 3],

@@ -5,7 +5,7 @@
 //! Both walks visit the nearer child first and keep the farther one on a stack with its entry
 //! distance, which is re-checked against the (possibly shrunk) `t` when it is popped.
 
-use super::{Bvh, STACK_SIZE};
+use super::{Bvh, STACK_SIZE, WalkStack};
 use crate::geometry::aabb::{SlabRay1, SlabRay8, slab1, slab8};
 use crate::geometry::{Hit1, Hit8};
 use crate::real::Real;
@@ -40,7 +40,7 @@ impl Bvh {
         if slab1(&ray, &nodes[0].bounds(), hit.t).is_none() {
             return;
         }
-        let mut stack = [(0u32, R::ZERO); STACK_SIZE];
+        let mut stack = WalkStack::<(u32, R), STACK_SIZE>::new((0, R::ZERO));
         let mut sp = 0usize;
         let mut node = &nodes[0];
         loop {
@@ -59,7 +59,7 @@ impl Bvh {
                         } else {
                             (l + 1, l, tl)
                         };
-                        stack[sp] = (far as u32, tfar);
+                        stack.set(sp, (far as u32, tfar));
                         sp += 1;
                         node = &nodes[near];
                         continue;
@@ -81,7 +81,7 @@ impl Bvh {
                     return;
                 }
                 sp -= 1;
-                let (i, tnear) = stack[sp];
+                let (i, tnear) = stack.get(sp);
                 // `<=`: a primitive at exactly `hit.t` can still win by the tie rule.
                 if tnear <= hit.t {
                     node = &nodes[i as usize];
@@ -107,15 +107,14 @@ impl Bvh {
             return false;
         }
         let ray = SlabRay1::<R>::new(origin, dir);
-        let mut stack = [0u32; STACK_SIZE];
+        let mut stack = WalkStack::<u32, STACK_SIZE>::new(0);
         let mut sp = 0usize;
         if slab1(&ray, &nodes[0].bounds(), tmax).is_some() {
-            stack[0] = 0;
             sp = 1;
         }
         while sp > 0 {
             sp -= 1;
-            let node = &nodes[stack[sp] as usize];
+            let node = &nodes[stack.get(sp) as usize];
             stats.nodes += 1;
             if node.is_leaf() {
                 stats.leaves += 1;
@@ -127,11 +126,11 @@ impl Bvh {
                 // Any-hit needs no order; the right child is pushed first only so the left is
                 // taken first.
                 if slab1(&ray, &nodes[l + 1].bounds(), tmax).is_some() {
-                    stack[sp] = (l + 1) as u32;
+                    stack.set(sp, (l + 1) as u32);
                     sp += 1;
                 }
                 if slab1(&ray, &nodes[l].bounds(), tmax).is_some() {
-                    stack[sp] = l as u32;
+                    stack.set(sp, l as u32);
                     sp += 1;
                 }
             }
@@ -164,7 +163,7 @@ impl Bvh {
         if simd::none(simd::and(root_hit, active)) {
             return;
         }
-        let mut stack = [(0u32, inf); STACK_SIZE];
+        let mut stack = WalkStack::<(u32, F8), STACK_SIZE>::new((0, inf));
         let mut sp = 0usize;
         let mut node = &nodes[0];
         loop {
@@ -192,7 +191,7 @@ impl Bvh {
                     } else {
                         (l + 1, l, simd::select(ml, tl, never))
                     };
-                    stack[sp] = (far as u32, tfar);
+                    stack.set(sp, (far as u32, tfar));
                     sp += 1;
                     node = &nodes[near];
                     continue;
@@ -210,7 +209,7 @@ impl Bvh {
                     return;
                 }
                 sp -= 1;
-                let (i, tnear) = stack[sp];
+                let (i, tnear) = stack.get(sp);
                 if simd::any(simd::and(active, simd::le(tnear, hit.t))) {
                     node = &nodes[i as usize];
                     break;
@@ -237,7 +236,7 @@ impl Bvh {
             return blocked;
         }
         let mut open = active;
-        let mut stack = [0u32; STACK_SIZE];
+        let mut stack = WalkStack::<u32, STACK_SIZE>::new(0);
         let mut sp = 0usize;
         let (_, root_hit) = slab8(ray, &nodes[0].bounds(), tmax);
         if simd::any(simd::and(root_hit, open)) {
@@ -245,7 +244,7 @@ impl Bvh {
         }
         while sp > 0 {
             sp -= 1;
-            let node = &nodes[stack[sp] as usize];
+            let node = &nodes[stack.get(sp) as usize];
             stats.nodes += 1;
             if node.is_leaf() {
                 stats.leaves += 1;
@@ -261,12 +260,12 @@ impl Bvh {
                 let l = node.left_first as usize;
                 let (_, mr) = slab8(ray, &nodes[l + 1].bounds(), tmax);
                 if simd::any(simd::and(mr, open)) {
-                    stack[sp] = (l + 1) as u32;
+                    stack.set(sp, (l + 1) as u32);
                     sp += 1;
                 }
                 let (_, ml) = slab8(ray, &nodes[l].bounds(), tmax);
                 if simd::any(simd::and(ml, open)) {
-                    stack[sp] = l as u32;
+                    stack.set(sp, l as u32);
                     sp += 1;
                 }
             }

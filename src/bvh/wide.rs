@@ -6,7 +6,7 @@
 //! therefore every primitive id, is shared with the binary BVH. Measured slower than the packet
 //! walk on the dense field (see `accel::SINGLE_RAY_MAX_LANES`), so it is built only on request.
 
-use super::{Bvh, Node};
+use super::{Bvh, Node, WalkStack};
 use crate::geometry::Hit1;
 use crate::geometry::aabb::{Aabb, SlabRay8, slab8_boxes};
 use crate::simd::{self, F8, LANES, Vec3x8};
@@ -182,7 +182,7 @@ impl WideBvh {
             return;
         }
         // Pending children: (child, count, entry distance); `count > 0` marks a leaf.
-        let mut stack = Stack::<(u32, u32, f32)>::new((0, 0, 0.0));
+        let mut stack = WalkStack::<(u32, u32, f32), WIDE_STACK>::new((0, 0, 0.0));
         let mut sp = 1usize;
         while sp > 0 {
             sp -= 1;
@@ -237,7 +237,7 @@ impl WideBvh {
             return false;
         }
         let tmax8 = simd::splat(tmax);
-        let mut stack = Stack::<(u32, u32)>::new((0, 0));
+        let mut stack = WalkStack::<(u32, u32), WIDE_STACK>::new((0, 0));
         let mut sp = 1usize;
         while sp > 0 {
             sp -= 1;
@@ -263,37 +263,6 @@ impl WideBvh {
             }
         }
         false
-    }
-}
-
-/// A walk's stack of `WIDE_STACK` entries, left uninitialized: zeroing 449 entries (5.4 KB for
-/// the closest-hit walk) on every query would cost more than a short walk does. Only entries
-/// that were written are read (every walk reads below its stack pointer, and writes an entry
-/// before moving the pointer past it); indices are checked in debug builds.
-struct Stack<T: Copy> {
-    entries: [std::mem::MaybeUninit<T>; WIDE_STACK],
-}
-
-impl<T: Copy> Stack<T> {
-    /// A stack whose entry 0 is `first`.
-    #[inline]
-    fn new(first: T) -> Self {
-        let mut s = Stack {
-            entries: [std::mem::MaybeUninit::uninit(); WIDE_STACK],
-        };
-        s.entries[0].write(first);
-        s
-    }
-
-    #[inline]
-    fn get(&self, i: usize) -> T {
-        // SAFETY: the walks read only entries they wrote (see the type's doc).
-        unsafe { self.entries[i].assume_init() }
-    }
-
-    #[inline]
-    fn set(&mut self, i: usize, v: T) {
-        self.entries[i].write(v);
     }
 }
 
