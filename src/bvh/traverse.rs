@@ -258,6 +258,10 @@ impl Bvh {
                 }
             } else {
                 let l = node.left_first as usize;
+                // Left first, unordered. Taking the nearer child first (by `closest8`'s vote)
+                // measured slower: dense_field_100k, 640×360, 1 thread, min of 8 frames, three
+                // alternating rounds: shadow 16.5–21.6 → 24.4–29.0 ms, with 6.12 → 6.19 node
+                // visits per ray (the blockers of this field are not nearer the origin).
                 let (_, mr) = slab8(ray, &nodes[l + 1].bounds(), tmax);
                 if simd::any(simd::and(mr, open)) {
                     stack.set(sp, (l + 1) as u32);
