@@ -1,9 +1,11 @@
 //! The packet renderer (the product): per-tile wavefront with 8-wide packets.
 //!
 //! A rayon task owns a band of `TILE` rows and walks its `TILE`×`TILE` tiles. For each tile:
-//! primary rays go out in 4×2-pixel packets → closest hit → 8-wide shading, where each light gets
-//! one shadow packet holding only the lanes with N·L > 0, and mirror lanes push their reflection
-//! ray (offset origin, direction, colour weight, pixel) onto the next wave's queue. The queue is
+//! primary rays go out in 4×2-pixel packets → closest hit → 8-wide shading, where each diffuse
+//! lane queues one shadow ray per light with N·L > 0 (`wave::ShadowQueue`; the wave's shadow
+//! rays are traced together in dense packets once the wave is shaded, and only then is the
+//! diffuse radiance written), and mirror lanes push their reflection ray (offset origin,
+//! direction, colour weight, pixel) onto the next wave's queue. The queue is
 //! appended in lane order, packet after packet, so it is already compacted *stably*; it is read
 //! back as full 8-lane packets plus one masked tail. Then: swap → trace → shade → push, until the
 //! wave is empty or `max_depth` is reached. Every pixel receives exactly one contribution, so
@@ -11,7 +13,7 @@
 
 use super::camera::{CENTER, CameraBasis, sample_offset};
 use super::stats::Stats;
-use super::wave::WaveQueue;
+use super::wave::{ShadowQueue, WaveQueue};
 use super::{Framebuffer, TILE};
 use crate::accel::Accel;
 use crate::geometry::{Hit8, RayPacket8, offset};
@@ -29,6 +31,8 @@ struct Buffers {
     next: WaveQueue,
     /// Scratch for `WaveQueue::sort_by_octant`.
     scratch: WaveQueue,
+    /// The current wave's shadow rays.
+    shadows: ShadowQueue,
     /// One sample of a band when `samples` > 1 (empty otherwise).
     sample: Vec<[f32; 3]>,
 }
@@ -39,6 +43,7 @@ impl Buffers {
             current: WaveQueue::with_capacity(TILE * TILE),
             next: WaveQueue::with_capacity(TILE * TILE),
             scratch: WaveQueue::with_capacity(TILE * TILE),
+            shadows: ShadowQueue::with_capacity(TILE * TILE),
             sample: Vec::new(),
         }
     }
@@ -159,8 +164,9 @@ impl Ctx<'_> {
         }
     }
 
-    /// Shades one traced packet of wave `depth`: writes finished radiance into `band` and pushes
-    /// the mirror lanes' reflection rays onto `next`.
+    /// Shades one traced packet of wave `depth`: writes the background into `band` for missed
+    /// lanes, queues the diffuse lanes' shadow rays on `shadows` (their radiance is written by
+    /// `trace_shadows`) and pushes the mirror lanes' reflection rays onto `next`.
     #[allow(clippy::too_many_arguments)]
     fn shade8(
         &self,
@@ -171,6 +177,7 @@ impl Ctx<'_> {
         depth: usize,
         band: &mut [[f32; 3]],
         next: &mut WaveQueue,
+        shadows: &mut ShadowQueue,
         stats: &mut Stats,
     ) {
         let scene = &self.accel.scene;
@@ -200,7 +207,8 @@ impl Ctx<'_> {
         let diffuse_bits = simd::mask_bits(diffuse);
 
         if diffuse_bits != 0 {
-            let mut sum = Vec3x8::splat([0.0; 3]);
+            // The radiance is written when the wave's shadow rays are traced (`trace_shadows`).
+            let first = shadows.push_records(diffuse_bits, weight, &surf.color, pixel);
             for light in &scene.lights {
                 let to_light = Vec3x8::splat(light.position) - point;
                 let d2 = to_light.dot(to_light);
@@ -213,28 +221,14 @@ impl Ctx<'_> {
                     continue;
                 }
                 stats.shadow_rays[depth] += lit_bits.count_ones() as u64;
-                stats.shadow_packets[depth] += 1;
                 // Off the side of the geometric surface the shadow ray leaves by.
                 let behind = simd::lt(surf.geo.dot(l), zero);
                 let out = Vec3x8::select(behind, -surf.geo, surf.geo);
                 let origin = kernels.offset8(point, out, surf.scale);
-                let shadow = RayPacket8 {
-                    origin,
-                    dir: l,
-                    tmax: offset::shadow_tmax8(origin, l, d),
-                    active: lit,
-                };
-                let timer = self.timing.then(std::time::Instant::now);
-                let blocked = self.accel.occluded8_adaptive(&shadow, &mut stats.queries);
-                if let Some(t) = timer {
-                    stats.shadow_nanos[depth] += t.elapsed().as_nanos() as u64;
-                }
-                let visible = simd::and_not(lit, blocked);
                 let e = Vec3x8::splat(light.emission()) * (ndl / d2);
-                sum = sum + Vec3x8::select(visible, e, Vec3x8::splat([0.0; 3]));
+                let tmax = offset::shadow_tmax8(origin, l, d);
+                shadows.push_rays(lit_bits, diffuse_bits, first, &origin, &l, tmax, &e);
             }
-            let radiance = weight.mul_v(surf.color.mul_v(sum));
-            write_lanes(band, diffuse_bits, pixel, &radiance);
         } else {
             // Diffuse lanes without lights stay black; nothing to write over the cleared band.
         }
@@ -258,6 +252,37 @@ impl Ctx<'_> {
         let origin = kernels.offset8(point, facing, surf.scale);
         let dir = p.dir - surf.normal * (simd::splat(2.0) * dn);
         next.push(keep, &origin, &dir, &new_weight, pixel);
+    }
+
+    /// Traces the wave's queued shadow rays in dense packets (8 per packet but the last; traced
+    /// per primary packet they filled 46% of the lanes on the dense field; compacted, its shadow
+    /// rays took 48.4–50.0 → 32.9–36.7 ms per frame, 2 threads, 1280×720, and 7.72 → 5.30 node
+    /// visits per ray), adds each unblocked ray's light to
+    /// its diffuse record, and writes every record's radiance, `weight · (colour · sum)` as the
+    /// reference forms it, into `band`.
+    fn trace_shadows(
+        &self,
+        depth: usize,
+        band: &mut [[f32; 3]],
+        q: &mut ShadowQueue,
+        stats: &mut Stats,
+    ) {
+        let timer = self.timing.then(std::time::Instant::now);
+        for start in (0..q.rays()).step_by(LANES) {
+            let packet = q.load(start);
+            stats.shadow_packets[depth] += 1;
+            let blocked = self.accel.occluded8_adaptive(&packet, &mut stats.queries);
+            let open = simd::mask_bits(simd::and_not(packet.active, blocked));
+            simd::for_each_lane(open, |lane| q.add_visible(start + lane));
+        }
+        if let Some(t) = timer {
+            stats.shadow_nanos[depth] += t.elapsed().as_nanos() as u64;
+        }
+        for (i, &p) in q.pixel.iter().enumerate() {
+            let (w, c, s) = (q.weight[i], q.color[i], q.sum[i]);
+            band[p as usize] = std::array::from_fn(|k| w[k] * (c[k] * s[k]));
+        }
+        q.clear();
     }
 
     /// Renders tile `(tx0, ty0)` of the band whose first row is `y0` into `band`: one sample per
@@ -346,9 +371,20 @@ impl Ctx<'_> {
                 stats.rays[0] += bits.count_ones() as u64;
                 stats.packets[0] += 1;
                 let hit = self.accel.closest8(&packet, &mut stats.queries);
-                self.shade8(&packet, &hit, &one, &pixel, 0, band, &mut buf.next, stats);
+                self.shade8(
+                    &packet,
+                    &hit,
+                    &one,
+                    &pixel,
+                    0,
+                    band,
+                    &mut buf.next,
+                    &mut buf.shadows,
+                    stats,
+                );
             }
         }
+        self.trace_shadows(0, band, &mut buf.shadows, stats);
         let mut depth = 0;
         stats.record_wave_walk(0, &mut walked);
         if let Some(t) = &mut timer {
@@ -375,9 +411,11 @@ impl Ctx<'_> {
                     depth,
                     band,
                     &mut buf.next,
+                    &mut buf.shadows,
                     stats,
                 );
             }
+            self.trace_shadows(depth, band, &mut buf.shadows, stats);
             stats.record_wave_walk(depth, &mut walked);
             if let Some(t) = &mut timer {
                 stats.wave_nanos[depth] += t.elapsed().as_nanos() as u64;

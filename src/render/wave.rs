@@ -1,10 +1,11 @@
 //! The reflection wave: the queue of reflection rays one bounce hands to the next, as
-//! structure-of-arrays. Rays are appended in lane order, packet after packet, so the queue is
+//! structure-of-arrays; and the shadow queue, the shadow rays of one wave traced together after
+//! it (`ShadowQueue`). Rays are appended in lane order, packet after packet, so the queue is
 //! compacted *stably* (pixel order kept); it is read back as full 8-lane packets plus one masked
 //! tail. `render::packet` owns the loop that fills and drains it.
 
 use crate::geometry::RayPacket8;
-use crate::simd::{self, LANES, Vec3x8};
+use crate::simd::{self, F8, LANES, Vec3x8};
 
 /// One wave of reflection rays, structure-of-arrays, reused across tiles.
 #[derive(Default)]
@@ -53,14 +54,7 @@ impl WaveQueue {
         weight: &Vec3x8,
         pixel: &[u32; LANES],
     ) {
-        let comps = |v: &Vec3x8| {
-            [
-                simd::to_array(v.x),
-                simd::to_array(v.y),
-                simd::to_array(v.z),
-            ]
-        };
-        let (o, d, w) = (comps(origin), comps(dir), comps(weight));
+        let (o, d, w) = (lanes3(origin), lanes3(dir), lanes3(weight));
         simd::for_each_lane(bits, |lane| {
             for k in 0..3 {
                 self.origin[k].push(o[k][lane]);
@@ -130,5 +124,202 @@ impl WaveQueue {
             active,
         };
         (packet, weight, pixel)
+    }
+}
+
+/// The shadow rays of one wave, queued so that they are traced as dense packets: a primary
+/// packet's lit diffuse lanes fill a shadow packet only about half (46% on the dense field), so
+/// the wave's shadow rays are compacted in queue order (stably, as the reflection queue is) and
+/// traced once the wave is shaded. Each diffuse lane leaves a `record` (its weight, colour and
+/// pixel); each of its shadow rays carries the light's contribution, which is added to the
+/// record's sum when the ray is unblocked. The rays of one record are queued in light order, so
+/// the sum is formed in the same order as the scalar reference forms it.
+#[derive(Default)]
+pub struct ShadowQueue {
+    pub origin: [Vec<f32>; 3],
+    pub dir: [Vec<f32>; 3],
+    pub tmax: Vec<f32>,
+    /// The light's radiance at the surface, `emission · N·L / d²`, added if the ray is open.
+    pub energy: [Vec<f32>; 3],
+    /// The index of the ray's diffuse record.
+    pub record: Vec<u32>,
+    /// Per diffuse lane: path weight, surface colour, the sum of visible lights, target pixel.
+    pub weight: Vec<[f32; 3]>,
+    pub color: Vec<[f32; 3]>,
+    pub sum: Vec<[f32; 3]>,
+    pub pixel: Vec<u32>,
+}
+
+impl ShadowQueue {
+    pub fn with_capacity(n: usize) -> Self {
+        let v = || Vec::with_capacity(n);
+        ShadowQueue {
+            origin: [v(), v(), v()],
+            dir: [v(), v(), v()],
+            tmax: v(),
+            energy: [v(), v(), v()],
+            record: Vec::with_capacity(n),
+            weight: Vec::with_capacity(n),
+            color: Vec::with_capacity(n),
+            sum: Vec::with_capacity(n),
+            pixel: Vec::with_capacity(n),
+        }
+    }
+
+    /// Shadow rays queued.
+    pub fn rays(&self) -> usize {
+        self.record.len()
+    }
+
+    pub fn clear(&mut self) {
+        for k in 0..3 {
+            self.origin[k].clear();
+            self.dir[k].clear();
+            self.energy[k].clear();
+        }
+        self.tmax.clear();
+        self.record.clear();
+        self.weight.clear();
+        self.color.clear();
+        self.sum.clear();
+        self.pixel.clear();
+    }
+
+    /// Opens one record per lane of `bits` (lowest lane first) with a zero sum; returns the
+    /// index of the first, so that lane `k`'s record is `first + rank of k in bits`.
+    pub fn push_records(
+        &mut self,
+        bits: u32,
+        weight: &Vec3x8,
+        color: &Vec3x8,
+        pixel: &[u32; LANES],
+    ) -> u32 {
+        let first = self.pixel.len() as u32;
+        let (w, c) = (lanes3(weight), lanes3(color));
+        simd::for_each_lane(bits, |lane| {
+            self.weight.push([w[0][lane], w[1][lane], w[2][lane]]);
+            self.color.push([c[0][lane], c[1][lane], c[2][lane]]);
+            self.sum.push([0.0; 3]);
+            self.pixel.push(pixel[lane]);
+        });
+        first
+    }
+
+    /// Queues the shadow rays of the lanes in `lit`, a subset of `records` (the lanes whose
+    /// records start at `first`, as `push_records` returned).
+    #[allow(clippy::too_many_arguments)]
+    pub fn push_rays(
+        &mut self,
+        lit: u32,
+        records: u32,
+        first: u32,
+        origin: &Vec3x8,
+        dir: &Vec3x8,
+        tmax: F8,
+        energy: &Vec3x8,
+    ) {
+        let (o, d, e) = (lanes3(origin), lanes3(dir), lanes3(energy));
+        let t = simd::to_array(tmax);
+        simd::for_each_lane(lit, |lane| {
+            for k in 0..3 {
+                self.origin[k].push(o[k][lane]);
+                self.dir[k].push(d[k][lane]);
+                self.energy[k].push(e[k][lane]);
+            }
+            self.tmax.push(t[lane]);
+            let rank = (records & ((1u32 << lane) - 1)).count_ones();
+            self.record.push(first + rank);
+        });
+    }
+
+    /// The packet of rays `start..start + 8`; past the end lanes are inactive.
+    pub fn load(&self, start: usize) -> RayPacket8 {
+        let v3 = |c: &[Vec<f32>; 3], fill: f32| {
+            let (x, m) = simd::load_packet(&c[0], start, fill);
+            let (y, _) = simd::load_packet(&c[1], start, fill);
+            let (z, _) = simd::load_packet(&c[2], start, fill);
+            (Vec3x8::new(x, y, z), m)
+        };
+        let (origin, active) = v3(&self.origin, 0.0);
+        let (dir, _) = v3(&self.dir, 1.0);
+        let (tmax, _) = simd::load_packet(&self.tmax, start, 0.0);
+        RayPacket8 {
+            origin,
+            dir,
+            tmax,
+            active,
+        }
+    }
+
+    /// Adds ray `i`'s light to its record's sum (the ray was found unblocked).
+    #[inline]
+    pub fn add_visible(&mut self, i: usize) {
+        let s = &mut self.sum[self.record[i] as usize];
+        for (k, s) in s.iter_mut().enumerate() {
+            *s += self.energy[k][i];
+        }
+    }
+}
+
+/// The three components of a `Vec3x8` as lane arrays.
+#[inline]
+fn lanes3(v: &Vec3x8) -> [[f32; LANES]; 3] {
+    [
+        simd::to_array(v.x),
+        simd::to_array(v.y),
+        simd::to_array(v.z),
+    ]
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A shadow ray must land in its own lane's record: lane k's record is the rank of k among
+    /// the diffuse lanes, whatever subset of them a light lights.
+    #[test]
+    fn shadow_rays_find_their_lanes_records() {
+        let mut q = ShadowQueue::with_capacity(16);
+        let lane_values = Vec3x8::new(
+            simd::from_array(std::array::from_fn(|i| i as f32)),
+            simd::splat(0.0),
+            simd::splat(0.0),
+        );
+        let pixel: [u32; LANES] = std::array::from_fn(|i| 100 + i as u32);
+        let diffuse = 0b1011_0110;
+        q.push_records(0b11, &lane_values, &lane_values, &pixel); // an earlier packet
+        let first = q.push_records(diffuse, &lane_values, &lane_values, &pixel);
+        assert_eq!(first, 2);
+        assert_eq!(q.pixel, [100, 101, 101, 102, 104, 105, 107]);
+        let tmax = simd::splat(1.0);
+        q.push_rays(
+            0b0010_0100,
+            diffuse,
+            first,
+            &lane_values,
+            &lane_values,
+            tmax,
+            &lane_values,
+        );
+        q.push_rays(
+            0b1000_0010,
+            diffuse,
+            first,
+            &lane_values,
+            &lane_values,
+            tmax,
+            &lane_values,
+        );
+        // Lanes 2, 5, then 1, 7: ranks 1, 3, then 0, 4 among the diffuse lanes 1, 2, 4, 5, 7.
+        assert_eq!(q.record, [3, 5, 2, 6]);
+        for i in 0..q.rays() {
+            q.add_visible(i);
+        }
+        let sums: Vec<f32> = q.sum.iter().map(|s| s[0]).collect();
+        assert_eq!(sums, [0.0, 0.0, 1.0, 2.0, 0.0, 5.0, 7.0]);
+        // The packet of the queued rays carries the lanes' values in queue order.
+        let p = q.load(0);
+        assert_eq!(simd::mask_bits(p.active), 0b1111);
+        assert_eq!(simd::to_array(p.origin.x)[..4], [2.0, 5.0, 1.0, 7.0]);
     }
 }

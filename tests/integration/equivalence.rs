@@ -1084,6 +1084,33 @@ fn per_sphere_colours_orthographic_and_samples_match_the_reference_bit_for_bit()
     }
 }
 
+/// The packet path traces a wave's shadow rays after the wave, compacted across packets
+/// (`render::wave::ShadowQueue`), and adds each visible light to its pixel's sum afterwards. With
+/// three lights that sum is order-dependent in f32 (`(a + b) + c ≠ (a + c) + b`; two terms
+/// commute), so a queue that mixed up the order of one pixel's rays would fail here. No tolerance.
+#[test]
+fn compacted_shadow_rays_sum_three_lights_in_the_reference_order() {
+    let scene = variant(|s| {
+        s.lights.push(Light {
+            position: [-12.0, 9.0, -30.0],
+            color: [1.0, 0.5, 0.25],
+            intensity: 417.0,
+        })
+    });
+    let two = packet_equals_reference("two lights", variant(|_| {}));
+    let three = packet_equals_reference("three lights", scene);
+    assert!(
+        three
+            .pixels
+            .iter()
+            .zip(&two.pixels)
+            .filter(|(a, b)| a != b)
+            .count()
+            > two.pixels.len() / 20,
+        "the third light changed too few pixels to test the order"
+    );
+}
+
 /// A sphere list with colour columns makes the colour arrays; one without makes none (the
 /// scene models only what it needs), and white colours reproduce the uncoloured image exactly.
 #[test]
