@@ -22,6 +22,11 @@ use crate::simd::{self, F8, LANES, Mask8, Vec3x8};
 use rayon::prelude::*;
 
 /// Primary packet footprint: 4 columns × 2 rows. (2×4 measured the same on million_spheres.)
+///
+/// A wavefront is one `TILE`×`TILE` tile. Wider tiles (16 rows × 64 or 256 columns) fill the deep
+/// waves' packets better (dense_field_100k at 256: bounce 5 occupancy 28% → 86%, shadow 89% →
+/// 99%) but make them less coherent (bounce 2 nodes per ray 9.96 → 10.20), and the waves' time
+/// moved by about 1 ms of a 75 ms frame (640×360, 1 thread), within the machine's noise; kept 16.
 const PACKET_W: usize = 4;
 const PACKET_H: usize = 2;
 
