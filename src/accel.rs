@@ -14,6 +14,7 @@ use crate::geometry::aabb::{Aabb, SlabRay8};
 use crate::geometry::sphere::{SphereRay1, SphereRay1x8, SphereRay8};
 use crate::geometry::triangle::{self, TriRay1, TriRay8};
 use crate::geometry::{Hit1, Hit8, KernelConfig, Ray1, RayPacket8, plane, sphere};
+use crate::grid::{GridRule, SphereGrid};
 use crate::real::Real;
 use crate::scene::Scene;
 use crate::simd::{self, Mask8};
@@ -44,8 +45,10 @@ impl QueryStats {
     pub fn merge(&mut self, o: &QueryStats) {
         self.closest.nodes += o.closest.nodes;
         self.closest.leaves += o.closest.leaves;
+        self.closest.cells += o.closest.cells;
         self.occluded.nodes += o.occluded.nodes;
         self.occluded.leaves += o.occluded.leaves;
+        self.occluded.cells += o.occluded.cells;
         self.plane_tests += o.plane_tests;
         self.triangle_tests += o.triangle_tests;
     }
@@ -60,6 +63,10 @@ pub struct Accel {
     /// request (`build_wide`) only: the default renderer does not use it (see
     /// `SINGLE_RAY_MAX_LANES`), and it costs 12 bytes per sphere and a collapse pass.
     pub sphere_wide: Option<WideBvh>,
+    /// A uniform grid over the spheres (`grid`), walked by the packet queries in place of the
+    /// sphere BVH when the scene suits one (`GridRule`); `None` otherwise. The BVH stays: the
+    /// reference and the single-ray queries use it, and packets the grid declines.
+    pub sphere_grid: Option<SphereGrid>,
     /// One BVH per primitive kind: triangles have their own, over the faces in leaf order. One
     /// shared BVH over spheres and triangles was not tried or measured.
     pub triangle_bvh: Option<Bvh>,
@@ -99,6 +106,9 @@ pub const SORT_WAVES: bool = false;
 /// time: each lane fetches the nodes the packet fetched once (a wide node is 4 cache lines), and
 /// the 1M-sphere tree (11 MB binary + 11 MB wide) does not fit the caches.
 pub const SINGLE_RAY_MAX_LANES: u32 = 0;
+
+/// Whether `Accel::new` builds a sphere grid where `GridRule` accepts the scene.
+pub const USE_GRID: bool = true;
 
 /// The box of every sphere, in the scene's current order.
 pub fn sphere_bounds(scene: &Scene) -> Vec<Aabb> {
@@ -188,10 +198,15 @@ impl Accel {
             _ => None,
         };
         let kernels = scene.settings.kernels();
+        let sphere_grid = match sphere_bvh {
+            Some(_) if USE_GRID => SphereGrid::build(&scene.spheres, &GridRule::default()),
+            _ => None,
+        };
         Accel {
             scene,
             sphere_bvh,
             sphere_wide: None,
+            sphere_grid,
             triangle_bvh,
             kernels,
             build_time: start.elapsed(),
@@ -214,6 +229,7 @@ impl Accel {
         self.scene.bytes()
             + self.sphere_bvh.as_ref().map_or(0, Bvh::bytes)
             + self.sphere_wide.as_ref().map_or(0, WideBvh::bytes)
+            + self.sphere_grid.as_ref().map_or(0, SphereGrid::bytes)
             + self.triangle_bvh.as_ref().map_or(0, Bvh::bytes)
     }
 
@@ -426,8 +442,14 @@ impl Accel {
         let spheres = &self.scene.spheres;
         let formula = self.kernels.sphere_formula;
         let pre = SphereRay8::new(p.dir);
-        match &self.sphere_bvh {
-            Some(bvh) => {
+        let grid = self.sphere_grid.as_ref().filter(|g| g.accepts(p));
+        match (&self.sphere_bvh, grid) {
+            (_, Some(grid)) => {
+                let (cells, tests) = grid.closest8(p, &pre, spheres, formula, &mut hit);
+                stats.closest.cells += cells;
+                stats.closest.leaves += tests;
+            }
+            (Some(bvh), None) => {
                 let slab = SlabRay8::new(p.origin, p.dir, &self.kernels);
                 bvh.closest8(
                     &slab,
@@ -441,7 +463,7 @@ impl Accel {
                     },
                 )
             }
-            None => {
+            (None, None) => {
                 for i in 0..spheres.len() {
                     sphere::intersect8_pre(p, &pre, spheres, i, formula, &mut hit);
                 }
@@ -491,8 +513,16 @@ impl Accel {
         let formula = self.kernels.sphere_formula;
         let pre = SphereRay8::new(p.dir);
         let test = |i: usize, q: &RayPacket8| sphere::occluded8_pre(q, &pre, spheres, i, formula);
-        let by_spheres = match &self.sphere_bvh {
-            Some(bvh) => {
+        let q = RayPacket8 { active: open, ..*p };
+        let grid = self.sphere_grid.as_ref().filter(|g| g.accepts(&q));
+        let by_spheres = match (&self.sphere_bvh, grid) {
+            (_, Some(grid)) => {
+                let (blocked, cells, tests) = grid.occluded8(&q, &pre, spheres, formula);
+                stats.occluded.cells += cells;
+                stats.occluded.leaves += tests;
+                blocked
+            }
+            (Some(bvh), None) => {
                 let slab = SlabRay8::new(p.origin, p.dir, &self.kernels);
                 bvh.occluded8(
                     &slab,
@@ -502,7 +532,7 @@ impl Accel {
                     |first, count, open| any_hit8(p, open, first..first + count, test),
                 )
             }
-            None => any_hit8(p, open, 0..spheres.len(), test),
+            (None, None) => any_hit8(p, open, 0..spheres.len(), test),
         };
         let blocked = simd::or(blocked, by_spheres);
         let open = simd::and_not(p.active, blocked);

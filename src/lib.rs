@@ -20,6 +20,7 @@ pub mod geometry;
 
 pub mod accel;
 pub mod bvh;
+pub mod grid;
 
 pub mod render;
 

@@ -18,6 +18,8 @@ pub struct WalkStats {
     pub nodes: u64,
     /// Leaves whose primitives were tested.
     pub leaves: u64,
+    /// Grid cells visited by packet walks of the sphere grid (`grid`), one per packet step.
+    pub cells: u64,
 }
 
 impl Bvh {

@@ -94,6 +94,24 @@ impl Hit8 {
         )
     }
 
+    /// `closer` with a primitive id per lane (`ids`), for walks that test a different primitive
+    /// in each lane (the grid). `candidate`: the lanes whose `t` is a valid, active root.
+    #[inline(always)]
+    pub fn closer_lanes(&self, t: F8, ids: crate::simd::U8, candidate: Mask8) -> Mask8 {
+        use crate::simd;
+        let nearer = simd::and(candidate, simd::lt(t, self.t));
+        let tie = simd::and(candidate, simd::eq(t, self.t));
+        // An exact tie is rare: the id comparison only runs when one occurs.
+        if simd::none(tie) {
+            return nearer;
+        }
+        let one = simd::u_splat(1);
+        simd::or(
+            nearer,
+            simd::and(tie, simd::u_lt(ids + one, self.prim + one)),
+        )
+    }
+
     /// Lane `i` as a scalar hit.
     #[inline]
     pub fn lane(&self, i: usize) -> Hit1<f32> {

@@ -54,6 +54,7 @@ impl Stats {
             self.shadow_nanos[k] += o.shadow_nanos[k];
             self.wave_walks[k].nodes += o.wave_walks[k].nodes;
             self.wave_walks[k].leaves += o.wave_walks[k].leaves;
+            self.wave_walks[k].cells += o.wave_walks[k].cells;
         }
         self.queries.merge(&o.queries);
         self
@@ -65,6 +66,7 @@ impl Stats {
         let now = self.queries.closest;
         self.wave_walks[k].nodes += now.nodes - mark.nodes;
         self.wave_walks[k].leaves += now.leaves - mark.leaves;
+        self.wave_walks[k].cells += now.cells - mark.cells;
         *mark = now;
     }
 

@@ -448,3 +448,50 @@ pub fn load_packet(src: &[f32], start: usize, fill: f32) -> (F8, Mask8) {
     a[..n].copy_from_slice(&src[start.min(src.len())..][..n]);
     (F8::new(a), mask_from_bits((1u32 << n) - 1))
 }
+
+/// `F8` lanes holding non-negative integers (< 2²⁴, so exact) as `u32` lanes.
+#[inline]
+pub fn f_to_u(x: F8) -> U8 {
+    x.trunc_int().cast_unsigned()
+}
+
+/// `src[idx[i]]` for every lane: one gather instruction where AVX2 is enabled. Indices past the
+/// end are clamped to the last element, so the load is always in bounds (callers pass valid
+/// indices; the clamp only makes this function sound for any input). `src` must not be empty.
+#[inline]
+pub fn gather8(src: &[f32], idx: U8) -> F8 {
+    assert!(!src.is_empty(), "gather from an empty slice");
+    let idx = idx.min(u_splat((src.len() - 1).min(i32::MAX as usize) as u32));
+    #[cfg(all(target_arch = "x86_64", target_feature = "avx2"))]
+    {
+        use std::arch::x86_64::{__m256i, _mm256_i32gather_ps};
+        // SAFETY: every index is clamped into `src` above (and below 2³¹, so the signed 32-bit
+        // indices of the instruction are non-negative); AVX2 is enabled for this build.
+        F8::from(unsafe { _mm256_i32gather_ps::<4>(src.as_ptr(), __m256i::from(idx)) })
+    }
+    #[cfg(not(all(target_arch = "x86_64", target_feature = "avx2")))]
+    {
+        let i = idx.to_array();
+        F8::new(std::array::from_fn(|k| src[i[k] as usize]))
+    }
+}
+
+/// `gather8` for `u32` lanes.
+#[inline]
+pub fn gather8_u(src: &[u32], idx: U8) -> U8 {
+    assert!(!src.is_empty(), "gather from an empty slice");
+    let idx = idx.min(u_splat((src.len() - 1).min(i32::MAX as usize) as u32));
+    #[cfg(all(target_arch = "x86_64", target_feature = "avx2"))]
+    {
+        use std::arch::x86_64::{__m256i, _mm256_i32gather_epi32};
+        // SAFETY: as in `gather8`.
+        U8::from(unsafe {
+            _mm256_i32gather_epi32::<4>(src.as_ptr().cast::<i32>(), __m256i::from(idx))
+        })
+    }
+    #[cfg(not(all(target_arch = "x86_64", target_feature = "avx2")))]
+    {
+        let i = idx.to_array();
+        U8::new(std::array::from_fn(|k| src[i[k] as usize]))
+    }
+}

@@ -950,12 +950,47 @@ fn planes_are_tested_only_when_the_scene_has_some() {
 /// the packet walk, the binary single-ray walk and the wide single-ray walk.
 #[test]
 fn packet_and_wide_queries_match_scalar_on_dense_field_100k() {
-    check_all_ray_sets(
-        "dense_field_100k",
-        shipped("dense_field_100k.toml"),
-        0xd3,
-        2048,
+    let accel = shipped("dense_field_100k.toml");
+    // The packet queries walk the sphere grid here (the scalar ones the BVH), so this compares
+    // the grid's lockstep DDA with the BVH walk on every adversarial ray set.
+    assert!(
+        accel.sphere_grid.is_some(),
+        "dense_field_100k: no sphere grid"
     );
+    check_all_ray_sets("dense_field_100k", accel, 0xd3, 2048);
+}
+
+/// The grid rule: SCENE.md's field gets a grid on its own lattice (one cell per generator cell:
+/// 142 × 5 × 142 at N = 100,000, one entry per sphere but those touching a cell face), with the
+/// ground sphere beside it; a small scene and a scene of widely varied sizes get none; and on
+/// the dense field the packet walks really go through the grid.
+#[test]
+fn the_grid_is_built_where_it_suits_and_walked_there() {
+    let dense = shipped("dense_field_100k.toml");
+    let g = dense
+        .sphere_grid
+        .as_ref()
+        .expect("dense_field_100k: a grid");
+    assert_eq!(g.dims, [142, 5, 142], "the generator's lattice");
+    assert_eq!(g.rest.len(), 1, "the ground sphere beside the grid");
+    let per_sphere = g.items.len() as f64 / (dense.scene.spheres.len() - 1) as f64;
+    assert!(per_sphere < 1.1, "{per_sphere} cell entries per sphere");
+    let (_, stats) = render::render(dense, Mode::Packet, &|| {});
+    assert!(
+        stats.queries.closest.cells > 0 && stats.queries.occluded.cells > 0,
+        "the packet render walked no grid cells: {:?}",
+        stats.queries
+    );
+    assert!(shipped("hundred_spheres.toml").sphere_grid.is_none());
+    // Radii spread over four decades: too many large spheres for the `rest` list.
+    let mut varied = random_sphere_scene(6000, 0x7a_12ed, false);
+    let old = std::mem::take(&mut varied.spheres);
+    let mut rng = Rng::new(7);
+    for i in 0..old.len() {
+        let r = 0.01 * 10f32.powf(4.0 * rng.unit());
+        varied.spheres.push(old.center(i), r, old.material[i]);
+    }
+    assert!(accel(varied).sphere_grid.is_none(), "varied radii: a grid");
 }
 
 /// The tie rule: spheres at exactly the same place give exactly the same `t`, and every walk

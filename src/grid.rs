@@ -1,0 +1,470 @@
+//! A uniform grid over a field of similar-sized spheres, walked by 8-wide packets in lockstep: a
+//! 3D-DDA per lane (Amanatides & Woo 1987), each lane in its own cell, the cell's spheres gathered
+//! per lane and tested by the same 8-wide kernel as the BVH leaves (`sphere::sphere_t8`).
+//!
+//! Why: on SCENE.md's dense field a BVH packet walk costs ~22 node visits (two box tests each)
+//! and ~19 sphere tests per primary packet, and reflection rays that start deep inside the field
+//! pay the descent from the root. Its spheres sit one per cell of a regular lattice, so a grid
+//! cell holds about one sphere and a ray starts in its own cell.
+//!
+//! The grid is only an index over the spheres the `Accel` already holds (in BVH leaf order); the
+//! spheres it does not suit (`rest`: a huge ground sphere, say) are tested by brute force beside
+//! it, and `SphereGrid::build` declines scenes it does not suit at all (see `GridRule`). The
+//! BVH stays: the scalar reference and the single-ray queries walk it.
+//!
+//! **Exactness.** The packet path must return the reference's closest hit bit for bit. Both test
+//! spheres with lane-for-lane identical kernels and break ties at equal `t` by the lower id, so
+//! they agree as long as the grid walk tests every sphere that can beat its current hit. Spheres
+//! are registered in every cell their box *widened by a margin `m`* overlaps, and a lane stops
+//! only when its hit lies before `(1 − 2⁻¹⁶)` times the exit distance of its current cell. A
+//! sphere not yet tested then lies at least `m` (in space) beyond the cells walked, so its
+//! kernel `t` exceeds the cell's exit distance once `m` exceeds the error of the DDA's boundary
+//! distances (~4ε of the coordinates' magnitude) and the relative slack covers the kernel's
+//! error in `t` (a few ε). `m` is 1/16 of the smallest cell side; the walk is only used for rays
+//! whose origin lies within `safe_radius` (where 8ε·|coordinate| < m/8) and grids whose bounds
+//! do too; other packets take the BVH.
+
+use crate::geometry::aabb::Aabb;
+use crate::geometry::sphere::{self, SphereRay8};
+use crate::geometry::{Hit8, RayPacket8};
+use crate::scene::{SphereFormula, Spheres, prim_id};
+use crate::simd::{self, F8, Mask8, Vec3x8};
+
+/// When a grid is built instead of relying on the BVH alone. Measured on the dense field (1M and
+/// 100k) and million_spheres; see `Accel::new` for the figures.
+#[derive(Clone, Copy, Debug)]
+pub struct GridRule {
+    /// Fewer spheres than this: the BVH alone (a small scene's BVH is cheap to walk).
+    pub min_spheres: usize,
+    /// A sphere with a radius above this multiple of the median radius goes to `rest`.
+    pub large_radius: f32,
+    /// More `rest` spheres than this: no grid (they would be tested by every packet).
+    pub max_rest: usize,
+    /// More cell entries per gridded sphere than this: no grid (the spheres span several cells:
+    /// too clustered or too varied in size for a uniform grid).
+    pub max_entries_per_sphere: f32,
+    /// Grid cells per gridded sphere.
+    pub cells_per_sphere: f32,
+}
+
+impl Default for GridRule {
+    fn default() -> Self {
+        GridRule {
+            min_spheres: 4096,
+            large_radius: 8.0,
+            max_rest: 8,
+            max_entries_per_sphere: 8.0,
+            cells_per_sphere: 0.5,
+        }
+    }
+}
+
+/// Most cells a grid may have: cell ids are formed exactly in f32 (< 2²⁴).
+const MAX_CELLS: f64 = (1u32 << 23) as f64;
+
+/// The margin by which sphere boxes are widened before they are binned, as a fraction of the
+/// smallest cell side (see the module doc).
+const MARGIN_OF_CELL: f32 = 1.0 / 1024.0;
+
+/// A lane stops when its hit `t ≤ (1 − STOP_SLACK) · t_exit` of its current cell.
+const STOP_SLACK: f32 = 1.0 / 65536.0;
+
+#[derive(Clone, Debug)]
+pub struct SphereGrid {
+    /// The grid's box (the gridded spheres' boxes widened by the margin).
+    pub bounds: Aabb,
+    pub dims: [u32; 3],
+    pub cell: [f32; 3],
+    pub inv_cell: [f32; 3],
+    /// Cell `c`'s spheres are `items[start[c]..start[c + 1]]`.
+    pub start: Vec<u32>,
+    pub items: Vec<u32>,
+    /// Spheres tested by brute force beside the grid (too large for it).
+    pub rest: Vec<u32>,
+    /// Rays whose origin has a coordinate beyond this magnitude take the BVH.
+    pub safe_radius: f32,
+}
+
+impl SphereGrid {
+    /// The grid over `s`, or `None` when `rule` says the scene does not suit one.
+    pub fn build(s: &Spheres, rule: &GridRule) -> Option<SphereGrid> {
+        let n = s.len();
+        if n < rule.min_spheres {
+            return None;
+        }
+        let mut radii = s.r.clone();
+        let mid = n / 2;
+        let median = *radii.select_nth_unstable_by(mid, f32::total_cmp).1;
+        let large = median * rule.large_radius;
+        let (mut small, mut rest) = (Vec::with_capacity(n), Vec::new());
+        for i in 0..n {
+            if s.r[i] > large {
+                rest.push(i as u32);
+            } else {
+                small.push(i as u32);
+            }
+        }
+        if rest.len() > rule.max_rest || small.is_empty() {
+            return None;
+        }
+        let mut bounds = Aabb::EMPTY;
+        for &i in &small {
+            bounds.grow(&Aabb::of_sphere(s.center(i as usize), s.r[i as usize]));
+        }
+        let ext: [f64; 3] = std::array::from_fn(|k| (bounds.max[k] - bounds.min[k]) as f64);
+        // Cubic cells, about `cells_per_sphere` of them per sphere, as the starting point; then
+        // each axis's cell count is searched near it for the fewest cells per sphere along that
+        // axis (`axis_dims`), which finds the lattice of a field like SCENE.md's.
+        let volume = ext.iter().map(|e| e.max(1e-30)).product::<f64>();
+        let target = (small.len() as f64 * rule.cells_per_sphere as f64).min(MAX_CELLS);
+        let side = (volume / target).cbrt();
+        let sample: Vec<u32> = small
+            .iter()
+            .step_by((small.len() / 4096).max(1))
+            .copied()
+            .collect();
+        let mut dims = [1u32; 3];
+        for k in 0..3 {
+            let d0 = ((ext[k] / side).ceil() as u32).clamp(1, 2048);
+            dims[k] = axis_dims(s, &sample, k, bounds.min[k], ext[k], d0);
+        }
+        if dims.iter().map(|&d| d as f64).product::<f64>() > MAX_CELLS {
+            return None;
+        }
+        let cell_min = (0..3)
+            .map(|k| ext[k] as f32 / dims[k] as f32)
+            .fold(f32::INFINITY, f32::min);
+        // Large enough that rays from within 4× the grid's reach pass `accepts` (see
+        // `safe_radius` below).
+        let reach = (0..3)
+            .map(|k| bounds.min[k].abs().max(bounds.max[k].abs()))
+            .fold(0.0f32, f32::max);
+        let margin = (cell_min * MARGIN_OF_CELL)
+            .max(4.0 * 64.0 * f32::EPSILON * reach)
+            .max(f32::MIN_POSITIVE);
+        for k in 0..3 {
+            bounds.min[k] -= margin;
+            bounds.max[k] += margin;
+        }
+        let cell: [f32; 3] =
+            std::array::from_fn(|k| (bounds.max[k] - bounds.min[k]) / dims[k] as f32);
+        let inv_cell: [f32; 3] = std::array::from_fn(|k| 1.0 / cell[k]);
+        let safe_radius = margin / (64.0 * f32::EPSILON);
+        let reach = reach + margin;
+        if !(reach < safe_radius) {
+            return None;
+        }
+        // The cells sphere `i`'s widened box overlaps, per axis (inclusive).
+        let span = |i: usize| {
+            let b = Aabb::of_sphere(s.center(i), s.r[i]);
+            let lo: [u32; 3] = std::array::from_fn(|k| {
+                let x = (b.min[k] - margin - bounds.min[k]) * inv_cell[k];
+                (x.floor().max(0.0) as u32).min(dims[k] - 1)
+            });
+            let hi: [u32; 3] = std::array::from_fn(|k| {
+                let x = (b.max[k] + margin - bounds.min[k]) * inv_cell[k];
+                (x.floor().max(0.0) as u32).min(dims[k] - 1)
+            });
+            (lo, hi)
+        };
+        let id = |x: u32, y: u32, z: u32| (x + dims[0] * (y + dims[1] * z)) as usize;
+        let cells = (dims[0] * dims[1] * dims[2]) as usize;
+        let mut count = vec![0u32; cells + 1];
+        let mut entries = 0usize;
+        for &i in &small {
+            let (lo, hi) = span(i as usize);
+            for z in lo[2]..=hi[2] {
+                for y in lo[1]..=hi[1] {
+                    for x in lo[0]..=hi[0] {
+                        count[id(x, y, z)] += 1;
+                        entries += 1;
+                    }
+                }
+            }
+        }
+        if entries as f32 > rule.max_entries_per_sphere * small.len() as f32 {
+            return None;
+        }
+        // Exclusive prefix sum: `start[c]` is where cell `c`'s entries begin.
+        let mut start = count;
+        let mut acc = 0u32;
+        for c in start.iter_mut() {
+            let k = *c;
+            *c = acc;
+            acc += k;
+        }
+        let mut fill = start.clone();
+        let mut items = vec![0u32; entries];
+        // Spheres in increasing index order within each cell.
+        for &i in &small {
+            let (lo, hi) = span(i as usize);
+            for z in lo[2]..=hi[2] {
+                for y in lo[1]..=hi[1] {
+                    for x in lo[0]..=hi[0] {
+                        let c = id(x, y, z);
+                        items[fill[c] as usize] = i;
+                        fill[c] += 1;
+                    }
+                }
+            }
+        }
+        Some(SphereGrid {
+            bounds,
+            dims,
+            cell,
+            inv_cell,
+            start,
+            items,
+            rest,
+            safe_radius,
+        })
+    }
+
+    /// Cells in the grid.
+    pub fn cells(&self) -> usize {
+        self.start.len() - 1
+    }
+
+    pub fn bytes(&self) -> usize {
+        4 * (self.start.len() + self.items.len() + self.rest.len())
+    }
+
+    /// Whether the grid walk may answer for this packet (every active origin within
+    /// `safe_radius`).
+    #[inline]
+    pub fn accepts(&self, p: &RayPacket8) -> bool {
+        let lim = simd::splat(self.safe_radius);
+        let o = p.origin;
+        // `|o| < lim` is false for a NaN origin, which therefore takes the BVH too.
+        let near = simd::and(
+            simd::and(simd::lt(o.x.abs(), lim), simd::lt(o.y.abs(), lim)),
+            simd::lt(o.z.abs(), lim),
+        );
+        simd::none(simd::and_not(p.active, near))
+    }
+
+    /// Closest hit of the packet's active lanes over the gridded and the `rest` spheres: updates
+    /// `hit` (whose `t` starts at each lane's `tmax`) exactly as the BVH walk over all spheres
+    /// would. Returns (cells visited, sphere tests) for the statistics.
+    #[inline]
+    pub fn closest8(
+        &self,
+        p: &RayPacket8,
+        pre: &SphereRay8,
+        s: &Spheres,
+        formula: SphereFormula,
+        hit: &mut Hit8,
+    ) -> (u64, u64) {
+        for &i in &self.rest {
+            sphere::intersect8_pre(p, pre, s, i as usize, formula, hit);
+        }
+        let mut tests = self.rest.len() as u64;
+        let mut cells = 0u64;
+        self.walk(p, hit.t, |lanes, t_exit, cell_ids| {
+            cells += 1;
+            tests += self.test_cells(p, pre, s, formula, lanes, cell_ids, |t, ids, cand| {
+                let closer = hit.closer_lanes(t, ids, cand);
+                hit.t = simd::select(closer, t, hit.t);
+                hit.prim = simd::select_u(closer, ids, hit.prim);
+            });
+            // Lanes whose hit lies before the cell's exit are done (see the module doc).
+            let done = simd::le(hit.t, t_exit * simd::splat(1.0 - STOP_SLACK));
+            simd::and_not(lanes, done)
+        });
+        (cells, tests)
+    }
+
+    /// The active lanes that a sphere blocks in `(0, tmax)`.
+    #[inline]
+    pub fn occluded8(
+        &self,
+        p: &RayPacket8,
+        pre: &SphereRay8,
+        s: &Spheres,
+        formula: SphereFormula,
+    ) -> (Mask8, u64, u64) {
+        let mut blocked = simd::mask_none();
+        for &i in &self.rest {
+            let q = RayPacket8 {
+                active: simd::and_not(p.active, blocked),
+                ..*p
+            };
+            blocked = simd::or(
+                blocked,
+                sphere::occluded8_pre(&q, pre, s, i as usize, formula),
+            );
+        }
+        let mut tests = self.rest.len() as u64;
+        let mut cells = 0u64;
+        let q = RayPacket8 {
+            active: simd::and_not(p.active, blocked),
+            ..*p
+        };
+        if simd::none(q.active) {
+            return (blocked, cells, tests);
+        }
+        self.walk(&q, p.tmax, |lanes, t_exit, cell_ids| {
+            cells += 1;
+            let tmax = p.tmax;
+            tests += self.test_cells(&q, pre, s, formula, lanes, cell_ids, |t, _, cand| {
+                blocked = simd::or(blocked, simd::and(cand, simd::lt(t, tmax)));
+            });
+            // Done: blocked, or the segment ends within this cell.
+            let ends = simd::le(tmax, t_exit * simd::splat(1.0 - STOP_SLACK));
+            simd::and_not(simd::and_not(lanes, blocked), ends)
+        });
+        (simd::and(blocked, p.active), cells, tests)
+    }
+
+    /// Tests the spheres of each lane's cell (`cell_ids`, lanes in `lanes`) and hands every
+    /// valid candidate (`t > 0`, the sphere's line met) to `found(t, ids, candidates)`, in the
+    /// cell's sphere order. Returns the kernel calls made.
+    #[allow(clippy::too_many_arguments)]
+    #[inline(always)]
+    fn test_cells(
+        &self,
+        p: &RayPacket8,
+        pre: &SphereRay8,
+        s: &Spheres,
+        formula: SphereFormula,
+        lanes: Mask8,
+        cell_ids: simd::U8,
+        mut found: impl FnMut(F8, simd::U8, Mask8),
+    ) -> u64 {
+        let first = simd::gather8_u(&self.start, cell_ids);
+        let end = simd::gather8_u(&self.start, cell_ids + simd::u_splat(1));
+        let mut tests = 0;
+        let mut k = simd::u_splat(0);
+        loop {
+            let slot = first + k;
+            let here = simd::and(lanes, simd::u_lt(slot, end));
+            if simd::none(here) {
+                return tests;
+            }
+            tests += 1;
+            let ids = simd::gather8_u(&self.items, simd::select_u(here, slot, simd::u_splat(0)));
+            let c = Vec3x8::new(
+                simd::gather8(&s.cx, ids),
+                simd::gather8(&s.cy, ids),
+                simd::gather8(&s.cz, ids),
+            );
+            let r = simd::gather8(&s.r, ids);
+            let (t, valid) = sphere::sphere_t8(p.origin, p.dir, pre, c, r, formula);
+            let cand = simd::and(simd::and(here, valid), simd::gt(t, simd::splat(0.0)));
+            found(t, ids | simd::u_splat(prim_id::SPHERE), cand);
+            k += simd::u_splat(1);
+        }
+    }
+
+    /// The lockstep DDA: clips each active lane to the grid and `(0, tmax)`, then calls
+    /// `visit(lanes, t_exit, cell_ids)` for the lanes' current cells until it returns no lane;
+    /// lanes that leave the grid drop out.
+    #[inline(always)]
+    fn walk(&self, p: &RayPacket8, tmax: F8, mut visit: impl FnMut(Mask8, F8, simd::U8) -> Mask8) {
+        let inv = Vec3x8::new(
+            simd::safe_rcp(p.dir.x),
+            simd::safe_rcp(p.dir.y),
+            simd::safe_rcp(p.dir.z),
+        );
+        let b = &self.bounds;
+        let slab = crate::geometry::aabb::SlabRay8 {
+            origin: p.origin,
+            inv_dir: inv,
+        };
+        let (t0, enters) = crate::geometry::aabb::slab8(&slab, b, tmax);
+        let mut lanes = simd::and(p.active, enters);
+        if simd::none(lanes) {
+            return;
+        }
+        let axis = |o: F8, d: F8, inv: F8, k: usize| {
+            let min = simd::splat(b.min[k]);
+            let cellw = simd::splat(self.cell[k]);
+            let last = simd::splat((self.dims[k] - 1) as f32);
+            let entry = o + d * t0;
+            let i = ((entry - min) * simd::splat(self.inv_cell[k]))
+                .floor()
+                .max(simd::splat(0.0))
+                .min(last);
+            // The direction's sign from the reciprocal, which `safe_rcp` gives the sign of a ±0
+            // component: a −0 component then steps down and its boundary distance is +huge,
+            // never the nearest (deciding by `d ≥ 0` walked such rays along the wrong axis).
+            let up = simd::gt(inv, simd::splat(0.0));
+            let step = simd::select(up, simd::splat(1.0), simd::splat(-1.0));
+            // The next boundary's offset from the cell's index: +1 going up, 0 going down.
+            let ahead = simd::select(up, simd::splat(1.0), simd::splat(0.0));
+            (i, step, ahead, min, cellw, last, inv, o)
+        };
+        let mut ax = [
+            axis(p.origin.x, p.dir.x, inv.x, 0),
+            axis(p.origin.y, p.dir.y, inv.y, 1),
+            axis(p.origin.z, p.dir.z, inv.z, 2),
+        ];
+        let nx = simd::splat(self.dims[0] as f32);
+        let nxy = simd::splat((self.dims[0] * self.dims[1]) as f32);
+        loop {
+            // Each axis's exit distance from the current cell, recomputed from the index (no
+            // accumulated drift).
+            let exit = ax
+                .map(|(i, _, ahead, min, cellw, _, inv, o)| ((i + ahead) * cellw + min - o) * inv);
+            let t_exit = simd::fast_min(simd::fast_min(exit[0], exit[1]), exit[2]);
+            let id = ax[0].0 + nx * ax[1].0 + nxy * ax[2].0;
+            let ids = simd::f_to_u(id);
+            lanes = visit(lanes, t_exit, ids);
+            // Step along the axis whose boundary comes first (x before y before z on ties).
+            let sx = simd::and(simd::le(exit[0], exit[1]), simd::le(exit[0], exit[2]));
+            let sy = simd::and_not(simd::le(exit[1], exit[2]), sx);
+            let sz = simd::and_not(simd::and_not(simd::mask_all(), sx), sy);
+            let mut out = simd::mask_none();
+            for (k, m) in [sx, sy, sz].into_iter().enumerate() {
+                let a = &mut ax[k];
+                a.0 = simd::select(m, a.0 + a.1, a.0);
+                out = simd::or(
+                    out,
+                    simd::or(simd::lt(a.0, simd::splat(0.0)), simd::gt(a.0, a.5)),
+                );
+            }
+            // Leaving the grid, or past the segment's end.
+            lanes = simd::and_not(lanes, out);
+            lanes = simd::and_not(lanes, simd::ge(t_exit, tmax));
+            if simd::none(lanes) {
+                return;
+            }
+        }
+    }
+}
+
+/// The cell count along axis `k` (extent `ext` from `min`) near `d0`: the one in `[0.6·d0,
+/// 1.4·d0]` that minimizes the mean number of cells a sampled sphere spans along the axis,
+/// weighted by `√(d0/d)` so that coarser cells must earn their extra tests. For spheres on a
+/// lattice (SCENE.md's field: one sphere per cell, none crossing its cell) the lattice's count
+/// spans one cell per sphere and wins; for a random field the optimum is a cell about a
+/// sphere's diameter.
+fn axis_dims(s: &Spheres, sample: &[u32], k: usize, min: f32, ext: f64, d0: u32) -> u32 {
+    let (lo, hi) = (
+        ((d0 as f64 * 0.6) as u32).max(1),
+        ((d0 as f64 * 1.4).ceil() as u32).min(2048),
+    );
+    let coord = |i: usize| match k {
+        0 => s.cx[i],
+        1 => s.cy[i],
+        _ => s.cz[i],
+    };
+    let mut best = (f64::INFINITY, d0);
+    for d in lo..=hi.max(lo) {
+        let scale = d as f64 / ext;
+        let spans: f64 = sample
+            .iter()
+            .map(|&i| {
+                let (c, r) = (coord(i as usize) as f64, s.r[i as usize] as f64);
+                let a = ((c - r - min as f64) * scale).floor().max(0.0);
+                let b = ((c + r - min as f64) * scale).floor().min(d as f64 - 1.0);
+                (b - a).max(0.0) + 1.0
+            })
+            .sum();
+        let cost = spans / sample.len().max(1) as f64 * (d0 as f64 / d as f64).sqrt();
+        if cost < best.0 {
+            best = (cost, d);
+        }
+    }
+    best.1
+}
