@@ -71,7 +71,10 @@ pub struct Accel {
     /// shared BVH over spheres and triangles was not tried or measured.
     pub triangle_bvh: Option<Bvh>,
     pub kernels: KernelConfig,
+    /// Time of the BVH builds (and of `build_wide`).
     pub build_time: Duration,
+    /// Time of the sphere grid's build (zero without one).
+    pub grid_build_time: Duration,
     /// Packets with at most this many active lanes are traced one ray at a time (see
     /// `closest8_adaptive`); 0 traces every packet as a packet.
     pub single_ray_max_lanes: u32,
@@ -198,10 +201,13 @@ impl Accel {
             _ => None,
         };
         let kernels = scene.settings.kernels();
+        let build_time = start.elapsed();
+        let start = Instant::now();
         let sphere_grid = match sphere_bvh {
             Some(_) if USE_GRID => SphereGrid::build(&scene.spheres, &GridRule::default()),
             _ => None,
         };
+        let grid_build_time = start.elapsed();
         Accel {
             scene,
             sphere_bvh,
@@ -209,7 +215,8 @@ impl Accel {
             sphere_grid,
             triangle_bvh,
             kernels,
-            build_time: start.elapsed(),
+            build_time,
+            grid_build_time,
             single_ray_max_lanes: SINGLE_RAY_MAX_LANES,
             sort_waves: SORT_WAVES,
         }
@@ -445,9 +452,7 @@ impl Accel {
         let grid = self.sphere_grid.as_ref().filter(|g| g.accepts(p));
         match (&self.sphere_bvh, grid) {
             (_, Some(grid)) => {
-                let (cells, tests) = grid.closest8(p, &pre, spheres, formula, &mut hit);
-                stats.closest.cells += cells;
-                stats.closest.leaves += tests;
+                stats.closest.cells += grid.closest8(p, &pre, spheres, formula, &mut hit);
             }
             (Some(bvh), None) => {
                 let slab = SlabRay8::new(p.origin, p.dir, &self.kernels);
@@ -517,9 +522,8 @@ impl Accel {
         let grid = self.sphere_grid.as_ref().filter(|g| g.accepts(&q));
         let by_spheres = match (&self.sphere_bvh, grid) {
             (_, Some(grid)) => {
-                let (blocked, cells, tests) = grid.occluded8(&q, &pre, spheres, formula);
+                let (blocked, cells) = grid.occluded8(&q, &pre, spheres, formula);
                 stats.occluded.cells += cells;
-                stats.occluded.leaves += tests;
                 blocked
             }
             (Some(bvh), None) => {

@@ -245,7 +245,7 @@ impl SphereGrid {
 
     /// Closest hit of the packet's active lanes over the gridded and the `rest` spheres: updates
     /// `hit` (whose `t` starts at each lane's `tmax`) exactly as the BVH walk over all spheres
-    /// would. Returns (cells visited, sphere tests) for the statistics.
+    /// would. Returns the cells visited (packet steps), for the statistics.
     #[inline]
     pub fn closest8(
         &self,
@@ -254,15 +254,14 @@ impl SphereGrid {
         s: &Spheres,
         formula: SphereFormula,
         hit: &mut Hit8,
-    ) -> (u64, u64) {
+    ) -> u64 {
         for &i in &self.rest {
             sphere::intersect8_pre(p, pre, s, i as usize, formula, hit);
         }
-        let mut tests = self.rest.len() as u64;
         let mut cells = 0u64;
         self.walk(p, hit.t, |lanes, t_exit, cell_ids| {
             cells += 1;
-            tests += self.test_cells(p, pre, s, formula, lanes, cell_ids, |t, ids, cand| {
+            self.test_cells(p, pre, s, formula, lanes, cell_ids, |t, ids, cand| {
                 let closer = hit.closer_lanes(t, ids, cand);
                 hit.t = simd::select(closer, t, hit.t);
                 hit.prim = simd::select_u(closer, ids, hit.prim);
@@ -271,10 +270,10 @@ impl SphereGrid {
             let done = simd::le(hit.t, t_exit * simd::splat(1.0 - STOP_SLACK));
             simd::and_not(lanes, done)
         });
-        (cells, tests)
+        cells
     }
 
-    /// The active lanes that a sphere blocks in `(0, tmax)`.
+    /// The active lanes that a sphere blocks in `(0, tmax)`, and the cells visited.
     #[inline]
     pub fn occluded8(
         &self,
@@ -282,7 +281,7 @@ impl SphereGrid {
         pre: &SphereRay8,
         s: &Spheres,
         formula: SphereFormula,
-    ) -> (Mask8, u64, u64) {
+    ) -> (Mask8, u64) {
         let mut blocked = simd::mask_none();
         for &i in &self.rest {
             let q = RayPacket8 {
@@ -294,31 +293,30 @@ impl SphereGrid {
                 sphere::occluded8_pre(&q, pre, s, i as usize, formula),
             );
         }
-        let mut tests = self.rest.len() as u64;
         let mut cells = 0u64;
         let q = RayPacket8 {
             active: simd::and_not(p.active, blocked),
             ..*p
         };
         if simd::none(q.active) {
-            return (blocked, cells, tests);
+            return (blocked, cells);
         }
         self.walk(&q, p.tmax, |lanes, t_exit, cell_ids| {
             cells += 1;
             let tmax = p.tmax;
-            tests += self.test_cells(&q, pre, s, formula, lanes, cell_ids, |t, _, cand| {
+            self.test_cells(&q, pre, s, formula, lanes, cell_ids, |t, _, cand| {
                 blocked = simd::or(blocked, simd::and(cand, simd::lt(t, tmax)));
             });
             // Done: blocked, or the segment ends within this cell.
             let ends = simd::le(tmax, t_exit * simd::splat(1.0 - STOP_SLACK));
             simd::and_not(simd::and_not(lanes, blocked), ends)
         });
-        (simd::and(blocked, p.active), cells, tests)
+        (simd::and(blocked, p.active), cells)
     }
 
     /// Tests the spheres of each lane's cell (`cell_ids`, lanes in `lanes`) and hands every
     /// valid candidate (`t > 0`, the sphere's line met) to `found(t, ids, candidates)`, in the
-    /// cell's sphere order. Returns the kernel calls made.
+    /// cell's sphere order.
     #[allow(clippy::too_many_arguments)]
     #[inline(always)]
     fn test_cells(
@@ -330,18 +328,16 @@ impl SphereGrid {
         lanes: Mask8,
         cell_ids: simd::U8,
         mut found: impl FnMut(F8, simd::U8, Mask8),
-    ) -> u64 {
+    ) {
         let first = simd::gather8_u(&self.start, cell_ids);
         let end = simd::gather8_u(&self.start, cell_ids + simd::u_splat(1));
-        let mut tests = 0;
         let mut k = simd::u_splat(0);
         loop {
             let slot = first + k;
             let here = simd::and(lanes, simd::u_lt(slot, end));
             if simd::none(here) {
-                return tests;
+                return;
             }
-            tests += 1;
             let ids = simd::gather8_u(&self.items, simd::select_u(here, slot, simd::u_splat(0)));
             let c = Vec3x8::new(
                 simd::gather8(&s.cx, ids),

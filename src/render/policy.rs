@@ -301,6 +301,10 @@ pub struct SceneOverrides {
     /// Regroup reflection waves by direction octant before tracing them (tuning).
     #[arg(long, hide = true)]
     pub sort_waves: bool,
+    /// Never walk a sphere grid: the packet queries use the BVH even where the grid rule would
+    /// build a grid (to compare the two).
+    #[arg(long)]
+    pub no_grid: bool,
     /// Move the camera (keeping its direction and field of view) so that all spheres and
     /// triangles fill the frame with a small margin, as `[camera] fit = true`.
     #[arg(long)]
@@ -387,6 +391,9 @@ impl SceneOverrides {
         }
         if self.sort_waves {
             accel.sort_waves = true;
+        }
+        if self.no_grid {
+            accel.sphere_grid = None;
         }
         accel
     }

@@ -69,6 +69,9 @@ pub struct ClassFigure {
     pub nodes_per_ray: Option<f64>,
     /// Leaves opened per ray of this class.
     pub leaves_per_ray: Option<f64>,
+    /// Sphere-grid cells visited per ray of this class (packet mode: a packet's steps divided
+    /// by its active lanes); zero where the packets walk the BVH.
+    pub cells_per_ray: Option<f64>,
 }
 
 #[derive(Serialize, Debug, Clone)]
@@ -101,6 +104,12 @@ pub struct BenchReport {
     pub sah_cost: Option<f64>,
     /// Nodes of the 8-wide sphere BVH walked by single rays.
     pub wide_nodes: usize,
+    /// The sphere grid the packet queries walk (`None`: the BVH), its cells per axis, cell
+    /// entries per gridded sphere, spheres beside it, and its build time.
+    pub grid_dims: Option<[u32; 3]>,
+    pub grid_entries_per_sphere: Option<f64>,
+    pub grid_rest: Option<usize>,
+    pub grid_build_ms: Option<f64>,
     pub memory_bytes: usize,
     pub bytes_per_sphere: f64,
 }
@@ -159,6 +168,7 @@ fn report(name: &str, scene: Scene, a: &BenchArgs) -> BenchReport {
             ms: t.and_then(|t| wall_ms(t.wave_nanos[k].saturating_sub(t.shadow_nanos[k]))),
             nodes_per_ray: per_ray(stats.wave_walks[k].nodes, stats.rays[k]),
             leaves_per_ray: per_ray(stats.wave_walks[k].leaves, stats.rays[k]),
+            cells_per_ray: per_ray(stats.wave_walks[k].cells, stats.rays[k]),
         });
     }
     let shadow_rays = stats.total_shadow_rays();
@@ -176,6 +186,7 @@ fn report(name: &str, scene: Scene, a: &BenchArgs) -> BenchReport {
             .and_then(|t| wall_ms(t.shadow_nanos.iter().sum())),
         nodes_per_ray: per_ray(stats.queries.occluded.nodes, shadow_rays),
         leaves_per_ray: per_ray(stats.queries.occluded.leaves, shadow_rays),
+        cells_per_ray: per_ray(stats.queries.occluded.cells, shadow_rays),
     });
     let closest_rays = stats.rays.iter().sum::<u64>().max(1);
     let frame_median = median(&frame_times);
@@ -207,6 +218,15 @@ fn report(name: &str, scene: Scene, a: &BenchArgs) -> BenchReport {
             .as_ref()
             .map(|b| b.sah_cost(a.overrides.build_params())),
         wide_nodes: accel.sphere_wide.as_ref().map_or(0, |w| w.nodes.len()),
+        grid_dims: accel.sphere_grid.as_ref().map(|g| g.dims),
+        grid_entries_per_sphere: accel.sphere_grid.as_ref().map(|g| {
+            g.items.len() as f64 / (accel.scene.spheres.len() - g.rest.len()).max(1) as f64
+        }),
+        grid_rest: accel.sphere_grid.as_ref().map(|g| g.rest.len()),
+        grid_build_ms: accel
+            .sphere_grid
+            .as_ref()
+            .map(|_| ms(accel.grid_build_time)),
         memory_bytes: accel.bytes(),
         bytes_per_sphere: accel.bytes() as f64 / spheres.max(1) as f64,
     }
@@ -226,6 +246,18 @@ fn print_report(r: &BenchReport) {
         r.sah_cost.map_or("-".into(), |c| format!("{c:.2}")),
         r.wide_nodes
     );
+    match (
+        r.grid_dims,
+        r.grid_entries_per_sphere,
+        r.grid_rest,
+        r.grid_build_ms,
+    ) {
+        (Some(d), Some(e), Some(rest), Some(ms)) => println!(
+            "sphere grid: {}x{}x{} cells, {e:.2} entries per sphere, {rest} spheres beside it, built in {ms:.1} ms (the packet queries walk it)",
+            d[0], d[1], d[2]
+        ),
+        _ => println!("sphere grid: none (the packet queries walk the BVH)"),
+    }
     println!(
         "frame: median {:.2} ms, min {:.2} ms, max {:.2} ms over {} frames ({:.1} fps)",
         r.frame_ms_median,
@@ -253,8 +285,10 @@ fn print_report(r: &BenchReport) {
         if let Some(ms) = c.ms {
             line += &format!(", {ms:6.1} ms");
         }
-        if let (Some(n), Some(l)) = (c.nodes_per_ray, c.leaves_per_ray) {
-            line += &format!(", {n:5.2} nodes/ray ({l:.2} leaves)");
+        match (c.nodes_per_ray, c.leaves_per_ray, c.cells_per_ray) {
+            (_, _, Some(g)) if g > 0.0 => line += &format!(", {g:5.2} cells/ray"),
+            (Some(n), Some(l), _) => line += &format!(", {n:5.2} nodes/ray ({l:.2} leaves)"),
+            _ => {}
         }
         if let Some(o) = c.occupancy {
             line += &format!(", {:>8} packets, occupancy {:5.1}%", c.packets, 100.0 * o);
@@ -266,7 +300,7 @@ fn print_report(r: &BenchReport) {
         r.nodes_per_closest_ray, r.leaves_per_closest_ray, r.nodes_per_shadow_ray
     );
     println!(
-        "memory: {} bytes scene + BVH, {:.1} bytes per sphere",
+        "memory: {} bytes scene + BVH (+ grid), {:.1} bytes per sphere",
         r.memory_bytes, r.bytes_per_sphere
     );
 }
