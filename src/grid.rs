@@ -79,6 +79,11 @@ pub struct SphereGrid {
     /// Cell `c`'s spheres are `items[start[c]..start[c + 1]]`.
     pub start: Vec<u32>,
     pub items: Vec<u32>,
+    /// The sphere of each entry of `items` (centre, radius), in cell order: a lane's sphere is
+    /// then one 16-byte record instead of four loads from the scene's four arrays, and a cell's
+    /// neighbours along x are adjacent. Measured: dense field 1M, 1280×720, 2 threads, three
+    /// alternating rounds: frame median 89.6–93.6 → 83.3–86.8 ms (16 bytes more per sphere).
+    pub item_spheres: Vec<[f32; 4]>,
     /// Spheres tested by brute force beside the grid (too large for it).
     pub rest: Vec<u32>,
     /// Rays whose origin has a coordinate beyond this magnitude take the BVH.
@@ -208,6 +213,13 @@ impl SphereGrid {
                 }
             }
         }
+        let item_spheres = items
+            .iter()
+            .map(|&i| {
+                let [x, y, z] = s.center(i as usize);
+                [x, y, z, s.r[i as usize]]
+            })
+            .collect();
         Some(SphereGrid {
             bounds,
             dims,
@@ -215,6 +227,7 @@ impl SphereGrid {
             inv_cell,
             start,
             items,
+            item_spheres,
             rest,
             safe_radius,
         })
@@ -226,7 +239,7 @@ impl SphereGrid {
     }
 
     pub fn bytes(&self) -> usize {
-        4 * (self.start.len() + self.items.len() + self.rest.len())
+        4 * (self.start.len() + self.items.len() + self.rest.len()) + 16 * self.item_spheres.len()
     }
 
     /// Whether the grid walk may answer for this packet (every active origin within
@@ -261,7 +274,7 @@ impl SphereGrid {
         let mut cells = 0u64;
         self.walk(p, hit.t, |lanes, t_exit, cell_ids| {
             cells += 1;
-            self.test_cells(p, pre, s, formula, lanes, cell_ids, |t, ids, cand| {
+            self.test_cells(p, pre, formula, lanes, cell_ids, |t, ids, cand| {
                 let closer = hit.closer_lanes(t, ids, cand);
                 hit.t = simd::select(closer, t, hit.t);
                 hit.prim = simd::select_u(closer, ids, hit.prim);
@@ -304,7 +317,7 @@ impl SphereGrid {
         self.walk(&q, p.tmax, |lanes, t_exit, cell_ids| {
             cells += 1;
             let tmax = p.tmax;
-            self.test_cells(&q, pre, s, formula, lanes, cell_ids, |t, _, cand| {
+            self.test_cells(&q, pre, formula, lanes, cell_ids, |t, _, cand| {
                 blocked = simd::or(blocked, simd::and(cand, simd::lt(t, tmax)));
             });
             // Done: blocked, or the segment ends within this cell.
@@ -323,7 +336,6 @@ impl SphereGrid {
         &self,
         p: &RayPacket8,
         pre: &SphereRay8,
-        s: &Spheres,
         formula: SphereFormula,
         lanes: Mask8,
         cell_ids: simd::U8,
@@ -338,16 +350,22 @@ impl SphereGrid {
             if simd::none(here) {
                 return;
             }
-            let ids = simd::gather8_u(&self.items, simd::select_u(here, slot, simd::u_splat(0)));
+            let slot = simd::select_u(here, slot, simd::u_splat(0));
+            let flat = self.item_spheres.as_flattened();
+            let at = slot << 2;
             let c = Vec3x8::new(
-                simd::gather8(&s.cx, ids),
-                simd::gather8(&s.cy, ids),
-                simd::gather8(&s.cz, ids),
+                simd::gather8(flat, at),
+                simd::gather8(flat, at + simd::u_splat(1)),
+                simd::gather8(flat, at + simd::u_splat(2)),
             );
-            let r = simd::gather8(&s.r, ids);
+            let r = simd::gather8(flat, at + simd::u_splat(3));
             let (t, valid) = sphere::sphere_t8(p.origin, p.dir, pre, c, r, formula);
             let cand = simd::and(simd::and(here, valid), simd::gt(t, simd::splat(0.0)));
-            found(t, ids | simd::u_splat(prim_id::SPHERE), cand);
+            // The ids only where some lane has a candidate (most tests miss).
+            if simd::any(cand) {
+                let ids = simd::gather8_u(&self.items, slot);
+                found(t, ids | simd::u_splat(prim_id::SPHERE), cand);
+            }
             k += simd::u_splat(1);
         }
     }
