@@ -29,6 +29,7 @@ use crate::geometry::sphere::{self, SphereRay8};
 use crate::geometry::{Hit8, RayPacket8};
 use crate::scene::{SphereFormula, Spheres, prim_id};
 use crate::simd::{self, F8, Mask8, Vec3x8};
+use rayon::prelude::*;
 
 /// When a grid is built instead of relying on the BVH alone. Measured on the dense field (1M and
 /// 100k) and million_spheres; see `Accel::new` for the figures.
@@ -97,8 +98,9 @@ impl SphereGrid {
         if n < rule.min_spheres {
             return None;
         }
-        let mut radii = s.r.clone();
-        let mid = n / 2;
+        // The median radius of an evenly strided sample (the rule needs only its scale).
+        let mut radii: Vec<f32> = s.r.iter().step_by((n / 4096).max(1)).copied().collect();
+        let mid = radii.len() / 2;
         let median = *radii.select_nth_unstable_by(mid, f32::total_cmp).1;
         let large = median * rule.large_radius;
         let (mut small, mut rest) = (Vec::with_capacity(n), Vec::new());
@@ -112,10 +114,13 @@ impl SphereGrid {
         if rest.len() > rule.max_rest || small.is_empty() {
             return None;
         }
-        let mut bounds = Aabb::EMPTY;
-        for &i in &small {
-            bounds.grow(&Aabb::of_sphere(s.center(i as usize), s.r[i as usize]));
-        }
+        let mut bounds = small
+            .par_iter()
+            .fold(
+                || Aabb::EMPTY,
+                |b, &i| b.union(&Aabb::of_sphere(s.center(i as usize), s.r[i as usize])),
+            )
+            .reduce(|| Aabb::EMPTY, |a, b| a.union(&b));
         let ext: [f64; 3] = std::array::from_fn(|k| (bounds.max[k] - bounds.min[k]) as f64);
         // Cubic cells, about `cells_per_sphere` of them per sphere, as the starting point; then
         // each axis's cell count is searched near it for the fewest cells per sphere along that
@@ -172,12 +177,14 @@ impl SphereGrid {
             });
             (lo, hi)
         };
+        // Each sphere's cell range, computed once (in parallel) for the count and the fill.
+        let spans: Vec<([u32; 3], [u32; 3])> =
+            small.par_iter().map(|&i| span(i as usize)).collect();
         let id = |x: u32, y: u32, z: u32| (x + dims[0] * (y + dims[1] * z)) as usize;
         let cells = (dims[0] * dims[1] * dims[2]) as usize;
         let mut count = vec![0u32; cells + 1];
         let mut entries = 0usize;
-        for &i in &small {
-            let (lo, hi) = span(i as usize);
+        for (lo, hi) in &spans {
             for z in lo[2]..=hi[2] {
                 for y in lo[1]..=hi[1] {
                     for x in lo[0]..=hi[0] {
@@ -201,8 +208,7 @@ impl SphereGrid {
         let mut fill = start.clone();
         let mut items = vec![0u32; entries];
         // Spheres in increasing index order within each cell.
-        for &i in &small {
-            let (lo, hi) = span(i as usize);
+        for (&i, (lo, hi)) in small.iter().zip(&spans) {
             for z in lo[2]..=hi[2] {
                 for y in lo[1]..=hi[1] {
                     for x in lo[0]..=hi[0] {
@@ -214,7 +220,7 @@ impl SphereGrid {
             }
         }
         let item_spheres = items
-            .iter()
+            .par_iter()
             .map(|&i| {
                 let [x, y, z] = s.center(i as usize);
                 [x, y, z, s.r[i as usize]]
@@ -463,8 +469,7 @@ fn axis_dims(s: &Spheres, sample: &[u32], k: usize, min: f32, ext: f64, d0: u32)
         1 => s.cy[i],
         _ => s.cz[i],
     };
-    let mut best = (f64::INFINITY, d0);
-    for d in lo..=hi.max(lo) {
+    let cost = |d: u32| {
         let scale = d as f64 / ext;
         let spans: f64 = sample
             .iter()
@@ -475,10 +480,21 @@ fn axis_dims(s: &Spheres, sample: &[u32], k: usize, min: f32, ext: f64, d0: u32)
                 (b - a).max(0.0) + 1.0
             })
             .sum();
-        let cost = spans / sample.len().max(1) as f64 * (d0 as f64 / d as f64).sqrt();
-        if cost < best.0 {
-            best = (cost, d);
-        }
-    }
+        spans / sample.len().max(1) as f64 * (d0 as f64 / d as f64).sqrt()
+    };
+    // The lowest cost, the smallest count on a tie (deterministic whatever the threads).
+    let best = (lo..=hi.max(lo))
+        .into_par_iter()
+        .map(|d| (cost(d), d))
+        .reduce(
+            || (f64::INFINITY, d0),
+            |a, b| {
+                if b.0 < a.0 || (b.0 == a.0 && b.1 < a.1) {
+                    b
+                } else {
+                    a
+                }
+            },
+        );
     best.1
 }
