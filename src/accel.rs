@@ -22,9 +22,12 @@ use crate::simd::{self, Mask8};
 /// How spheres (and triangles, which have a BVH of their own) are searched.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
 pub enum SphereSearch {
-    /// Through a binned-SAH BVH per primitive kind (the default).
+    /// Through a binned-SAH BVH per primitive kind, and for packets through a sphere grid where
+    /// `GridRule` accepts the scene (the default).
     #[default]
     Bvh,
+    /// The BVHs only, never a grid (`--no-grid`).
+    BvhOnly,
     /// Every sphere and triangle for every ray: the baseline the BVHs are tested against.
     BruteForce,
 }
@@ -179,7 +182,7 @@ impl Accel {
     pub fn new(mut scene: Scene, search: SphereSearch, params: BuildParams) -> Accel {
         let start = Instant::now();
         let sphere_bvh = match search {
-            SphereSearch::Bvh if !scene.spheres.is_empty() => {
+            SphereSearch::Bvh | SphereSearch::BvhOnly if !scene.spheres.is_empty() => {
                 let s = &scene.spheres;
                 let (bvh, order) = bvh::build::build_with(
                     s.len(),
@@ -192,7 +195,7 @@ impl Accel {
             _ => None,
         };
         let triangle_bvh = match search {
-            SphereSearch::Bvh if !scene.triangles.is_empty() => {
+            SphereSearch::Bvh | SphereSearch::BvhOnly if !scene.triangles.is_empty() => {
                 let bounds = triangle_bounds(&scene);
                 let (bvh, order) = bvh::build(&bounds, params);
                 scene.triangles.permute(&order);
@@ -203,8 +206,10 @@ impl Accel {
         let kernels = scene.settings.kernels();
         let build_time = start.elapsed();
         let start = Instant::now();
-        let sphere_grid = match sphere_bvh {
-            Some(_) if USE_GRID => SphereGrid::build(&scene.spheres, &GridRule::default()),
+        let sphere_grid = match (&sphere_bvh, search) {
+            (Some(_), SphereSearch::Bvh) if USE_GRID => {
+                SphereGrid::build(&scene.spheres, &GridRule::default())
+            }
             _ => None,
         };
         let grid_build_time = start.elapsed();

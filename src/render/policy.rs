@@ -375,6 +375,8 @@ impl SceneOverrides {
     pub fn search(&self) -> SphereSearch {
         if self.brute_force {
             SphereSearch::BruteForce
+        } else if self.no_grid {
+            SphereSearch::BvhOnly
         } else {
             SphereSearch::Bvh
         }
@@ -391,9 +393,6 @@ impl SceneOverrides {
         }
         if self.sort_waves {
             accel.sort_waves = true;
-        }
-        if self.no_grid {
-            accel.sphere_grid = None;
         }
         accel
     }

@@ -131,6 +131,18 @@ pub fn run(a: &InfoArgs) -> Result<()> {
             b.sah_cost(a.overrides.build_params())
         );
     }
+    match &accel.sphere_grid {
+        Some(g) => println!(
+            "sphere grid: {}x{}x{} cells, {} entries, {} spheres beside it, {} bytes (the packet queries walk it)",
+            g.dims[0],
+            g.dims[1],
+            g.dims[2],
+            g.items.len(),
+            g.rest.len(),
+            g.bytes()
+        ),
+        None => println!("sphere grid: none (the packet queries walk the BVH)"),
+    }
     if let Some(b) = &accel.triangle_bvh {
         // Its bytes are in the total above (and so in the per-sphere figure of a mixed scene).
         println!(
@@ -141,9 +153,10 @@ pub fn run(a: &InfoArgs) -> Result<()> {
         );
     }
     println!(
-        "time: load {:.1} ms, BVH build {:.1} ms",
+        "time: load {:.1} ms, BVH build {:.1} ms, grid build {:.1} ms",
         ms(load_time),
-        ms(accel.build_time)
+        ms(accel.build_time),
+        ms(accel.grid_build_time)
     );
     Ok(())
 }

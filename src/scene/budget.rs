@@ -15,7 +15,10 @@ use crate::scene::{Scene, prim_id};
 ///
 /// The 32 B `PrimRef` per sphere is dropped before the compacted nodes exist, so it is not in the
 /// peak. Measured with `/usr/bin/time -v wavetrace info`: peak RSS grows by 163 B per sphere
-/// between a 1 M and a 4 M field, below this figure.
+/// between a 1 M and a 4 M field, below this figure. The sphere grid (`grid`) is built after the
+/// BVH's temporaries are freed and peaks lower (spans 24 B, cell arrays about 12 B, entries and
+/// records 22 B per sphere): peak RSS of `info` on the dense field 1M is 123.6 MB with the grid
+/// and 123.7 MB with `--no-grid`.
 pub const BYTES_PER_SPHERE: u64 = 20 + 24 + 64 + 64 + 4; // 176 bytes per sphere
 
 /// Peak bytes one triangle costs a render, conservatively, in the manner of

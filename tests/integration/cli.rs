@@ -707,3 +707,23 @@ fn bench_builds_0_is_refused() {
         stderr(&o)
     );
 }
+
+/// `info` names the sphere grid the packet queries walk, and `--no-grid` builds none.
+#[test]
+fn info_names_the_sphere_grid_and_no_grid_builds_none() {
+    let scene = shipped("dense_field_100k.toml");
+    let o = wavetrace(&["info", &scene]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(
+        stdout(&o).contains("sphere grid: 142x5x142 cells"),
+        "{}",
+        stdout(&o)
+    );
+    let o = wavetrace(&["info", &scene, "--no-grid"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(
+        stdout(&o).contains("sphere grid: none") && stdout(&o).contains("grid build 0.0 ms"),
+        "{}",
+        stdout(&o)
+    );
+}
