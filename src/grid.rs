@@ -67,6 +67,10 @@ const MAX_CELLS: f64 = (1u32 << 23) as f64;
 /// smallest cell side (see the module doc).
 const MARGIN_OF_CELL: f32 = 1.0 / 1024.0;
 
+/// The smallest cell side the grid accepts, relative to the largest coordinate magnitude of its
+/// box.
+const MIN_CELL_OF_REACH: f32 = 1.0 / 4096.0;
+
 /// A lane stops when its hit `t ≤ (1 − STOP_SLACK) · t_exit` of its current cell.
 const STOP_SLACK: f32 = 1.0 / 65536.0;
 
@@ -144,11 +148,17 @@ impl SphereGrid {
         let cell_min = (0..3)
             .map(|k| ext[k] as f32 / dims[k] as f32)
             .fold(f32::INFINITY, f32::min);
-        // Large enough that rays from within 4× the grid's reach pass `accepts` (see
-        // `safe_radius` below).
-        let reach = (0..3)
+        let reach0 = (0..3)
             .map(|k| bounds.min[k].abs().max(bounds.max[k].abs()))
             .fold(0.0f32, f32::max);
+        // Cells below 2⁻¹² of the coordinates' magnitude (a tiny cluster far from the origin, or
+        // spheres of radius 0) would be dominated by the DDA's rounding: no grid.
+        if !(cell_min >= reach0 * MIN_CELL_OF_REACH && cell_min >= f32::MIN_POSITIVE * 1024.0) {
+            return None;
+        }
+        // Large enough that rays from within 4× the grid's reach pass `accepts` (see
+        // `safe_radius` below).
+        let reach = reach0;
         let margin = (cell_min * MARGIN_OF_CELL)
             .max(4.0 * 64.0 * f32::EPSILON * reach)
             .max(f32::MIN_POSITIVE);
@@ -159,6 +169,9 @@ impl SphereGrid {
         let cell: [f32; 3] =
             std::array::from_fn(|k| (bounds.max[k] - bounds.min[k]) / dims[k] as f32);
         let inv_cell: [f32; 3] = std::array::from_fn(|k| 1.0 / cell[k]);
+        if !inv_cell.iter().all(|v| v.is_finite()) {
+            return None;
+        }
         let safe_radius = margin / (64.0 * f32::EPSILON);
         let reach = reach + margin;
         if !(reach < safe_radius) {

@@ -991,6 +991,16 @@ fn the_grid_is_built_where_it_suits_and_walked_there() {
         varied.spheres.push(old.center(i), r, old.material[i]);
     }
     assert!(accel(varied).sphere_grid.is_none(), "varied radii: a grid");
+    // A tiny cluster far from the origin: cells of 1e-3 at coordinates of 1e5 would be below the
+    // DDA's rounding, so no grid (the BVH answers).
+    let mut far = random_sphere_scene(6000, 0xfa_12, false);
+    let old = std::mem::take(&mut far.spheres);
+    for i in 0..old.len() {
+        let [x, y, z] = old.center(i);
+        far.spheres
+            .push([1e5 + 1e-3 * x, 1e-3 * y, 1e-3 * z], 1e-4, old.material[i]);
+    }
+    assert!(accel(far).sphere_grid.is_none(), "tiny far cluster: a grid");
 }
 
 /// The tie rule: spheres at exactly the same place give exactly the same `t`, and every walk
