@@ -96,6 +96,9 @@ pub struct BenchReport {
     pub classes: Vec<ClassFigure>,
     pub nodes_per_closest_ray: f64,
     pub nodes_per_shadow_ray: f64,
+    /// Sphere-grid cells per closest-hit and per shadow ray (packet steps over active lanes).
+    pub cells_per_closest_ray: f64,
+    pub cells_per_shadow_ray: f64,
     /// Leaves opened per closest-hit ray (a subset of the nodes visited).
     pub leaves_per_closest_ray: f64,
     pub bvh_nodes: usize,
@@ -210,6 +213,8 @@ fn report(name: &str, scene: Scene, a: &BenchArgs) -> BenchReport {
         classes,
         nodes_per_closest_ray: stats.queries.closest.nodes as f64 / closest_rays as f64,
         nodes_per_shadow_ray: stats.queries.occluded.nodes as f64 / shadow_rays.max(1) as f64,
+        cells_per_closest_ray: stats.queries.closest.cells as f64 / closest_rays as f64,
+        cells_per_shadow_ray: stats.queries.occluded.cells as f64 / shadow_rays.max(1) as f64,
         leaves_per_closest_ray: stats.queries.closest.leaves as f64 / closest_rays as f64,
         bvh_nodes: accel.sphere_bvh.as_ref().map_or(0, |b| b.node_count()),
         bvh_depth: accel.sphere_bvh.as_ref().map_or(0, |b| b.depth),
@@ -299,6 +304,12 @@ fn print_report(r: &BenchReport) {
         "nodes visited: {:.2} per closest-hit ray ({:.2} of them leaves), {:.2} per shadow ray (packet mode: node visits of a packet divided by its active lanes)",
         r.nodes_per_closest_ray, r.leaves_per_closest_ray, r.nodes_per_shadow_ray
     );
+    if r.cells_per_closest_ray > 0.0 || r.cells_per_shadow_ray > 0.0 {
+        println!(
+            "grid cells visited: {:.2} per closest-hit ray, {:.2} per shadow ray (packet steps divided by active lanes; packets outside the grid's safe radius walk the BVH)",
+            r.cells_per_closest_ray, r.cells_per_shadow_ray
+        );
+    }
     println!(
         "memory: {} bytes scene + BVH (+ grid), {:.1} bytes per sphere",
         r.memory_bytes, r.bytes_per_sphere
