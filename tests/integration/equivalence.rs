@@ -960,6 +960,58 @@ fn packet_and_wide_queries_match_scalar_on_dense_field_100k() {
     check_all_ray_sets("dense_field_100k", accel, 0xd3, 2048);
 }
 
+/// Packets whose origins lie beyond the grid's safe radius take the BVH (a lane far away is
+/// enough), and those near it take the grid; both must return the scalar BVH walk's hits. The
+/// rays are aimed at random spheres of the 100k field from origins at 1e2, 1e3 and 1e4, mixed
+/// within packets (every third lane far), so that both routes and the switch between them run.
+#[test]
+fn far_and_near_origins_match_the_scalar_walk_on_the_grid_scene() {
+    let accel = shipped("dense_field_100k.toml");
+    let g = accel.sphere_grid.as_ref().expect("a grid");
+    let s = &accel.scene.spheres;
+    let mut rng = Rng::new(0xfa_0e);
+    let mut rays = Vec::new();
+    for k in 0..3000 {
+        let i = (rng.unit() * (s.len() - 1) as f32) as usize;
+        let target = Vec3A::from(s.center(i));
+        let dist = [1e2f32, 1e3, 1e4][k % 3];
+        let dir =
+            Vec3A::new(rng.unit() - 0.5, rng.unit() * 0.5 + 0.1, rng.unit() - 0.5).normalize();
+        let origin = target + dir * dist;
+        rays.push(ray(origin, (target - origin).normalize(), f32::INFINITY));
+    }
+    assert!(
+        g.safe_radius > 1e2 && g.safe_radius < 1e4,
+        "{}",
+        g.safe_radius
+    );
+    let tally = compare_queries(accel, &rays).unwrap_or_else(|e| panic!("{e}"));
+    assert!(
+        tally.hits > rays.len() / 2,
+        "{tally:?}: too few hits to test much"
+    );
+    // And the grid did answer some of them.
+    let mut qs = QueryStats::default();
+    let near: Vec<_> = rays.iter().step_by(3).copied().take(8).collect();
+    let p = RayPacket8::from_rays(&near.clone().try_into().expect("8 rays"), 0xff);
+    accel.closest8(&p, &mut qs);
+    assert!(
+        qs.closest.cells > 0,
+        "the near packet did not walk the grid"
+    );
+    assert_eq!(qs.closest.nodes, 0, "the near packet walked the BVH");
+    // A packet with one lane at 1e4 takes the BVH.
+    let mut mixed = near.clone();
+    mixed[5] = rays[2];
+    let mut qs = QueryStats::default();
+    let p = RayPacket8::from_rays(&mixed.try_into().expect("8 rays"), 0xff);
+    accel.closest8(&p, &mut qs);
+    assert!(
+        qs.closest.nodes > 0 && qs.closest.cells == 0,
+        "a packet with a far lane walked the grid: {qs:?}"
+    );
+}
+
 /// The grid rule: SCENE.md's field gets a grid on its own lattice (one cell per generator cell:
 /// 142 × 5 × 142 at N = 100,000, one entry per sphere but those touching a cell face), with the
 /// ground sphere beside it; a small scene and a scene of widely varied sizes get none; and on
