@@ -37,10 +37,8 @@ impl WaveQueue {
     }
 
     pub fn clear(&mut self) {
-        for k in 0..3 {
-            self.origin[k].clear();
-            self.dir[k].clear();
-            self.weight[k].clear();
+        for c in [&mut self.origin, &mut self.dir, &mut self.weight] {
+            c.iter_mut().for_each(Vec::clear);
         }
         self.pixel.clear();
     }
@@ -105,15 +103,9 @@ impl WaveQueue {
 
     /// The packet of entries `start..start + 8`; past the end lanes are inactive.
     pub fn load(&self, start: usize) -> (RayPacket8, Vec3x8, [u32; LANES]) {
-        let v3 = |c: &[Vec<f32>; 3], fill: f32| {
-            let (x, m) = simd::load_packet(&c[0], start, fill);
-            let (y, _) = simd::load_packet(&c[1], start, fill);
-            let (z, _) = simd::load_packet(&c[2], start, fill);
-            (Vec3x8::new(x, y, z), m)
-        };
-        let (origin, active) = v3(&self.origin, 0.0);
-        let (dir, _) = v3(&self.dir, 1.0);
-        let (weight, _) = v3(&self.weight, 0.0);
+        let (origin, active) = load3(&self.origin, start, 0.0);
+        let (dir, _) = load3(&self.dir, start, 1.0);
+        let (weight, _) = load3(&self.weight, start, 0.0);
         let mut pixel = [0u32; LANES];
         let n = (self.len() - start).min(LANES);
         pixel[..n].copy_from_slice(&self.pixel[start..start + n]);
@@ -172,10 +164,8 @@ impl ShadowQueue {
     }
 
     pub fn clear(&mut self) {
-        for k in 0..3 {
-            self.origin[k].clear();
-            self.dir[k].clear();
-            self.energy[k].clear();
+        for c in [&mut self.origin, &mut self.dir, &mut self.energy] {
+            c.iter_mut().for_each(Vec::clear);
         }
         self.tmax.clear();
         self.record.clear();
@@ -234,14 +224,8 @@ impl ShadowQueue {
 
     /// The packet of rays `start..start + 8`; past the end lanes are inactive.
     pub fn load(&self, start: usize) -> RayPacket8 {
-        let v3 = |c: &[Vec<f32>; 3], fill: f32| {
-            let (x, m) = simd::load_packet(&c[0], start, fill);
-            let (y, _) = simd::load_packet(&c[1], start, fill);
-            let (z, _) = simd::load_packet(&c[2], start, fill);
-            (Vec3x8::new(x, y, z), m)
-        };
-        let (origin, active) = v3(&self.origin, 0.0);
-        let (dir, _) = v3(&self.dir, 1.0);
+        let (origin, active) = load3(&self.origin, start, 0.0);
+        let (dir, _) = load3(&self.dir, start, 1.0);
         let (tmax, _) = simd::load_packet(&self.tmax, start, 0.0);
         RayPacket8 {
             origin,
@@ -259,6 +243,16 @@ impl ShadowQueue {
             *s += self.energy[k][i];
         }
     }
+}
+
+/// Entries `start..start + 8` of three component arrays as a `Vec3x8` (past the end: `fill`),
+/// and the mask of the entries that exist.
+#[inline]
+fn load3(c: &[Vec<f32>; 3], start: usize, fill: f32) -> (Vec3x8, crate::simd::Mask8) {
+    let (x, m) = simd::load_packet(&c[0], start, fill);
+    let (y, _) = simd::load_packet(&c[1], start, fill);
+    let (z, _) = simd::load_packet(&c[2], start, fill);
+    (Vec3x8::new(x, y, z), m)
 }
 
 /// The three components of a `Vec3x8` as lane arrays.
