@@ -20,9 +20,10 @@
 //! sphere not yet tested then lies at least `m` (in space) beyond the cells walked, so its
 //! kernel `t` exceeds the cell's exit distance once `m` exceeds the error of the DDA's boundary
 //! distances (~4ε of the coordinates' magnitude) and the relative slack covers the kernel's
-//! error in `t` (a few ε). `m` is 1/16 of the smallest cell side; the walk is only used for rays
-//! whose origin lies within `safe_radius` (where 8ε·|coordinate| < m/8) and grids whose bounds
-//! do too; other packets take the BVH.
+//! error in `t` (a few ε). `m` is 1/1024 of the smallest cell side and at least 256 ε of the
+//! grid's largest coordinate magnitude; the walk is only used for rays whose origin lies within
+//! `safe_radius = m / 64ε` (at least 4× that magnitude, so the DDA's error stays below m/8),
+//! and only for grids whose bounds do too; other packets take the BVH.
 
 use crate::geometry::aabb::Aabb;
 use crate::geometry::sphere::{self, SphereRay8};

@@ -85,13 +85,7 @@ impl Hit8 {
     /// replaces the current hit (before any validity or activity mask).
     #[inline]
     pub fn closer(&self, t: F8, prim: u32) -> Mask8 {
-        let one = crate::simd::u_splat(1);
-        let lower_id =
-            crate::simd::u_lt(crate::simd::u_splat(prim.wrapping_add(1)), self.prim + one);
-        crate::simd::or(
-            crate::simd::lt(t, self.t),
-            crate::simd::and(crate::simd::eq(t, self.t), lower_id),
-        )
+        self.closer_lanes(t, crate::simd::u_splat(prim), crate::simd::mask_all())
     }
 
     /// `closer` with a primitive id per lane (`ids`), for walks that test a different primitive
