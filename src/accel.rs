@@ -392,6 +392,18 @@ impl Accel {
         blocked
     }
 
+    /// The active lanes that a plane blocks.
+    #[inline]
+    fn planes_occluded8(&self, p: &RayPacket8, stats: &mut QueryStats) -> Mask8 {
+        let mut blocked = simd::mask_none();
+        let planes = &self.scene.planes;
+        stats.plane_tests += planes.len() as u64;
+        for i in 0..planes.len() {
+            blocked = simd::or(blocked, plane::occluded8(p, planes, i));
+        }
+        blocked
+    }
+
     /// The active lanes of `p` among `open` that a triangle blocks.
     #[inline]
     fn triangles_occluded8(&self, p: &RayPacket8, open: Mask8, stats: &mut QueryStats) -> Mask8 {
@@ -479,6 +491,13 @@ impl Accel {
                 }
             }
         }
+        self.closest8_beside_spheres(p, &mut hit, stats);
+        hit
+    }
+
+    /// The triangles' and planes' part of `closest8` (updates `hit`).
+    #[inline]
+    fn closest8_beside_spheres(&self, p: &RayPacket8, hit: &mut Hit8, stats: &mut QueryStats) {
         let tris = &self.scene.triangles;
         if !tris.is_empty() {
             let pre = TriRay8::new(p.origin, p.dir);
@@ -492,29 +511,23 @@ impl Accel {
             match &self.triangle_bvh {
                 Some(bvh) => {
                     let slab = SlabRay8::new(p.origin, p.dir, &self.kernels);
-                    bvh.closest8(&slab, p.active, &mut hit, &mut stats.closest, leaf)
+                    bvh.closest8(&slab, p.active, hit, &mut stats.closest, leaf)
                 }
-                None => leaf(0, tris.len(), &mut hit),
+                None => leaf(0, tris.len(), hit),
             }
             stats.triangle_tests += tests;
         }
         let planes = &self.scene.planes;
         stats.plane_tests += planes.len() as u64;
         for i in 0..planes.len() {
-            plane::intersect8(p, planes, i, &mut hit);
+            plane::intersect8(p, planes, i, hit);
         }
-        hit
     }
 
     /// The active lanes of the packet that something blocks in `(0, tmax)`.
     #[inline]
     pub fn occluded8(&self, p: &RayPacket8, stats: &mut QueryStats) -> Mask8 {
-        let mut blocked = simd::mask_none();
-        let planes = &self.scene.planes;
-        stats.plane_tests += planes.len() as u64;
-        for i in 0..planes.len() {
-            blocked = simd::or(blocked, plane::occluded8(p, planes, i));
-        }
+        let blocked = self.planes_occluded8(p, stats);
         let open = simd::and_not(p.active, blocked);
         if simd::none(open) {
             return blocked;

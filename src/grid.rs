@@ -75,6 +75,32 @@ const MIN_CELL_OF_REACH: f32 = 1.0 / 4096.0;
 /// A lane stops when its hit `t ≤ (1 − STOP_SLACK) · t_exit` of its current cell.
 const STOP_SLACK: f32 = 1.0 / 65536.0;
 
+/// One grid cell: its first sphere inline, and where the rest of its spheres are.
+///
+/// Words 0–3 are the first sphere's centre and radius (`f32` bits; NaN for an empty cell, which
+/// no ray meets), word 4 its primitive id (`prim_id::MISS` for an empty cell), words 5 and 6 the
+/// first index and the count of the cell's further spheres in `SphereGrid::more_spheres`.
+/// Aligned to 32 bytes so that a record never straddles a cache line: one step of a lane is
+/// then one cache line.
+///
+/// Why inline: with a start index per cell and the spheres in a second array, every step was
+/// two dependent cache misses (the cell's start, then its sphere); the profile put 46% of the
+/// grid walk's samples on those two gathers' stalls (dense field 1M, AMD EPYC, 2 threads).
+/// Inline, 34% sit on the one record gather. Measured, dense field 1M, 2 threads, two runs of
+/// three alternating rounds: frame medians 158.7/167.0/170.8 → 159.9/174.8/151.8 ms and
+/// 133.7/155.1/126.6 → 131.1/136.5/127.1 ms, primary class 50.5–60.8 → 48.8–51.0 ms: faster
+/// in the median, by less than the machine's noise. 32 bytes per cell instead of ~24 per sphere
+/// (the dense field's grid: 27 → 35 MB).
+#[derive(Clone, Copy, Debug)]
+#[repr(C, align(32))]
+pub struct CellRecord([u32; 8]);
+
+/// Word offsets in a `CellRecord`.
+const REC_ID: u32 = 4;
+const REC_MORE: u32 = 5;
+const REC_MORE_COUNT: u32 = 6;
+const REC_WORDS: u32 = 8;
+
 #[derive(Clone, Debug)]
 pub struct SphereGrid {
     /// The grid's box (the gridded spheres' boxes widened by the margin).
@@ -82,14 +108,14 @@ pub struct SphereGrid {
     pub dims: [u32; 3],
     pub cell: [f32; 3],
     pub inv_cell: [f32; 3],
-    /// Cell `c`'s spheres are `items[start[c]..start[c + 1]]`.
-    pub start: Vec<u32>,
-    pub items: Vec<u32>,
-    /// The sphere of each entry of `items` (centre, radius), in cell order: a lane's sphere is
-    /// then one 16-byte record instead of four loads from the scene's four arrays, and a cell's
-    /// neighbours along x are adjacent. Measured: dense field 1M, 1280×720, 2 threads, three
-    /// alternating rounds: frame median 89.6–93.6 → 83.3–86.8 ms (16 bytes more per sphere).
-    pub item_spheres: Vec<[f32; 4]>,
+    /// One record per cell (`x + dims[0]·(y + dims[1]·z)`).
+    pub cells: Vec<CellRecord>,
+    /// The second and later spheres of each cell (centre, radius), cell after cell, in
+    /// increasing sphere index within a cell, and their primitive ids.
+    pub more_spheres: Vec<[f32; 4]>,
+    pub more_ids: Vec<u32>,
+    /// Cell entries in all (a sphere that overlaps several cells is entered in each).
+    pub entries: usize,
     /// Spheres tested by brute force beside the grid (too large for it).
     pub rest: Vec<u32>,
     /// Rays whose origin has a coordinate beyond this magnitude take the BVH.
@@ -233,47 +259,92 @@ impl SphereGrid {
                 }
             }
         }
-        let item_spheres = items
+        // Cell `c`'s further spheres start at `more_start[c]` in the overflow arrays.
+        let more_start: Vec<u32> = start
+            .windows(2)
+            .scan(0u32, |acc, w| {
+                let first = *acc;
+                *acc += (w[1] - w[0]).saturating_sub(1);
+                Some(first)
+            })
+            .collect();
+        let record = |c: usize| {
+            let (a, b) = (start[c] as usize, start[c + 1] as usize);
+            let mut w = [0u32; 8];
+            if a == b {
+                w[..4].fill(f32::NAN.to_bits());
+                w[REC_ID as usize] = prim_id::MISS;
+            } else {
+                let i = items[a] as usize;
+                let [x, y, z] = s.center(i);
+                w[..4].copy_from_slice(&[x, y, z, s.r[i]].map(f32::to_bits));
+                w[REC_ID as usize] = prim_id::SPHERE | i as u32;
+                w[REC_MORE as usize] = more_start[c];
+                w[REC_MORE_COUNT as usize] = (b - a - 1) as u32;
+            }
+            CellRecord(w)
+        };
+        // Huge pages: see `huge` (measured there).
+        let records = crate::huge::collect(cells, record);
+        let further: Vec<u32> = (0..cells)
+            .flat_map(|c| {
+                items[start[c] as usize..start[c + 1] as usize]
+                    .iter()
+                    .skip(1)
+            })
+            .copied()
+            .collect();
+        let more_spheres = further
             .par_iter()
             .map(|&i| {
                 let [x, y, z] = s.center(i as usize);
                 [x, y, z, s.r[i as usize]]
             })
             .collect();
+        let more_ids = further.iter().map(|&i| prim_id::SPHERE | i).collect();
         Some(SphereGrid {
             bounds,
             dims,
             cell,
             inv_cell,
-            start,
-            items,
-            item_spheres,
+            cells: records,
+            more_spheres,
+            more_ids,
+            entries,
             rest,
             safe_radius,
         })
     }
 
     /// Cells in the grid.
-    pub fn cells(&self) -> usize {
-        self.start.len() - 1
+    pub fn cell_count(&self) -> usize {
+        self.cells.len()
     }
 
     pub fn bytes(&self) -> usize {
-        4 * (self.start.len() + self.items.len() + self.rest.len()) + 16 * self.item_spheres.len()
+        size_of::<CellRecord>() * self.cells.len()
+            + 16 * self.more_spheres.len()
+            + 4 * (self.more_ids.len() + self.rest.len())
+    }
+
+    /// The cell records as one array of words (what the walk gathers from).
+    #[inline]
+    fn words(&self) -> &[u32] {
+        // SAFETY: `CellRecord` is `repr(C)` around `[u32; 8]`, 32 bytes with no padding (its
+        // alignment equals its size), so `n` records are `8n` consecutive initialized `u32`s.
+        unsafe {
+            std::slice::from_raw_parts(
+                self.cells.as_ptr().cast::<u32>(),
+                self.cells.len() * REC_WORDS as usize,
+            )
+        }
     }
 
     /// Whether the grid walk may answer for this packet (every active origin within
     /// `safe_radius`).
     #[inline]
     pub fn accepts(&self, p: &RayPacket8) -> bool {
-        let lim = simd::splat(self.safe_radius);
-        let o = p.origin;
-        // `|o| < lim` is false for a NaN origin, which therefore takes the BVH too.
-        let near = simd::and(
-            simd::and(simd::lt(o.x.abs(), lim), simd::lt(o.y.abs(), lim)),
-            simd::lt(o.z.abs(), lim),
-        );
-        simd::none(simd::and_not(p.active, near))
+        simd::none(simd::and_not(p.active, self.near_lanes(p)))
     }
 
     /// Closest hit of the packet's active lanes over the gridded and the `rest` spheres: updates
@@ -288,9 +359,7 @@ impl SphereGrid {
         formula: SphereFormula,
         hit: &mut Hit8,
     ) -> u64 {
-        for &i in &self.rest {
-            sphere::intersect8_pre(p, pre, s, i as usize, formula, hit);
-        }
+        self.closest8_rest(p, pre, s, formula, hit);
         let mut cells = 0u64;
         self.walk(p, hit.t, |lanes, t_exit, cell_ids| {
             cells += 1;
@@ -315,17 +384,7 @@ impl SphereGrid {
         s: &Spheres,
         formula: SphereFormula,
     ) -> (Mask8, u64) {
-        let mut blocked = simd::mask_none();
-        for &i in &self.rest {
-            let q = RayPacket8 {
-                active: simd::and_not(p.active, blocked),
-                ..*p
-            };
-            blocked = simd::or(
-                blocked,
-                sphere::occluded8_pre(&q, pre, s, i as usize, formula),
-            );
-        }
+        let mut blocked = self.occluded8_rest(p, pre, s, formula);
         let mut cells = 0u64;
         let q = RayPacket8 {
             active: simd::and_not(p.active, blocked),
@@ -348,8 +407,8 @@ impl SphereGrid {
     }
 
     /// Tests the spheres of each lane's cell (`cell_ids`, lanes in `lanes`) and hands every
-    /// valid candidate (`t > 0`, the sphere's line met) to `found(t, ids, candidates)`, in the
-    /// cell's sphere order.
+    /// valid candidate (`t > 0`, the sphere's line met) to `found(t, ids, candidates)`: the
+    /// cells' inline spheres first, then their further ones in order.
     #[allow(clippy::too_many_arguments)]
     #[inline(always)]
     fn test_cells(
@@ -361,18 +420,34 @@ impl SphereGrid {
         cell_ids: simd::U8,
         mut found: impl FnMut(F8, simd::U8, Mask8),
     ) {
-        let first = simd::gather8_u(&self.start, cell_ids);
-        let end = simd::gather8_u(&self.start, cell_ids + simd::u_splat(1));
-        let mut k = simd::u_splat(0);
+        let words = self.words();
+        let at = cell_ids * simd::u_splat(REC_WORDS);
+        let word = |k: u32| simd::gather8_u(words, at + simd::u_splat(k));
+        let as_f = |u: simd::U8| wide::bytemuck::cast::<simd::U8, F8>(u);
+        let c = Vec3x8::new(as_f(word(0)), as_f(word(1)), as_f(word(2)));
+        let r = as_f(word(3));
+        let more_count = word(REC_MORE_COUNT);
+        let (t, valid) = sphere::sphere_t8(p.origin, p.dir, pre, c, r, formula);
+        let cand = simd::and(simd::and(lanes, valid), simd::gt(t, simd::splat(0.0)));
+        // The ids only where some lane has a candidate (most tests miss).
+        if simd::any(cand) {
+            found(t, word(REC_ID), cand);
+        }
+        let more = simd::and(lanes, simd::u_lt(simd::u_splat(0), more_count));
+        if simd::none(more) {
+            return;
+        }
+        let first = word(REC_MORE);
+        let end = first + more_count;
+        let flat = self.more_spheres.as_flattened();
+        let mut slot = first;
         loop {
-            let slot = first + k;
-            let here = simd::and(lanes, simd::u_lt(slot, end));
+            let here = simd::and(more, simd::u_lt(slot, end));
             if simd::none(here) {
                 return;
             }
-            let slot = simd::select_u(here, slot, simd::u_splat(0));
-            let flat = self.item_spheres.as_flattened();
-            let at = slot << 2;
+            let slot_here = simd::select_u(here, slot, simd::u_splat(0));
+            let at = slot_here << 2;
             let c = Vec3x8::new(
                 simd::gather8(flat, at),
                 simd::gather8(flat, at + simd::u_splat(1)),
@@ -381,44 +456,67 @@ impl SphereGrid {
             let r = simd::gather8(flat, at + simd::u_splat(3));
             let (t, valid) = sphere::sphere_t8(p.origin, p.dir, pre, c, r, formula);
             let cand = simd::and(simd::and(here, valid), simd::gt(t, simd::splat(0.0)));
-            // The ids only where some lane has a candidate (most tests miss).
             if simd::any(cand) {
-                let ids = simd::gather8_u(&self.items, slot);
-                found(t, ids | simd::u_splat(prim_id::SPHERE), cand);
+                found(t, simd::gather8_u(&self.more_ids, slot_here), cand);
             }
-            k += simd::u_splat(1);
+            slot += simd::u_splat(1);
         }
     }
 
     /// The lockstep DDA: clips each active lane to the grid and `(0, tmax)`, then calls
     /// `visit(lanes, t_exit, cell_ids)` for the lanes' current cells until it returns no lane;
     /// lanes that leave the grid drop out.
+    ///
+    /// A packet walks until its last lane is done: on the dense field 1M the lanes of a step
+    /// were 55% busy for primary rays, 43% for reflections and 48% for shadow rays. Walking a
+    /// wave as a stream instead (a lane whose ray is done takes the wave's next ray at once,
+    /// its terms gathered by a rank table of the free lanes) cut the steps per ray (primary 0.68 →
+    /// 0.38, bounce 1 1.07 → 0.50, shadow 0.46 → 0.32) but not the time: dense field 1M, 2
+    /// threads, three alternating rounds, primary class 50–61 → 64–77 ms, shadow 15–17 →
+    /// 19–23 ms, bounce 1 36–46 → 31–38 ms; dense field 100k, 1 thread, bounce 1 58–67 →
+    /// 59–66 ms. A step's time is the wait for its lanes' cell records, one cache line per
+    /// lane, whether the lanes are busy or not; a stream's lanes drift apart and share fewer
+    /// lines, and the refill costs a gather per ray term. Not kept.
     #[inline(always)]
     fn walk(&self, p: &RayPacket8, tmax: F8, mut visit: impl FnMut(Mask8, F8, simd::U8) -> Mask8) {
-        let inv = Vec3x8::new(
-            simd::safe_rcp(p.dir.x),
-            simd::safe_rcp(p.dir.y),
-            simd::safe_rcp(p.dir.z),
-        );
-        let b = &self.bounds;
-        let slab = crate::geometry::aabb::SlabRay8 {
-            origin: p.origin,
-            inv_dir: inv,
-        };
-        let (t0, enters) = crate::geometry::aabb::slab8(&slab, b, tmax);
+        let (mut dda, enters) = self.dda_start(p.origin, p.dir, tmax);
         let mut lanes = simd::and(p.active, enters);
         if simd::none(lanes) {
             return;
         }
+        loop {
+            let (exit, t_exit, ids) = self.dda_cell(&dda);
+            lanes = visit(lanes, t_exit, ids);
+            let out = self.dda_advance(&mut dda, &exit);
+            // Leaving the grid, or past the segment's end.
+            lanes = simd::and_not(lanes, simd::or(out, simd::ge(t_exit, tmax)));
+            if simd::none(lanes) {
+                return;
+            }
+        }
+    }
+
+    /// Each lane's DDA state where its ray enters the grid (clipped to `(0, tmax)`), and the
+    /// lanes whose ray enters at all.
+    #[inline(always)]
+    fn dda_start(&self, o: Vec3x8, d: Vec3x8, tmax: F8) -> (Dda, Mask8) {
+        let inv = Vec3x8::new(
+            simd::safe_rcp(d.x),
+            simd::safe_rcp(d.y),
+            simd::safe_rcp(d.z),
+        );
+        let slab = crate::geometry::aabb::SlabRay8 {
+            origin: o,
+            inv_dir: inv,
+        };
+        let (t0, enters) = crate::geometry::aabb::slab8(&slab, &self.bounds, tmax);
+        let b = &self.bounds;
         let axis = |o: F8, d: F8, inv: F8, k: usize| {
-            let min = simd::splat(b.min[k]);
-            let cellw = simd::splat(self.cell[k]);
-            let last = simd::splat((self.dims[k] - 1) as f32);
             let entry = o + d * t0;
-            let i = ((entry - min) * simd::splat(self.inv_cell[k]))
+            let i = ((entry - simd::splat(b.min[k])) * simd::splat(self.inv_cell[k]))
                 .floor()
                 .max(simd::splat(0.0))
-                .min(last);
+                .min(simd::splat((self.dims[k] - 1) as f32));
             // The direction's sign from the reciprocal, which `safe_rcp` gives the sign of a ±0
             // component: a −0 component then steps down and its boundary distance is +huge,
             // never the nearest (deciding by `d ≥ 0` walked such rays along the wrong axis).
@@ -426,45 +524,130 @@ impl SphereGrid {
             let step = simd::select(up, simd::splat(1.0), simd::splat(-1.0));
             // The next boundary's offset from the cell's index: +1 going up, 0 going down.
             let ahead = simd::select(up, simd::splat(1.0), simd::splat(0.0));
-            (i, step, ahead, min, cellw, last, inv, o)
+            (i, step, ahead)
         };
-        let mut ax = [
-            axis(p.origin.x, p.dir.x, inv.x, 0),
-            axis(p.origin.y, p.dir.y, inv.y, 1),
-            axis(p.origin.z, p.dir.z, inv.z, 2),
+        let ax = [
+            axis(o.x, d.x, inv.x, 0),
+            axis(o.y, d.y, inv.y, 1),
+            axis(o.z, d.z, inv.z, 2),
         ];
+        let dda = Dda {
+            index: ax.map(|a| a.0),
+            step: ax.map(|a| a.1),
+            ahead: ax.map(|a| a.2),
+            origin: [o.x, o.y, o.z],
+            inv: [inv.x, inv.y, inv.z],
+        };
+        (dda, enters)
+    }
+
+    /// The lanes' current cells: each axis's exit distance, the nearest of them, the cell ids.
+    #[inline(always)]
+    fn dda_cell(&self, dda: &Dda) -> ([F8; 3], F8, simd::U8) {
+        // Recomputed from the index every step (no accumulated drift).
+        let exit: [F8; 3] = std::array::from_fn(|k| {
+            ((dda.index[k] + dda.ahead[k]) * simd::splat(self.cell[k])
+                + simd::splat(self.bounds.min[k])
+                - dda.origin[k])
+                * dda.inv[k]
+        });
+        let t_exit = simd::fast_min(simd::fast_min(exit[0], exit[1]), exit[2]);
         let nx = simd::splat(self.dims[0] as f32);
         let nxy = simd::splat((self.dims[0] * self.dims[1]) as f32);
-        loop {
-            // Each axis's exit distance from the current cell, recomputed from the index (no
-            // accumulated drift).
-            let exit = ax
-                .map(|(i, _, ahead, min, cellw, _, inv, o)| ((i + ahead) * cellw + min - o) * inv);
-            let t_exit = simd::fast_min(simd::fast_min(exit[0], exit[1]), exit[2]);
-            let id = ax[0].0 + nx * ax[1].0 + nxy * ax[2].0;
-            let ids = simd::f_to_u(id);
-            lanes = visit(lanes, t_exit, ids);
-            // Step along the axis whose boundary comes first (x before y before z on ties).
-            let sx = simd::and(simd::le(exit[0], exit[1]), simd::le(exit[0], exit[2]));
-            let sy = simd::and_not(simd::le(exit[1], exit[2]), sx);
-            let sz = simd::and_not(simd::and_not(simd::mask_all(), sx), sy);
-            let mut out = simd::mask_none();
-            for (k, m) in [sx, sy, sz].into_iter().enumerate() {
-                let a = &mut ax[k];
-                a.0 = simd::select(m, a.0 + a.1, a.0);
-                out = simd::or(
-                    out,
-                    simd::or(simd::lt(a.0, simd::splat(0.0)), simd::gt(a.0, a.5)),
-                );
-            }
-            // Leaving the grid, or past the segment's end.
-            lanes = simd::and_not(lanes, out);
-            lanes = simd::and_not(lanes, simd::ge(t_exit, tmax));
-            if simd::none(lanes) {
-                return;
-            }
+        let id = dda.index[0] + nx * dda.index[1] + nxy * dda.index[2];
+        (exit, t_exit, simd::f_to_u(id))
+    }
+
+    /// Steps every lane into its next cell, along the axis whose boundary comes first (x before
+    /// y before z on ties); returns the lanes that thereby leave the grid.
+    ///
+    /// (Prefetching the record of that next cell while the current cell's spheres are tested
+    /// measured slower: dense field 1M, 2 threads, three alternating rounds, frame median
+    /// 127–137 → 155–171 ms; the out-of-order core already runs ahead into the next step's
+    /// loads, which do not depend on the current step's tests.)
+    #[inline(always)]
+    fn dda_advance(&self, dda: &mut Dda, exit: &[F8; 3]) -> Mask8 {
+        let sx = simd::and(simd::le(exit[0], exit[1]), simd::le(exit[0], exit[2]));
+        let sy = simd::and_not(simd::le(exit[1], exit[2]), sx);
+        let sz = simd::and_not(simd::and_not(simd::mask_all(), sx), sy);
+        let mut out = simd::mask_none();
+        for (k, m) in [sx, sy, sz].into_iter().enumerate() {
+            let i = simd::select(m, dda.index[k] + dda.step[k], dda.index[k]);
+            dda.index[k] = i;
+            let last = simd::splat((self.dims[k] - 1) as f32);
+            out = simd::or(
+                out,
+                simd::or(simd::lt(i, simd::splat(0.0)), simd::gt(i, last)),
+            );
+        }
+        out
+    }
+
+    /// The rays whose origin lies within `safe_radius` (see `accepts`), as a lane mask.
+    #[inline]
+    pub fn near_lanes(&self, p: &RayPacket8) -> Mask8 {
+        let lim = simd::splat(self.safe_radius);
+        let o = p.origin;
+        // `|o| < lim` is false for a NaN origin, which therefore takes the BVH too.
+        simd::and(
+            p.active,
+            simd::and(
+                simd::and(simd::lt(o.x.abs(), lim), simd::lt(o.y.abs(), lim)),
+                simd::lt(o.z.abs(), lim),
+            ),
+        )
+    }
+
+    /// The `rest` spheres' closest hits for the packet (the part of `closest8` beside the walk).
+    #[inline]
+    pub fn closest8_rest(
+        &self,
+        p: &RayPacket8,
+        pre: &SphereRay8,
+        s: &Spheres,
+        formula: SphereFormula,
+        hit: &mut Hit8,
+    ) {
+        for &i in &self.rest {
+            sphere::intersect8_pre(p, pre, s, i as usize, formula, hit);
         }
     }
+
+    /// The packet's active lanes that a `rest` sphere blocks (the part of `occluded8` beside
+    /// the walk).
+    #[inline]
+    pub fn occluded8_rest(
+        &self,
+        p: &RayPacket8,
+        pre: &SphereRay8,
+        s: &Spheres,
+        formula: SphereFormula,
+    ) -> Mask8 {
+        let mut blocked = simd::mask_none();
+        for &i in &self.rest {
+            let q = RayPacket8 {
+                active: simd::and_not(p.active, blocked),
+                ..*p
+            };
+            blocked = simd::or(
+                blocked,
+                sphere::occluded8_pre(&q, pre, s, i as usize, formula),
+            );
+        }
+        blocked
+    }
+}
+
+/// Eight lanes' DDA state: per axis the cell index (as `f32`, exact below 2²⁴), the step (±1)
+/// and the next boundary's offset from the index (1 going up, 0 going down); the rays'
+/// origins and reciprocal directions, from which the boundary distances are formed.
+#[derive(Clone, Copy)]
+struct Dda {
+    index: [F8; 3],
+    step: [F8; 3],
+    ahead: [F8; 3],
+    origin: [F8; 3],
+    inv: [F8; 3],
 }
 
 /// The cell count along axis `k` (extent `ext` from `min`) near `d0`: the one in `[0.6·d0,

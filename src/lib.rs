@@ -21,6 +21,7 @@ pub mod geometry;
 pub mod accel;
 pub mod bvh;
 pub mod grid;
+pub mod huge;
 
 pub mod render;
 

@@ -224,9 +224,10 @@ fn report(name: &str, scene: Scene, a: &BenchArgs) -> BenchReport {
             .map(|b| b.sah_cost(a.overrides.build_params())),
         wide_nodes: accel.sphere_wide.as_ref().map_or(0, |w| w.nodes.len()),
         grid_dims: accel.sphere_grid.as_ref().map(|g| g.dims),
-        grid_entries_per_sphere: accel.sphere_grid.as_ref().map(|g| {
-            g.items.len() as f64 / (accel.scene.spheres.len() - g.rest.len()).max(1) as f64
-        }),
+        grid_entries_per_sphere: accel
+            .sphere_grid
+            .as_ref()
+            .map(|g| g.entries as f64 / (accel.scene.spheres.len() - g.rest.len()).max(1) as f64),
         grid_rest: accel.sphere_grid.as_ref().map(|g| g.rest.len()),
         grid_build_ms: accel
             .sphere_grid

@@ -137,7 +137,7 @@ pub fn run(a: &InfoArgs) -> Result<()> {
             g.dims[0],
             g.dims[1],
             g.dims[2],
-            g.items.len(),
+            g.entries,
             g.rest.len(),
             g.bytes()
         ),

@@ -1025,7 +1025,7 @@ fn the_grid_is_built_where_it_suits_and_walked_there() {
         .expect("dense_field_100k: a grid");
     assert_eq!(g.dims, [142, 5, 142], "the generator's lattice");
     assert_eq!(g.rest.len(), 1, "the ground sphere beside the grid");
-    let per_sphere = g.items.len() as f64 / (dense.scene.spheres.len() - 1) as f64;
+    let per_sphere = g.entries as f64 / (dense.scene.spheres.len() - 1) as f64;
     assert!(per_sphere < 1.1, "{per_sphere} cell entries per sphere");
     let (_, stats) = render::render(dense, Mode::Packet, &|| {});
     assert!(
