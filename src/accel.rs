@@ -13,7 +13,7 @@ use crate::bvh::{self, BuildParams, Bvh};
 use crate::geometry::aabb::{Aabb, SlabRay8};
 use crate::geometry::sphere::{SphereRay1, SphereRay1x8, SphereRay8};
 use crate::geometry::triangle::{self, TriRay1, TriRay8};
-use crate::geometry::{Hit1, Hit8, KernelConfig, Ray1, RayPacket8, plane, sphere};
+use crate::geometry::{Hit1, Hit8, KernelConfig, Ray1, RayPacket8, SphereRecord8, plane, sphere};
 use crate::grid::{GridRule, SphereGrid};
 use crate::real::Real;
 use crate::scene::Scene;
@@ -462,14 +462,26 @@ impl Accel {
     /// The closest hits of the packet's active lanes; inactive lanes keep `tmax` and `MISS`.
     #[inline]
     pub fn closest8(&self, p: &RayPacket8, stats: &mut QueryStats) -> Hit8 {
+        self.closest8_with_record(p, stats).0
+    }
+
+    /// `closest8`, and the hit spheres' records where the sphere grid answered (see
+    /// `SphereRecord8`; measured in `render::packet::Ctx::surface`).
+    #[inline]
+    pub fn closest8_with_record(
+        &self,
+        p: &RayPacket8,
+        stats: &mut QueryStats,
+    ) -> (Hit8, SphereRecord8) {
         let mut hit = Hit8::miss(p.tmax);
+        let mut rec = SphereRecord8::none();
         let spheres = &self.scene.spheres;
         let formula = self.kernels.sphere_formula;
         let pre = SphereRay8::new(p.dir);
         let grid = self.sphere_grid.as_ref().filter(|g| g.accepts(p));
         match (&self.sphere_bvh, grid) {
             (_, Some(grid)) => {
-                stats.closest.cells += grid.closest8(p, &pre, spheres, formula, &mut hit);
+                stats.closest.cells += grid.closest8(p, &pre, spheres, formula, &mut hit, &mut rec);
             }
             (Some(bvh), None) => {
                 let slab = SlabRay8::new(p.origin, p.dir, &self.kernels);
@@ -491,8 +503,18 @@ impl Accel {
                 }
             }
         }
+        let gridded = grid.is_some();
         self.closest8_beside_spheres(p, &mut hit, stats);
-        hit
+        if gridded {
+            // Every sphere hit of the grid walk came with its record; a triangle or a plane that
+            // won after it left a non-sphere id, which this excludes.
+            let sphere = simd::u_lt(
+                hit.prim,
+                simd::u_splat(1 << crate::scene::prim_id::KIND_SHIFT),
+            );
+            rec.lanes = simd::and(p.active, sphere);
+        }
+        (hit, rec)
     }
 
     /// The triangles' and planes' part of `closest8` (updates `hit`).
@@ -566,9 +588,20 @@ impl Accel {
     /// Results are identical either way (same kernels, same closest hit).
     #[inline]
     pub fn closest8_adaptive(&self, p: &RayPacket8, stats: &mut QueryStats) -> Hit8 {
+        self.closest8_adaptive_with_record(p, stats).0
+    }
+
+    /// `closest8_adaptive` with the records of `closest8_with_record` (none for a packet traced
+    /// lane by lane).
+    #[inline]
+    pub fn closest8_adaptive_with_record(
+        &self,
+        p: &RayPacket8,
+        stats: &mut QueryStats,
+    ) -> (Hit8, SphereRecord8) {
         let bits = simd::mask_bits(p.active);
         if bits.count_ones() > self.single_ray_max_lanes {
-            return self.closest8(p, stats);
+            return self.closest8_with_record(p, stats);
         }
         let mut t = simd::to_array(p.tmax);
         let mut prim = simd::u_to_array(simd::u_splat(crate::scene::prim_id::MISS));
@@ -577,10 +610,11 @@ impl Accel {
             t[lane] = h.t;
             prim[lane] = h.prim;
         });
-        Hit8 {
+        let hit = Hit8 {
             t: simd::from_array(t),
             prim: simd::u_from_array(prim),
-        }
+        };
+        (hit, SphereRecord8::none())
     }
 
     /// `occluded8`, tracing a sparse packet lane by lane (see `closest8_adaptive`).

@@ -27,7 +27,7 @@
 
 use crate::geometry::aabb::Aabb;
 use crate::geometry::sphere::{self, SphereRay8};
-use crate::geometry::{Hit8, RayPacket8};
+use crate::geometry::{Hit8, RayPacket8, SphereRecord8};
 use crate::scene::{SphereFormula, Spheres, prim_id};
 use crate::simd::{self, F8, Mask8, Vec3x8};
 use rayon::prelude::*;
@@ -79,7 +79,8 @@ const STOP_SLACK: f32 = 1.0 / 65536.0;
 ///
 /// Words 0–3 are the first sphere's centre and radius (`f32` bits; NaN for an empty cell, which
 /// no ray meets), word 4 its primitive id (`prim_id::MISS` for an empty cell), words 5 and 6 the
-/// first index and the count of the cell's further spheres in `SphereGrid::more_spheres`.
+/// first index and the count of the cell's further spheres in `SphereGrid::more_spheres`, word
+/// 7 its material (handed to shading with the hit, see `SphereRecord8`).
 /// Aligned to 32 bytes so that a record never straddles a cache line: one step of a lane is
 /// then one cache line.
 ///
@@ -99,6 +100,7 @@ pub struct CellRecord([u32; 8]);
 const REC_ID: u32 = 4;
 const REC_MORE: u32 = 5;
 const REC_MORE_COUNT: u32 = 6;
+const REC_MATERIAL: u32 = 7;
 const REC_WORDS: u32 = 8;
 
 #[derive(Clone, Debug)]
@@ -114,6 +116,7 @@ pub struct SphereGrid {
     /// increasing sphere index within a cell, and their primitive ids.
     pub more_spheres: Vec<[f32; 4]>,
     pub more_ids: Vec<u32>,
+    pub more_materials: Vec<u32>,
     /// Cell entries in all (a sphere that overlaps several cells is entered in each).
     pub entries: usize,
     /// Spheres tested by brute force beside the grid (too large for it).
@@ -281,6 +284,7 @@ impl SphereGrid {
                 w[REC_ID as usize] = prim_id::SPHERE | i as u32;
                 w[REC_MORE as usize] = more_start[c];
                 w[REC_MORE_COUNT as usize] = (b - a - 1) as u32;
+                w[REC_MATERIAL as usize] = s.material[i];
             }
             CellRecord(w)
         };
@@ -302,6 +306,7 @@ impl SphereGrid {
             })
             .collect();
         let more_ids = further.iter().map(|&i| prim_id::SPHERE | i).collect();
+        let more_materials = further.iter().map(|&i| s.material[i as usize]).collect();
         Some(SphereGrid {
             bounds,
             dims,
@@ -310,6 +315,7 @@ impl SphereGrid {
             cells: records,
             more_spheres,
             more_ids,
+            more_materials,
             entries,
             rest,
             safe_radius,
@@ -324,7 +330,7 @@ impl SphereGrid {
     pub fn bytes(&self) -> usize {
         size_of::<CellRecord>() * self.cells.len()
             + 16 * self.more_spheres.len()
-            + 4 * (self.more_ids.len() + self.rest.len())
+            + 4 * (self.more_ids.len() + self.more_materials.len() + self.rest.len())
     }
 
     /// The cell records as one array of words (what the walk gathers from).
@@ -349,7 +355,8 @@ impl SphereGrid {
 
     /// Closest hit of the packet's active lanes over the gridded and the `rest` spheres: updates
     /// `hit` (whose `t` starts at each lane's `tmax`) exactly as the BVH walk over all spheres
-    /// would. Returns the cells visited (packet steps), for the statistics.
+    /// would, and `rec` with the hit sphere of every lane whose hit changes. Returns the cells
+    /// visited (packet steps), for the statistics.
     #[inline]
     pub fn closest8(
         &self,
@@ -358,15 +365,20 @@ impl SphereGrid {
         s: &Spheres,
         formula: SphereFormula,
         hit: &mut Hit8,
+        rec: &mut SphereRecord8,
     ) -> u64 {
-        self.closest8_rest(p, pre, s, formula, hit);
+        self.closest8_rest(p, pre, s, formula, hit, rec);
         let mut cells = 0u64;
         self.walk(p, hit.t, |lanes, t_exit, cell_ids| {
             cells += 1;
-            self.test_cells(p, pre, formula, lanes, cell_ids, |t, ids, cand| {
+            self.test_cells(p, pre, formula, lanes, cell_ids, |t, ids, cand, sphere| {
                 let closer = hit.closer_lanes(t, ids, cand);
                 hit.t = simd::select(closer, t, hit.t);
                 hit.prim = simd::select_u(closer, ids, hit.prim);
+                if simd::any(closer) {
+                    let (c, r, material) = sphere();
+                    rec.set(closer, c, r, material);
+                }
             });
             // Lanes whose hit lies before the cell's exit are done (see the module doc).
             let done = simd::le(hit.t, t_exit * simd::splat(1.0 - STOP_SLACK));
@@ -396,7 +408,7 @@ impl SphereGrid {
         self.walk(&q, p.tmax, |lanes, t_exit, cell_ids| {
             cells += 1;
             let tmax = p.tmax;
-            self.test_cells(&q, pre, formula, lanes, cell_ids, |t, _, cand| {
+            self.test_cells(&q, pre, formula, lanes, cell_ids, |t, _, cand, _| {
                 blocked = simd::or(blocked, simd::and(cand, simd::lt(t, tmax)));
             });
             // Done: blocked, or the segment ends within this cell.
@@ -407,8 +419,9 @@ impl SphereGrid {
     }
 
     /// Tests the spheres of each lane's cell (`cell_ids`, lanes in `lanes`) and hands every
-    /// valid candidate (`t > 0`, the sphere's line met) to `found(t, ids, candidates)`: the
-    /// cells' inline spheres first, then their further ones in order.
+    /// valid candidate (`t > 0`, the sphere's line met) to `found(t, ids, candidates, sphere)`,
+    /// where `sphere()` gives the tested spheres' centres, radii and materials: the cells'
+    /// inline spheres first, then their further ones in order.
     #[allow(clippy::too_many_arguments)]
     #[inline(always)]
     fn test_cells(
@@ -418,7 +431,7 @@ impl SphereGrid {
         formula: SphereFormula,
         lanes: Mask8,
         cell_ids: simd::U8,
-        mut found: impl FnMut(F8, simd::U8, Mask8),
+        mut found: impl FnMut(F8, simd::U8, Mask8, &dyn Fn() -> (Vec3x8, F8, simd::U8)),
     ) {
         let words = self.words();
         let at = cell_ids * simd::u_splat(REC_WORDS);
@@ -431,7 +444,7 @@ impl SphereGrid {
         let cand = simd::and(simd::and(lanes, valid), simd::gt(t, simd::splat(0.0)));
         // The ids only where some lane has a candidate (most tests miss).
         if simd::any(cand) {
-            found(t, word(REC_ID), cand);
+            found(t, word(REC_ID), cand, &|| (c, r, word(REC_MATERIAL)));
         }
         let more = simd::and(lanes, simd::u_lt(simd::u_splat(0), more_count));
         if simd::none(more) {
@@ -457,7 +470,10 @@ impl SphereGrid {
             let (t, valid) = sphere::sphere_t8(p.origin, p.dir, pre, c, r, formula);
             let cand = simd::and(simd::and(here, valid), simd::gt(t, simd::splat(0.0)));
             if simd::any(cand) {
-                found(t, simd::gather8_u(&self.more_ids, slot_here), cand);
+                let material = || simd::gather8_u(&self.more_materials, slot_here);
+                found(t, simd::gather8_u(&self.more_ids, slot_here), cand, &|| {
+                    (c, r, material())
+                });
             }
             slot += simd::u_splat(1);
         }
@@ -598,25 +614,33 @@ impl SphereGrid {
         )
     }
 
-    /// The `rest` spheres' closest hits for the packet (the part of `closest8` beside the walk).
+    /// The `rest` spheres' closest hits for the packet (the part of `closest8` beside the walk),
+    /// with their records.
     #[inline]
-    pub fn closest8_rest(
+    fn closest8_rest(
         &self,
         p: &RayPacket8,
         pre: &SphereRay8,
         s: &Spheres,
         formula: SphereFormula,
         hit: &mut Hit8,
+        rec: &mut SphereRecord8,
     ) {
         for &i in &self.rest {
-            sphere::intersect8_pre(p, pre, s, i as usize, formula, hit);
+            let i = i as usize;
+            sphere::intersect8_pre(p, pre, s, i, formula, hit);
+            let won = simd::and(p.active, simd::u_eq(hit.prim, simd::u_splat(i as u32)));
+            if simd::any(won) {
+                let c = Vec3x8::splat(s.center(i));
+                rec.set(won, c, simd::splat(s.r[i]), simd::u_splat(s.material[i]));
+            }
         }
     }
 
     /// The packet's active lanes that a `rest` sphere blocks (the part of `occluded8` beside
     /// the walk).
     #[inline]
-    pub fn occluded8_rest(
+    fn occluded8_rest(
         &self,
         p: &RayPacket8,
         pre: &SphereRay8,

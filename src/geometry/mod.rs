@@ -65,6 +65,38 @@ pub struct RayPacket8 {
     pub active: Mask8,
 }
 
+/// The hit sphere of each lane as the grid walk read it (centre, radius, material), so that
+/// shading need not load it again from the scene's arrays: the same `f32` values, so the same
+/// shading bit for bit. `lanes` are the lanes that hold one (the others load as before).
+#[derive(Clone, Copy, Debug)]
+pub struct SphereRecord8 {
+    pub center: Vec3x8,
+    pub radius: F8,
+    pub material: U8,
+    pub lanes: Mask8,
+}
+
+impl SphereRecord8 {
+    /// No lane holds a record.
+    pub fn none() -> Self {
+        let zero = crate::simd::splat(0.0);
+        SphereRecord8 {
+            center: Vec3x8::new(zero, zero, zero),
+            radius: zero,
+            material: crate::simd::u_splat(0),
+            lanes: crate::simd::mask_none(),
+        }
+    }
+
+    /// Takes lanes `m` from the given sphere data.
+    #[inline(always)]
+    pub fn set(&mut self, m: Mask8, center: Vec3x8, radius: F8, material: U8) {
+        self.center = Vec3x8::select(m, center, self.center);
+        self.radius = crate::simd::select(m, radius, self.radius);
+        self.material = crate::simd::select_u(m, material, self.material);
+    }
+}
+
 /// Eight closest hits: `t` starts at the ray's `tmax`, `prim` at `prim_id::MISS`.
 #[derive(Clone, Copy, Debug)]
 pub struct Hit8 {

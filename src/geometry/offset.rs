@@ -88,10 +88,28 @@ pub fn hit_scale1<R: Real>(scene: &Scene, ray: &Ray1<R>, hit: &Hit1<R>) -> R {
 /// `hit_scale1` for the lanes of `hit` in `bits` (other lanes get the ray term alone).
 #[inline]
 pub fn hit_scale8(scene: &Scene, p: &RayPacket8, hit: &Hit8, bits: u32) -> F8 {
+    hit_scale8_known(scene, p, hit, bits, 0, &[0.0; simd::LANES])
+}
+
+/// `hit_scale8`, with the primitive scales of the lanes in `known` given (`known_scale`, as
+/// `prim_scale` forms them) instead of looked up in the scene.
+#[inline]
+pub fn hit_scale8_known(
+    scene: &Scene,
+    p: &RayPacket8,
+    hit: &Hit8,
+    bits: u32,
+    known: u32,
+    known_scale: &[f32; simd::LANES],
+) -> F8 {
     let prim = simd::u_to_array(hit.prim);
     let mut scale = [0.0f32; simd::LANES];
     simd::for_each_lane(bits, |lane| {
-        scale[lane] = prim_scale::<f32>(scene, prim[lane])
+        scale[lane] = if known & (1 << lane) != 0 {
+            known_scale[lane]
+        } else {
+            prim_scale::<f32>(scene, prim[lane])
+        }
     });
     point_scale8(p.origin, p.dir, hit.t, simd::from_array(scale))
 }

@@ -116,6 +116,12 @@ pub fn eq(a: F8, b: F8) -> Mask8 {
     a.simd_eq(b)
 }
 
+/// `a == b` on `u32` lanes, as a float mask.
+#[inline]
+pub fn u_eq(a: U8, b: U8) -> Mask8 {
+    F8::from_bits(a.simd_eq(b))
+}
+
 /// Unsigned `a < b` on `u32` lanes, as a float mask.
 #[inline]
 pub fn u_lt(a: U8, b: U8) -> Mask8 {

@@ -1270,3 +1270,65 @@ fn sample_pattern_is_stratified() {
         );
     }
 }
+
+/// The sphere records the grid walk hands to shading (`closest8_with_record`) must be the hit
+/// sphere's own centre, radius and material, exactly as the scene holds them, on every lane that
+/// claims one; and no lane whose hit is not a sphere may claim one. Hard case: on sphere_cube a
+/// mirror plane and large spheres beside the grid beat the grid's spheres on many lanes (the
+/// plane wins after the walk, the large spheres before it), so a record left from the walk
+/// would be stale there. Rays: from random points of the grid's box in random directions, as
+/// reflection rays start inside the field.
+#[test]
+fn grid_sphere_records_are_the_hit_spheres_data() {
+    for name in ["sphere_cube.toml", "dense_field_100k.toml"] {
+        let accel = shipped(name);
+        assert!(accel.sphere_grid.is_some(), "{name}: a grid");
+        let s = &accel.scene.spheres;
+        let g = accel.sphere_grid.as_ref().expect("a grid");
+        let mut rng = Rng::new(0x005e_c04d);
+        let (mut claimed, mut other_hits) = (0usize, 0usize);
+        for _ in 0..2000 {
+            let lo = Vec3A::from(g.bounds.min);
+            let hi = Vec3A::from(g.bounds.max);
+            let rays: [Ray1<f32>; LANES] = std::array::from_fn(|_| {
+                let o = lo + (hi - lo) * Vec3A::new(rng.unit(), rng.unit(), rng.unit());
+                let d = Vec3A::new(rng.unit() - 0.5, rng.unit() - 0.5, rng.unit() - 0.5);
+                ray(o, d.normalize_or(Vec3A::Y), f32::INFINITY)
+            });
+            let p = RayPacket8::from_rays(&rays, 0xff);
+            let mut qs = QueryStats::default();
+            let (hit, rec) = accel.closest8_with_record(&p, &mut qs);
+            assert_eq!(
+                simd::u_to_array(hit.prim),
+                simd::u_to_array(accel.closest8(&p, &mut qs).prim)
+            );
+            let prim = simd::u_to_array(hit.prim);
+            let bits = simd::mask_bits(rec.lanes);
+            let (cx, cy, cz) = (
+                simd::to_array(rec.center.x),
+                simd::to_array(rec.center.y),
+                simd::to_array(rec.center.z),
+            );
+            let (r, m) = (simd::to_array(rec.radius), simd::u_to_array(rec.material));
+            for lane in 0..LANES {
+                let is_sphere = prim[lane] != prim_id::MISS
+                    && prim[lane] & !prim_id::INDEX_MASK == prim_id::SPHERE;
+                assert_eq!(bits & (1 << lane) != 0, is_sphere, "{name}: lane {lane}");
+                if !is_sphere {
+                    other_hits += usize::from(prim[lane] != prim_id::MISS);
+                    continue;
+                }
+                claimed += 1;
+                let i = (prim[lane] & prim_id::INDEX_MASK) as usize;
+                let got = [cx[lane], cy[lane], cz[lane], r[lane]].map(f32::to_bits);
+                let want = [s.cx[i], s.cy[i], s.cz[i], s.r[i]].map(f32::to_bits);
+                assert_eq!(got, want, "{name}: sphere {i}'s record");
+                assert_eq!(m[lane], s.material[i], "{name}: sphere {i}'s material");
+            }
+        }
+        assert!(claimed > 1000, "{name}: only {claimed} sphere hits");
+        if name == "sphere_cube.toml" {
+            assert!(other_hits > 100, "the plane won only {other_hits} lanes");
+        }
+    }
+}
