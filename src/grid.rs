@@ -92,6 +92,12 @@ const STOP_SLACK: f32 = 1.0 / 65536.0;
 /// 133.7/155.1/126.6 → 131.1/136.5/127.1 ms, primary class 50.5–60.8 → 48.8–51.0 ms: faster
 /// in the median, by less than the machine's noise. 32 bytes per cell instead of ~24 per sphere
 /// (the dense field's grid: 27 → 35 MB).
+///
+/// Halving the hot part (16 bytes per cell: the sphere, its radius's sign bit flagging further
+/// spheres; id, material and the overflow range in a second 16-byte array read only on a
+/// candidate) measured no faster: dense field 1M, three alternating rounds, frame medians
+/// 153.8/148.5/150.4 → 159.3/152.8/155.0 ms; million_spheres 87.3/91.5/78.8 →
+/// 93.8/89.3/91.5 ms. Not kept.
 #[derive(Clone, Copy, Debug)]
 #[repr(C, align(32))]
 pub struct CellRecord([u32; 8]);
