@@ -1,6 +1,7 @@
 //! A uniform grid over a field of similar-sized spheres, walked by 8-wide packets in lockstep: a
-//! 3D-DDA per lane (Amanatides & Woo 1987), each lane in its own cell, the cell's spheres gathered
-//! per lane and tested by the same 8-wide kernel as the BVH leaves (`sphere::sphere_t8`).
+//! 3D-DDA per lane (Amanatides & Woo 1987), each lane in its own cell, the cell's record loaded
+//! per lane (one 32-byte row each, transposed: `simd::load_rows8`) and its spheres tested by the
+//! same 8-wide kernel as the BVH leaves (`sphere::sphere_t8`).
 //!
 //! Why: on SCENE.md's dense field a BVH packet walk costs ~22 node visits (two box tests each)
 //! and ~19 sphere tests per primary packet, and reflection rays that start deep inside the field
@@ -103,11 +104,10 @@ const STOP_SLACK: f32 = 1.0 / 65536.0;
 pub struct CellRecord([u32; 8]);
 
 /// Word offsets in a `CellRecord`.
-const REC_ID: u32 = 4;
-const REC_MORE: u32 = 5;
-const REC_MORE_COUNT: u32 = 6;
-const REC_MATERIAL: u32 = 7;
-const REC_WORDS: u32 = 8;
+const REC_ID: usize = 4;
+const REC_MORE: usize = 5;
+const REC_MORE_COUNT: usize = 6;
+const REC_MATERIAL: usize = 7;
 
 #[derive(Clone, Debug)]
 pub struct SphereGrid {
@@ -282,15 +282,15 @@ impl SphereGrid {
             let mut w = [0u32; 8];
             if a == b {
                 w[..4].fill(f32::NAN.to_bits());
-                w[REC_ID as usize] = prim_id::MISS;
+                w[REC_ID] = prim_id::MISS;
             } else {
                 let i = items[a] as usize;
                 let [x, y, z] = s.center(i);
                 w[..4].copy_from_slice(&[x, y, z, s.r[i]].map(f32::to_bits));
-                w[REC_ID as usize] = prim_id::SPHERE | i as u32;
-                w[REC_MORE as usize] = more_start[c];
-                w[REC_MORE_COUNT as usize] = (b - a - 1) as u32;
-                w[REC_MATERIAL as usize] = s.material[i];
+                w[REC_ID] = prim_id::SPHERE | i as u32;
+                w[REC_MORE] = more_start[c];
+                w[REC_MORE_COUNT] = (b - a - 1) as u32;
+                w[REC_MATERIAL] = s.material[i];
             }
             CellRecord(w)
         };
@@ -339,16 +339,13 @@ impl SphereGrid {
             + 4 * (self.more_ids.len() + self.more_materials.len() + self.rest.len())
     }
 
-    /// The cell records as one array of words (what the walk gathers from).
+    /// The cell records as rows of words (what the walk loads from).
     #[inline]
-    fn words(&self) -> &[u32] {
+    fn rows(&self) -> &[[u32; 8]] {
         // SAFETY: `CellRecord` is `repr(C)` around `[u32; 8]`, 32 bytes with no padding (its
-        // alignment equals its size), so `n` records are `8n` consecutive initialized `u32`s.
+        // alignment equals its size), so `n` records are `n` consecutive initialized `[u32; 8]`.
         unsafe {
-            std::slice::from_raw_parts(
-                self.cells.as_ptr().cast::<u32>(),
-                self.cells.len() * REC_WORDS as usize,
-            )
+            std::slice::from_raw_parts(self.cells.as_ptr().cast::<[u32; 8]>(), self.cells.len())
         }
     }
 
@@ -428,6 +425,13 @@ impl SphereGrid {
     /// valid candidate (`t > 0`, the sphere's line met) to `found(t, ids, candidates, sphere)`,
     /// where `sphere()` gives the tested spheres' centres, radii and materials: the cells'
     /// inline spheres first, then their further ones in order.
+    ///
+    /// The records come as whole rows, transposed (`simd::load_rows8`), not as one gather per
+    /// word (centre, radius, overflow count; id and material on a candidate): on the AMD EPYC
+    /// (Zen 3) the profile had a quarter of the walk's samples waiting on those gathers even
+    /// with the grid in L2 (10,000-sphere field). Dense field 1M, 2 threads, six alternating
+    /// rounds (each the fastest of 3 frames): frame median 152.5 → 121.2 ms; 1 thread, three
+    /// rounds, primary class 87.6/93.4/118.1 → 85.2/86.7/84.3 ms (images byte-identical).
     #[allow(clippy::too_many_arguments)]
     #[inline(always)]
     fn test_cells(
@@ -439,26 +443,23 @@ impl SphereGrid {
         cell_ids: simd::U8,
         mut found: impl FnMut(F8, simd::U8, Mask8, &dyn Fn() -> (Vec3x8, F8, simd::U8)),
     ) {
-        let words = self.words();
-        let at = cell_ids * simd::u_splat(REC_WORDS);
-        let word = |k: u32| simd::gather8_u(words, at + simd::u_splat(k));
+        let w = simd::load_rows8(self.rows(), cell_ids);
         let as_f = |u: simd::U8| wide::bytemuck::cast::<simd::U8, F8>(u);
-        let c = Vec3x8::new(as_f(word(0)), as_f(word(1)), as_f(word(2)));
-        let r = as_f(word(3));
-        let more_count = word(REC_MORE_COUNT);
+        let c = Vec3x8::new(as_f(w[0]), as_f(w[1]), as_f(w[2]));
+        let r = as_f(w[3]);
+        let (id, material, more_count) = (w[REC_ID], w[REC_MATERIAL], w[REC_MORE_COUNT]);
         let (t, valid) = sphere::sphere_t8(p.origin, p.dir, pre, c, r, formula);
         let cand = simd::and(simd::and(lanes, valid), simd::gt(t, simd::splat(0.0)));
-        // The ids only where some lane has a candidate (most tests miss).
+        // Only where some lane has a candidate (most tests miss).
         if simd::any(cand) {
-            found(t, word(REC_ID), cand, &|| (c, r, word(REC_MATERIAL)));
+            found(t, id, cand, &|| (c, r, material));
         }
         let more = simd::and(lanes, simd::u_lt(simd::u_splat(0), more_count));
         if simd::none(more) {
             return;
         }
-        let first = word(REC_MORE);
+        let first = w[REC_MORE];
         let end = first + more_count;
-        let flat = self.more_spheres.as_flattened();
         let mut slot = first;
         loop {
             let here = simd::and(more, simd::u_lt(slot, end));
@@ -466,13 +467,8 @@ impl SphereGrid {
                 return;
             }
             let slot_here = simd::select_u(here, slot, simd::u_splat(0));
-            let at = slot_here << 2;
-            let c = Vec3x8::new(
-                simd::gather8(flat, at),
-                simd::gather8(flat, at + simd::u_splat(1)),
-                simd::gather8(flat, at + simd::u_splat(2)),
-            );
-            let r = simd::gather8(flat, at + simd::u_splat(3));
+            let [x, y, z, r] = simd::load_rows4(&self.more_spheres, slot_here);
+            let c = Vec3x8::new(x, y, z);
             let (t, valid) = sphere::sphere_t8(p.origin, p.dir, pre, c, r, formula);
             let cand = simd::and(simd::and(here, valid), simd::gt(t, simd::splat(0.0)));
             if simd::any(cand) {

@@ -52,15 +52,19 @@ impl WaveQueue {
         weight: &Vec3x8,
         pixel: &[u32; LANES],
     ) {
-        let (o, d, w) = (lanes3(origin), lanes3(dir), lanes3(weight));
-        simd::for_each_lane(bits, |lane| {
-            for k in 0..3 {
-                self.origin[k].push(o[k][lane]);
-                self.dir[k].push(d[k][lane]);
-                self.weight[k].push(w[k][lane]);
-            }
-            self.pixel.push(pixel[lane]);
-        });
+        for (k, (o, d, w)) in [
+            (origin.x, dir.x, weight.x),
+            (origin.y, dir.y, weight.y),
+            (origin.z, dir.z, weight.z),
+        ]
+        .into_iter()
+        .enumerate()
+        {
+            simd::compact_into(o, bits, &mut self.origin[k]);
+            simd::compact_into(d, bits, &mut self.dir[k]);
+            simd::compact_into(w, bits, &mut self.weight[k]);
+        }
+        simd::compact_into_u(simd::U8::from(*pixel), bits, &mut self.pixel);
     }
 
     /// Regroups the queue by direction octant (stable counting sort, so pixel order is kept
@@ -208,18 +212,23 @@ impl ShadowQueue {
         tmax: F8,
         energy: &Vec3x8,
     ) {
-        let (o, d, e) = (lanes3(origin), lanes3(dir), lanes3(energy));
-        let t = simd::to_array(tmax);
-        simd::for_each_lane(lit, |lane| {
-            for k in 0..3 {
-                self.origin[k].push(o[k][lane]);
-                self.dir[k].push(d[k][lane]);
-                self.energy[k].push(e[k][lane]);
-            }
-            self.tmax.push(t[lane]);
-            let rank = (records & ((1u32 << lane) - 1)).count_ones();
-            self.record.push(first + rank);
-        });
+        for (k, (o, d, e)) in [
+            (origin.x, dir.x, energy.x),
+            (origin.y, dir.y, energy.y),
+            (origin.z, dir.z, energy.z),
+        ]
+        .into_iter()
+        .enumerate()
+        {
+            simd::compact_into(o, lit, &mut self.origin[k]);
+            simd::compact_into(d, lit, &mut self.dir[k]);
+            simd::compact_into(e, lit, &mut self.energy[k]);
+        }
+        simd::compact_into(tmax, lit, &mut self.tmax);
+        // Lane k's record is `first` plus the number of record lanes below k.
+        let rank: [u32; LANES] =
+            std::array::from_fn(|lane| first + (records & ((1u32 << lane) - 1)).count_ones());
+        simd::compact_into_u(simd::U8::from(rank), lit, &mut self.record);
     }
 
     /// The packet of rays `start..start + 8`; past the end lanes are inactive.

@@ -435,13 +435,81 @@ pub fn for_each_lane(mut bits: u32, mut f: impl FnMut(usize)) {
     }
 }
 
-/// Appends the lanes of `v` selected by `bits` to `out`, in lane order; returns how many.
+/// For each 8-bit lane mask, the permutation that moves its lanes to the front in lane order
+/// (the rest after them): the table a left-packing store indexes (8 KiB).
+static LEFT_PACK: [[u32; LANES]; 256] = {
+    let mut t = [[0u32; LANES]; 256];
+    let mut m = 0;
+    while m < 256 {
+        let (mut n, mut lane) = (0, 0);
+        while lane < LANES {
+            if m & (1 << lane) != 0 {
+                t[m][n] = lane as u32;
+                n += 1;
+            }
+            lane += 1;
+        }
+        m += 1;
+    }
+    t
+};
+
+/// Appends the lanes of `v` selected by `bits` (the low 8 bits) to `out`, in lane order;
+/// returns how many. Where AVX2 is enabled that is one permute and one unaligned 8-lane store
+/// past the end (into reserved capacity, of which only the selected lanes are kept) instead of
+/// a push per lane: the queues of the reflection wave and of the shadow rays append this way.
+/// Measured against a push per lane, dense field 100k, 1 thread, six alternating rounds (each
+/// the fastest of 3 frames): frame median 198.1 → 181.4 ms; 2 threads on the 1M field, no
+/// change beyond the noise (121.2 → 122.9 ms).
 #[inline]
 pub fn compact_into(v: F8, bits: u32, out: &mut Vec<f32>) -> usize {
-    let a = v.to_array();
-    let before = out.len();
-    for_each_lane(bits, |lane| out.push(a[lane]));
-    out.len() - before
+    let bits = bits & 0xff;
+    let n = bits.count_ones() as usize;
+    #[cfg(all(target_arch = "x86_64", target_feature = "avx2"))]
+    {
+        use std::arch::x86_64::*;
+        out.reserve(LANES);
+        let perm = U8::from(LEFT_PACK[bits as usize]);
+        // SAFETY: `reserve` made room for 8 more elements past `len`; the first `n` of them are
+        // written with the selected lanes before `set_len` makes them part of the vector, and
+        // the other stored lanes stay in the spare capacity. AVX2 is enabled for this build.
+        unsafe {
+            let packed = _mm256_permutevar8x32_ps(v.into(), __m256i::from(perm));
+            _mm256_storeu_ps(out.as_mut_ptr().add(out.len()), packed);
+            out.set_len(out.len() + n);
+        }
+    }
+    #[cfg(not(all(target_arch = "x86_64", target_feature = "avx2")))]
+    {
+        let a = v.to_array();
+        for_each_lane(bits, |lane| out.push(a[lane]));
+    }
+    n
+}
+
+/// `compact_into` for `u32` lanes.
+#[inline]
+pub fn compact_into_u(v: U8, bits: u32, out: &mut Vec<u32>) -> usize {
+    let bits = bits & 0xff;
+    let n = bits.count_ones() as usize;
+    #[cfg(all(target_arch = "x86_64", target_feature = "avx2"))]
+    {
+        use std::arch::x86_64::*;
+        out.reserve(LANES);
+        let perm = U8::from(LEFT_PACK[bits as usize]);
+        // SAFETY: as in `compact_into`.
+        unsafe {
+            let packed = _mm256_permutevar8x32_epi32(__m256i::from(v), __m256i::from(perm));
+            _mm256_storeu_si256(out.as_mut_ptr().add(out.len()).cast::<__m256i>(), packed);
+            out.set_len(out.len() + n);
+        }
+    }
+    #[cfg(not(all(target_arch = "x86_64", target_feature = "avx2")))]
+    {
+        let a = v.to_array();
+        for_each_lane(bits, |lane| out.push(a[lane]));
+    }
+    n
 }
 
 /// Loads lanes `start..start + LANES` of `src` (padding past the end with `fill`) and returns the
@@ -479,6 +547,97 @@ pub fn gather8(src: &[f32], idx: U8) -> F8 {
     {
         let i = idx.to_array();
         F8::new(std::array::from_fn(|k| src[i[k] as usize]))
+    }
+}
+
+/// The 32-byte rows `rows[idx[i]]` of eight lanes, transposed: vector `k` holds word `k` of
+/// every lane's row. Where AVX2 is enabled that is eight 256-bit loads and an 8×8 transpose (24
+/// shuffles) instead of one gather per word: on AMD Zen 3 a gather of eight lanes is microcoded
+/// and waited on for about as long as the rest of a grid step (see `grid::SphereGrid::
+/// test_cells`, where this replaced five to seven gathers per step). Indices past the end are
+/// clamped to the last row, as in `gather8`. `rows` must not be empty.
+#[inline(always)]
+pub fn load_rows8(rows: &[[u32; 8]], idx: U8) -> [U8; 8] {
+    assert!(!rows.is_empty(), "load from an empty slice");
+    let idx = idx
+        .min(u_splat((rows.len() - 1).min(u32::MAX as usize) as u32))
+        .to_array();
+    #[cfg(all(target_arch = "x86_64", target_feature = "avx2"))]
+    {
+        use std::arch::x86_64::*;
+        // SAFETY: every index is clamped into `rows` above, each row is 32 readable bytes
+        // (`loadu` needs no alignment), and AVX2 is enabled for this build.
+        unsafe {
+            let row = |i: usize| {
+                _mm256_castsi256_ps(_mm256_loadu_si256(
+                    rows.as_ptr().add(idx[i] as usize).cast::<__m256i>(),
+                ))
+            };
+            let (r0, r1, r2, r3) = (row(0), row(1), row(2), row(3));
+            let (r4, r5, r6, r7) = (row(4), row(5), row(6), row(7));
+            // Pairs of rows interleaved, then quadruples, then the 128-bit halves swapped in.
+            let (t0, t1) = (_mm256_unpacklo_ps(r0, r1), _mm256_unpackhi_ps(r0, r1));
+            let (t2, t3) = (_mm256_unpacklo_ps(r2, r3), _mm256_unpackhi_ps(r2, r3));
+            let (t4, t5) = (_mm256_unpacklo_ps(r4, r5), _mm256_unpackhi_ps(r4, r5));
+            let (t6, t7) = (_mm256_unpacklo_ps(r6, r7), _mm256_unpackhi_ps(r6, r7));
+            let q0 = _mm256_shuffle_ps::<0x44>(t0, t2);
+            let q1 = _mm256_shuffle_ps::<0xEE>(t0, t2);
+            let q2 = _mm256_shuffle_ps::<0x44>(t1, t3);
+            let q3 = _mm256_shuffle_ps::<0xEE>(t1, t3);
+            let q4 = _mm256_shuffle_ps::<0x44>(t4, t6);
+            let q5 = _mm256_shuffle_ps::<0xEE>(t4, t6);
+            let q6 = _mm256_shuffle_ps::<0x44>(t5, t7);
+            let q7 = _mm256_shuffle_ps::<0xEE>(t5, t7);
+            let word = |v: __m256| U8::from(_mm256_castps_si256(v));
+            [
+                word(_mm256_permute2f128_ps::<0x20>(q0, q4)),
+                word(_mm256_permute2f128_ps::<0x20>(q1, q5)),
+                word(_mm256_permute2f128_ps::<0x20>(q2, q6)),
+                word(_mm256_permute2f128_ps::<0x20>(q3, q7)),
+                word(_mm256_permute2f128_ps::<0x31>(q0, q4)),
+                word(_mm256_permute2f128_ps::<0x31>(q1, q5)),
+                word(_mm256_permute2f128_ps::<0x31>(q2, q6)),
+                word(_mm256_permute2f128_ps::<0x31>(q3, q7)),
+            ]
+        }
+    }
+    #[cfg(not(all(target_arch = "x86_64", target_feature = "avx2")))]
+    {
+        std::array::from_fn(|k| U8::new(std::array::from_fn(|i| rows[idx[i] as usize][k])))
+    }
+}
+
+/// `load_rows8` for 16-byte rows of `f32`: vector `k` holds element `k` of every lane's row
+/// (eight 128-bit loads and a 4×4 transpose in each half where AVX2 is enabled).
+#[inline(always)]
+pub fn load_rows4(rows: &[[f32; 4]], idx: U8) -> [F8; 4] {
+    assert!(!rows.is_empty(), "load from an empty slice");
+    let idx = idx
+        .min(u_splat((rows.len() - 1).min(u32::MAX as usize) as u32))
+        .to_array();
+    #[cfg(all(target_arch = "x86_64", target_feature = "avx2"))]
+    {
+        use std::arch::x86_64::*;
+        // SAFETY: as in `load_rows8`; each row is 16 readable bytes.
+        unsafe {
+            let row = |i: usize| _mm_loadu_ps(rows.as_ptr().add(idx[i] as usize).cast::<f32>());
+            // Lane i's row in the low half, lane i + 4's in the high half.
+            let pair =
+                |i: usize| _mm256_insertf128_ps::<1>(_mm256_castps128_ps256(row(i)), row(i + 4));
+            let (r0, r1, r2, r3) = (pair(0), pair(1), pair(2), pair(3));
+            let (t0, t1) = (_mm256_unpacklo_ps(r0, r1), _mm256_unpackhi_ps(r0, r1));
+            let (t2, t3) = (_mm256_unpacklo_ps(r2, r3), _mm256_unpackhi_ps(r2, r3));
+            [
+                F8::from(_mm256_shuffle_ps::<0x44>(t0, t2)),
+                F8::from(_mm256_shuffle_ps::<0xEE>(t0, t2)),
+                F8::from(_mm256_shuffle_ps::<0x44>(t1, t3)),
+                F8::from(_mm256_shuffle_ps::<0xEE>(t1, t3)),
+            ]
+        }
+    }
+    #[cfg(not(all(target_arch = "x86_64", target_feature = "avx2")))]
+    {
+        std::array::from_fn(|k| F8::new(std::array::from_fn(|i| rows[idx[i] as usize][k])))
     }
 }
 

@@ -925,3 +925,68 @@ fn norm2_minus_sq_is_bit_identical_to_the_scalar_and_correctly_rounded() {
     let naive = black_box(10001.0f32) * 10001.0 - 1e4 * 1e4;
     assert_eq!(naive, 20000.0, "the cancellation it guards against");
 }
+
+#[test]
+fn compact_into_u_appends_selected_lanes_in_order() {
+    let mut rng = Rng::new(26);
+    for bits in 0..512u32 {
+        // Bits above the eighth are not lanes and must be ignored.
+        let v: [u32; LANES] = std::array::from_fn(|_| rng.next_u32());
+        let prefix: Vec<u32> = (0..(bits % 3)).map(|_| rng.next_u32()).collect();
+        let mut out = prefix.clone();
+        let n = compact_into_u(U8::from(v), bits, &mut out);
+        let want: Vec<u32> = prefix
+            .iter()
+            .copied()
+            .chain((0..LANES).filter(|&l| bits & (1 << l) != 0).map(|l| v[l]))
+            .collect();
+        assert_eq!(
+            n,
+            (bits & 0xff).count_ones() as usize,
+            "count for {bits:#011b}"
+        );
+        assert_eq!(out, want, "compact_into_u({bits:#011b})");
+    }
+}
+
+/// `load_rows8`/`load_rows4` transpose the rows the lanes name, clamping past-the-end indices
+/// to the last row, exactly as a per-word `gather8_u`/`gather8` of the same rows does.
+#[test]
+fn load_rows_transposes_the_named_rows() {
+    let mut rng = Rng::new(27);
+    for len in [1usize, 2, 7, 64] {
+        let rows8: Vec<[u32; 8]> = (0..len)
+            .map(|_| std::array::from_fn(|_| rng.next_u32()))
+            .collect();
+        let rows4: Vec<[f32; 4]> = (0..len)
+            .map(|_| std::array::from_fn(|_| any_f32(&mut rng)))
+            .collect();
+        for _ in 0..50 {
+            let idx: [u32; LANES] = std::array::from_fn(|_| match rng.next_u32() % 4 {
+                0 => u32::MAX - rng.next_u32() % 3,
+                1 => len as u32 + rng.next_u32() % 5,
+                _ => rng.next_u32() % len as u32,
+            });
+            let clamp = |i: u32| (i as usize).min(len - 1);
+            let got8 = load_rows8(&rows8, U8::from(idx));
+            let got4 = load_rows4(&rows4, U8::from(idx));
+            for lane in 0..LANES {
+                let r = clamp(idx[lane]);
+                for k in 0..8 {
+                    assert_eq!(
+                        got8[k].to_array()[lane],
+                        rows8[r][k],
+                        "rows8 word {k} lane {lane}"
+                    );
+                }
+                for k in 0..4 {
+                    assert_eq!(
+                        to_array(got4[k])[lane].to_bits(),
+                        rows4[r][k].to_bits(),
+                        "rows4 element {k} lane {lane}"
+                    );
+                }
+            }
+        }
+    }
+}
