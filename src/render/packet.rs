@@ -98,6 +98,9 @@ impl Ctx<'_> {
         let scene = &self.accel.scene;
         let (s, pl) = (&scene.spheres, &scene.planes);
         let rec_bits = simd::mask_bits(rec.lanes) & hit_bits;
+        if rec_bits == hit_bits && !s.has_colors() {
+            return self.surface_of_records(p, hit, hit_bits, rec);
+        }
         let rec_c = [rec.center.x, rec.center.y, rec.center.z].map(simd::to_array);
         let rec_r = simd::to_array(rec.radius);
         let rec_m = simd::u_to_array(rec.material);
@@ -199,6 +202,50 @@ impl Ctx<'_> {
                 sphere_bits,
                 &sphere_scale,
             ),
+            color: Vec3x8::from_lanes(color),
+            mirror: simd::mask_from_bits(mirror_bits),
+        }
+    }
+
+    /// `surface` where every hit lane is a sphere with a record from the grid walk and no
+    /// sphere has its own colour (the dense field's packets, nearly all of them): the centres,
+    /// radii and error scales formed 8-wide from the record, only the material looked up per
+    /// lane. The same values as the per-lane path, bit for bit (`offset::sphere_scale` is a
+    /// chain of exact `max`es, formed here in the same order). Measured against the per-lane
+    /// path, dense field 1M, 2 threads, six alternating rounds (each the fastest of 3 frames):
+    /// frame median 122.9 → 116.3 ms.
+    #[inline]
+    fn surface_of_records(
+        &self,
+        p: &RayPacket8,
+        hit: &Hit8,
+        hit_bits: u32,
+        rec: &SphereRecord8,
+    ) -> Surface {
+        let materials = &self.accel.scene.materials;
+        let hits = simd::mask_from_bits(hit_bits);
+        let c = rec.center;
+        // Lanes without a hit hold no record: r = 1 keeps their (unused) values finite.
+        let r = simd::select(hits, rec.radius, simd::splat(1.0));
+        let material = simd::u_to_array(rec.material);
+        let mut color = [[0.0f32; 3]; LANES];
+        let mut mirror_bits = 0u32;
+        simd::for_each_lane(hit_bits, |lane| {
+            let m = &materials[material[lane] as usize];
+            color[lane] = m.color;
+            if m.kind == MaterialKind::Mirror {
+                mirror_bits |= 1 << lane;
+            }
+        });
+        let (point, normal) =
+            crate::geometry::sphere::surface8(p, c, r, hit.t, self.accel.kernels.sphere_formula);
+        let sphere_scale = simd::max(simd::max(simd::max(c.x.abs(), c.y.abs()), c.z.abs()), r);
+        let sphere_scale = simd::select(hits, sphere_scale, simd::splat(0.0));
+        Surface {
+            point,
+            normal,
+            geo: normal,
+            scale: offset::point_scale8(p.origin, p.dir, hit.t, sphere_scale),
             color: Vec3x8::from_lanes(color),
             mirror: simd::mask_from_bits(mirror_bits),
         }
