@@ -154,8 +154,11 @@ impl Spheres {
     /// Reorders every array so that new index `k` holds old index `order[k]`.
     pub fn permute(&mut self, order: &[u32]) {
         debug_assert_eq!(order.len(), self.len());
-        fn gather<T: Copy>(v: &[T], order: &[u32]) -> Vec<T> {
-            order.iter().map(|&i| v[i as usize]).collect()
+        // In parallel: the gathers are random reads (one cache miss each), 14 ms serially for the
+        // dense field's 1M spheres on the AMD EPYC machine, part of the BVH build's time.
+        fn gather<T: Copy + Send + Sync>(v: &[T], order: &[u32]) -> Vec<T> {
+            use rayon::prelude::*;
+            order.par_iter().map(|&i| v[i as usize]).collect()
         }
         self.cx = gather(&self.cx, order);
         self.cy = gather(&self.cy, order);
