@@ -229,54 +229,9 @@ impl SphereGrid {
         // Each sphere's cell range, computed once (in parallel) for the count and the fill.
         let spans: Vec<([u32; 3], [u32; 3])> =
             small.par_iter().map(|&i| span(i as usize)).collect();
-        let id = |x: u32, y: u32, z: u32| (x + dims[0] * (y + dims[1] * z)) as usize;
         let cells = (dims[0] * dims[1] * dims[2]) as usize;
-        let mut count = vec![0u32; cells + 1];
-        let mut entries = 0usize;
-        for (lo, hi) in &spans {
-            for z in lo[2]..=hi[2] {
-                for y in lo[1]..=hi[1] {
-                    for x in lo[0]..=hi[0] {
-                        count[id(x, y, z)] += 1;
-                        entries += 1;
-                    }
-                }
-            }
-        }
-        if entries as f32 > rule.max_entries_per_sphere * small.len() as f32 {
-            return None;
-        }
-        // Exclusive prefix sum: `start[c]` is where cell `c`'s entries begin.
-        let mut start = count;
-        let mut acc = 0u32;
-        for c in start.iter_mut() {
-            let k = *c;
-            *c = acc;
-            acc += k;
-        }
-        let mut fill = start.clone();
-        let mut items = vec![0u32; entries];
-        // Spheres in increasing index order within each cell.
-        for (&i, (lo, hi)) in small.iter().zip(&spans) {
-            for z in lo[2]..=hi[2] {
-                for y in lo[1]..=hi[1] {
-                    for x in lo[0]..=hi[0] {
-                        let c = id(x, y, z);
-                        items[fill[c] as usize] = i;
-                        fill[c] += 1;
-                    }
-                }
-            }
-        }
-        // Cell `c`'s further spheres start at `more_start[c]` in the overflow arrays.
-        let more_start: Vec<u32> = start
-            .windows(2)
-            .scan(0u32, |acc, w| {
-                let first = *acc;
-                *acc += (w[1] - w[0]).saturating_sub(1);
-                Some(first)
-            })
-            .collect();
+        let (start, items, more_start, entries) =
+            sort_by_cell(&small, &spans, dims, rule.max_entries_per_sphere)?;
         let record = |c: usize| {
             let (a, b) = (start[c] as usize, start[c + 1] as usize);
             let mut w = [0u32; 8];
@@ -296,13 +251,17 @@ impl SphereGrid {
         };
         // Huge pages: see `huge` (measured there).
         let records = crate::huge::collect(cells, record);
-        let further: Vec<u32> = (0..cells)
-            .flat_map(|c| {
-                items[start[c] as usize..start[c + 1] as usize]
-                    .iter()
-                    .skip(1)
+        // Every cell's entries after its first, in cell order; blocks of cells in parallel.
+        let further: Vec<u32> = (0..cells.div_ceil(SORT_BLOCK))
+            .into_par_iter()
+            .flat_map_iter(|b| {
+                (b * SORT_BLOCK..((b + 1) * SORT_BLOCK).min(cells)).flat_map(|c| {
+                    items[start[c] as usize..start[c + 1] as usize]
+                        .iter()
+                        .skip(1)
+                        .copied()
+                })
             })
-            .copied()
             .collect();
         let more_spheres = further
             .par_iter()
@@ -311,8 +270,11 @@ impl SphereGrid {
                 [x, y, z, s.r[i as usize]]
             })
             .collect();
-        let more_ids = further.iter().map(|&i| prim_id::SPHERE | i).collect();
-        let more_materials = further.iter().map(|&i| s.material[i as usize]).collect();
+        let more_ids = further.par_iter().map(|&i| prim_id::SPHERE | i).collect();
+        let more_materials = further
+            .par_iter()
+            .map(|&i| s.material[i as usize])
+            .collect();
         Some(SphereGrid {
             bounds,
             dims,
@@ -662,6 +624,138 @@ impl SphereGrid {
         }
         blocked
     }
+}
+
+/// Cells per block of `sort_by_cell`'s prefix pass and of the overflow gather.
+const SORT_BLOCK: usize = 1 << 14;
+
+/// The cell entries of `SphereGrid::build`, sorted by cell: `start` (`cells + 1` offsets into
+/// `items`), `items` (sphere indices, increasing within a cell), `more_start` (where each cell's
+/// second and later spheres start in the overflow arrays) and the entry count.
+type CellEntries = (Vec<u32>, Vec<u32>, Vec<u32>, usize);
+
+/// A pointer that threads may share to write disjoint elements of one array.
+struct SharedOut(*mut u32);
+// SAFETY: only used by `sort_by_cell`, whose threads write disjoint elements.
+unsafe impl Sync for SharedOut {}
+
+/// Counting sort of the spheres `small` (in increasing index order) into the cells their spans
+/// (`lo..=hi` per axis) cover, or `None` when they make more than `max_entries_per_sphere`
+/// entries per sphere. In parallel over chunks of spheres: each chunk counts its entries per
+/// cell into its own array; a prefix over cells (and within a cell over the chunks, in chunk
+/// order) turns the counts into each chunk's write offsets; each chunk then fills its entries.
+/// Chunks are consecutive runs of `small`, so a cell's spheres come out in increasing index
+/// whatever the chunk count, as the serial count-and-fill made them.
+fn sort_by_cell(
+    small: &[u32],
+    spans: &[([u32; 3], [u32; 3])],
+    dims: [u32; 3],
+    max_entries_per_sphere: f32,
+) -> Option<CellEntries> {
+    let cells = (dims[0] * dims[1] * dims[2]) as usize;
+    let id = |x: u32, y: u32, z: u32| (x + dims[0] * (y + dims[1] * z)) as usize;
+    // One chunk per thread: each costs a count array of 4 bytes per cell.
+    let per = small
+        .len()
+        .div_ceil(rayon::current_num_threads().clamp(1, 8))
+        .max(1);
+    let mut counts: Vec<(Vec<u32>, usize)> = spans
+        .par_chunks(per)
+        .map(|chunk| {
+            let mut count = vec![0u32; cells];
+            let mut entries = 0usize;
+            for (lo, hi) in chunk {
+                for z in lo[2]..=hi[2] {
+                    for y in lo[1]..=hi[1] {
+                        for x in lo[0]..=hi[0] {
+                            count[id(x, y, z)] += 1;
+                            entries += 1;
+                        }
+                    }
+                }
+            }
+            (count, entries)
+        })
+        .collect();
+    let entries: usize = counts.iter().map(|c| c.1).sum();
+    if entries as f32 > max_entries_per_sphere * small.len() as f32 {
+        return None;
+    }
+    // The prefix in blocks of cells: each block's totals (entries, and entries beyond a cell's
+    // first), a scan of those for each block's base, then each block's prefix from its base.
+    let block_totals: Vec<(u32, u32)> = (0..cells.div_ceil(SORT_BLOCK))
+        .into_par_iter()
+        .map(|b| {
+            let (mut all, mut more) = (0u32, 0u32);
+            for c in b * SORT_BLOCK..((b + 1) * SORT_BLOCK).min(cells) {
+                let k: u32 = counts.iter().map(|(count, _)| count[c]).sum();
+                all += k;
+                more += k.saturating_sub(1);
+            }
+            (all, more)
+        })
+        .collect();
+    let bases: Vec<(u32, u32)> = block_totals
+        .iter()
+        .scan((0u32, 0u32), |acc, &(all, more)| {
+            let base = *acc;
+            *acc = (acc.0 + all, acc.1 + more);
+            Some(base)
+        })
+        .collect();
+    let mut start = vec![0u32; cells];
+    let mut more_start = vec![0u32; cells];
+    // Block `b`'s slice of every chunk's counts, which the prefix overwrites with offsets.
+    let mut offsets: Vec<Vec<&mut [u32]>> = (0..bases.len()).map(|_| Vec::new()).collect();
+    for (count, _) in counts.iter_mut() {
+        for (b, block) in count.chunks_mut(SORT_BLOCK).enumerate() {
+            offsets[b].push(block);
+        }
+    }
+    offsets
+        .par_iter_mut()
+        .zip(start.par_chunks_mut(SORT_BLOCK))
+        .zip(more_start.par_chunks_mut(SORT_BLOCK))
+        .zip(bases.par_iter())
+        .for_each(|(((offsets, start), more_start), &(mut acc, mut more))| {
+            for c in 0..start.len() {
+                start[c] = acc;
+                more_start[c] = more;
+                let first = acc;
+                for chunk in offsets.iter_mut() {
+                    let k = chunk[c];
+                    chunk[c] = acc;
+                    acc += k;
+                }
+                more += (acc - first).saturating_sub(1);
+            }
+        });
+    drop(offsets);
+    start.push(entries as u32);
+    let mut items = vec![0u32; entries];
+    let out = SharedOut(items.as_mut_ptr());
+    let out = &out;
+    small
+        .par_chunks(per)
+        .zip(spans.par_chunks(per))
+        .zip(counts.par_iter_mut())
+        .for_each(|((ids, chunk), (fill, _))| {
+            for (&i, (lo, hi)) in ids.iter().zip(chunk) {
+                for z in lo[2]..=hi[2] {
+                    for y in lo[1]..=hi[1] {
+                        for x in lo[0]..=hi[0] {
+                            let c = id(x, y, z);
+                            // SAFETY: `fill[c]` runs over this chunk's own offsets of cell `c`
+                            // (disjoint from every other chunk's and cell's, all below
+                            // `entries`), and `items` outlives the loop.
+                            unsafe { *out.0.add(fill[c] as usize) = i };
+                            fill[c] += 1;
+                        }
+                    }
+                }
+            }
+        });
+    Some((start, items, more_start, entries))
 }
 
 /// Eight lanes' DDA state: per axis the cell index (as `f32`, exact below 2²⁴), the step (±1)
