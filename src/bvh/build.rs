@@ -4,8 +4,7 @@
 //! Primitive references are partitioned in place, so a subtree owns a contiguous range of them;
 //! each subtree also owns a disjoint range of a sparse node array (a node with `n` primitives has at
 //! most `2n − 2` descendants), so subtrees build in parallel without locks. A final pass compacts
-//! the sparse array into depth-first order with sibling pairs adjacent; it knows every subtree's
-//! node count (recorded by the build), so it too runs over subtrees in parallel.
+//! the sparse array into depth-first order with sibling pairs adjacent.
 
 use super::{Bvh, Node};
 use crate::geometry::aabb::Aabb;
@@ -170,12 +169,14 @@ impl BinMap {
     /// Whether `bin(p) < split` (for `1 ≤ split < BINS`), by one float comparison: with `x` the
     /// scaled position, `min(x as usize, BINS − 1) < split` ⇔ `x as usize < split` ⇔ `x < split`
     /// for `x ≥ 0`, and negative and NaN `x` (bin 0) satisfy `!(x >= split)` too. So the
-    /// partition sends every primitive to the side its bin says, and the tree is unchanged.
+    /// partition sends every primitive to the side its bin says, and the tree is unchanged
+    /// (checked: the same nodes and leaf order, bit for bit, on the dense field).
     ///
     /// Why: the saturating `as usize` conversion is a compare, a convert and a fix-up per
-    /// primitive in the partition loop, the build's hottest. Measured in the partition-and-bin
-    /// recursion alone (the machine shared with a compile), dense field 1M, 2 threads, 3
-    /// alternating rounds: median 414 → 364 ms.
+    /// primitive in the partition loop, the build's hottest (43% of `build_rec`'s samples).
+    /// Measured in the partition-and-bin recursion alone, dense field 1M, 2 threads, 3
+    /// alternating rounds in each of two sessions (the machine shared with compiles and
+    /// benchmarks): median 414 → 364 ms and 210 → 185 ms.
     #[inline]
     fn goes_left(&self, p: &PrimRef, split: f32) -> bool {
         let c2 = p.min[self.axis] + p.max[self.axis];
@@ -185,10 +186,11 @@ impl BinMap {
 
 /// Tried: four interleaved bin sets (primitive `k` into set `k mod 4`, merged at the end), so
 /// that consecutive primitives in one bin do not wait on each other's store to the bin's box:
-/// recursion 362 → 368 ms (dense field 1M, 2 threads, 3 alternating rounds); not kept. Also
-/// tried: binning the children inside the parent's partition loop (their bin maps follow from
-/// the split's boxes, so the bins are the same), saving a pass over the primitives per level:
-/// 414 → 475 ms; not kept (the loop's extra work cost more than the pass it saved).
+/// recursion 364 → 368 ms and 185 → 185 ms (dense field 1M, 2 threads, 3 alternating rounds,
+/// two sessions); not kept. Also tried: binning the children inside the parent's partition loop
+/// (their bin maps follow from the split's boxes, so the bins are the same), saving a pass over
+/// the primitives per level: 414 → 475 ms and 210 → 251 ms; not kept (the loop's extra work
+/// cost more than the pass it saved).
 fn bin_serial(prims: &[PrimRef], map: &BinMap) -> Bins {
     let mut bins = Bins::empty();
     for p in prims {
@@ -302,27 +304,20 @@ struct Ctx {
     params: BuildParams,
 }
 
-/// A subtree's share of the sparse node array (for its descendants), and beside it the
-/// descendant count of each of those nodes (written for interior nodes' children, read by
-/// `compact`).
-struct Region<'a> {
-    nodes: &'a mut [Node],
-    sizes: &'a mut [u32],
-    /// The sparse index of `nodes[0]`.
-    base: u32,
-}
-
 /// Builds the subtree of `prims` (which start at primitive index `first`) into `node`, using
-/// `region` for its descendants. Returns the subtree's depth and its number of descendants.
+/// `region` (whose first element is sparse node index `region_base`) for its descendants.
+/// Returns the subtree's depth.
+#[allow(clippy::too_many_arguments)]
 fn build_rec(
     ctx: &Ctx,
     prims: &mut [PrimRef],
     first: u32,
     node: &mut Node,
     bounds: Box4,
-    region: Region,
+    region: &mut [Node],
+    region_base: u32,
     depth: u32,
-) -> (u32, u32) {
+) -> u32 {
     let n = prims.len();
     let aabb = bounds.to_aabb();
     node.min = aabb.min;
@@ -330,7 +325,7 @@ fn build_rec(
     let make_leaf = |node: &mut Node| {
         node.left_first = first;
         node.count = n as u32;
-        (1, 0)
+        1
     };
     if n <= 1 {
         return make_leaf(node);
@@ -377,106 +372,70 @@ fn build_rec(
     };
     let nr = n - nl;
 
-    node.left_first = region.base;
+    node.left_first = region_base;
     node.count = 0;
-    let (pair, rest) = region.nodes.split_at_mut(2);
+    let (pair, rest) = region.split_at_mut(2);
     let (left_region, rest) = rest.split_at_mut(2 * (nl - 1));
     let right_region = &mut rest[..2 * (nr - 1)];
-    let (size_pair, rest) = region.sizes.split_at_mut(2);
-    let (left_sizes, rest) = rest.split_at_mut(2 * (nl - 1));
-    let right_sizes = &mut rest[..2 * (nr - 1)];
     let (left_node, right_node) = pair.split_at_mut(1);
     let (left_prims, right_prims) = prims.split_at_mut(nl);
-    let left_base = region.base + 2;
-    let left = Region {
-        nodes: left_region,
-        sizes: left_sizes,
-        base: left_base,
-    };
-    let right = Region {
-        nodes: right_region,
-        sizes: right_sizes,
-        base: left_base + 2 * (nl as u32 - 1),
-    };
+    let left_base = region_base + 2;
+    let right_base = left_base + 2 * (nl as u32 - 1);
+    let left_first = first;
     let right_first = first + nl as u32;
-    let build_left = move || {
-        build_rec(
-            ctx,
-            left_prims,
-            first,
-            &mut left_node[0],
-            lb,
-            left,
-            depth + 1,
+
+    let (dl, dr) = if n > PARALLEL_SUBTREE {
+        rayon::join(
+            || {
+                build_rec(
+                    ctx,
+                    left_prims,
+                    left_first,
+                    &mut left_node[0],
+                    lb,
+                    left_region,
+                    left_base,
+                    depth + 1,
+                )
+            },
+            || {
+                build_rec(
+                    ctx,
+                    right_prims,
+                    right_first,
+                    &mut right_node[0],
+                    rb,
+                    right_region,
+                    right_base,
+                    depth + 1,
+                )
+            },
+        )
+    } else {
+        (
+            build_rec(
+                ctx,
+                left_prims,
+                left_first,
+                &mut left_node[0],
+                lb,
+                left_region,
+                left_base,
+                depth + 1,
+            ),
+            build_rec(
+                ctx,
+                right_prims,
+                right_first,
+                &mut right_node[0],
+                rb,
+                right_region,
+                right_base,
+                depth + 1,
+            ),
         )
     };
-    let build_right = move || {
-        build_rec(
-            ctx,
-            right_prims,
-            right_first,
-            &mut right_node[0],
-            rb,
-            right,
-            depth + 1,
-        )
-    };
-    let ((dl, sl), (dr, sr)) = if n > PARALLEL_SUBTREE {
-        rayon::join(build_left, build_right)
-    } else {
-        (build_left(), build_right())
-    };
-    size_pair[0] = sl;
-    size_pair[1] = sr;
-    (1 + dl.max(dr), 2 + sl + sr)
-}
-
-/// Subtrees with more descendants than this are compacted on two threads.
-const PARALLEL_COMPACT: usize = 8192;
-
-/// Writes the sibling pair at sparse index `l` and all their descendants into `out` (whose first
-/// slot is compact index `base`) in depth-first order: the pair, the left child's descendants,
-/// then the right child's. `sizes` gives each sparse node's descendant count, so each side's
-/// slice is known before either is written and the two go in parallel.
-///
-/// Why: the serial walk (a stack over the sparse array) took 21 ms for the dense field's 355k
-/// nodes, about one cache miss per node; the layout it produced is the same.
-fn compact(sparse: &[Node], sizes: &[u32], l: usize, out: &mut [Node], base: u32) {
-    let (pair, rest) = out.split_at_mut(2);
-    pair[0] = sparse[l];
-    pair[1] = sparse[l + 1];
-    let (sl, sr) = (sizes[l] as usize, sizes[l + 1] as usize);
-    let (left_out, rest) = rest.split_at_mut(sl);
-    let right_out = &mut rest[..sr];
-    let (left_base, right_base) = (base + 2, base + 2 + sl as u32);
-    let (left, right) = pair.split_at_mut(1);
-    let (left, right) = (&mut left[0], &mut right[0]);
-    let left_children = (!left.is_leaf()).then(|| {
-        let l = left.left_first as usize;
-        left.left_first = left_base;
-        l
-    });
-    let right_children = (!right.is_leaf()).then(|| {
-        let l = right.left_first as usize;
-        right.left_first = right_base;
-        l
-    });
-    let mut go_left = move || {
-        if let Some(l) = left_children {
-            compact(sparse, sizes, l, left_out, left_base);
-        }
-    };
-    let mut go_right = move || {
-        if let Some(l) = right_children {
-            compact(sparse, sizes, l, right_out, right_base);
-        }
-    };
-    if sl + sr > PARALLEL_COMPACT {
-        rayon::join(go_left, go_right);
-    } else {
-        go_left();
-        go_right();
-    }
+    1 + dl.max(dr)
 }
 
 /// Builds a BVH over primitives with the given boxes. Returns the BVH and the permutation into
@@ -514,31 +473,35 @@ pub fn build_with(
     };
     let ctx = Ctx { params };
     let mut sparse = zeroed_nodes(2 * n - 1);
-    // Zero pages, faulted in lazily like `sparse`'s (only the slots in use are written).
-    let mut sizes = vec![0u32; 2 * n - 1];
     let (root, region) = sparse.split_at_mut(1);
-    let region = Region {
-        nodes: region,
-        sizes: &mut sizes[1..],
-        base: 1,
-    };
-    let (depth, descendants) = build_rec(&ctx, &mut prims, 0, &mut root[0], root_bounds, region, 1);
+    let depth = build_rec(&ctx, &mut prims, 0, &mut root[0], root_bounds, region, 1, 1);
     let order: Vec<u32> = prims.par_iter().map(PrimRef::id).collect();
     drop(prims);
 
     // Compact the sparse array into depth-first order: root at 0, a padding slot at 1, then
     // sibling pairs at even indices (so each pair is one cache line in `Bvh`).
-    let mut nodes = vec![Node::EMPTY; 2 + descendants as usize];
-    nodes[0] = sparse[0];
-    if !nodes[0].is_leaf() {
-        nodes[0].left_first = 2;
-        compact(
-            &sparse,
-            &sizes,
-            sparse[0].left_first as usize,
-            &mut nodes[2..],
-            2,
-        );
+    //
+    // Tried: the build recording each subtree's node count (in an array beside the sparse
+    // one), so that this pass splits into the two subtrees' output ranges and runs them with
+    // `rayon::join` (same layout, bit for bit). This walk took 24.6/25.4 ms → 25.8/22.6 ms (dense
+    // field 1M, 355k nodes, 2 threads, medians of 4 and 3 alternating rounds in two sessions):
+    // no clear gain for the extra machinery; not kept. It is about one cache miss per node.
+    let mut nodes = Vec::with_capacity(n);
+    nodes.push(sparse[0]);
+    nodes.push(Node::EMPTY);
+    let mut stack = vec![0usize];
+    while let Some(out) = stack.pop() {
+        let node = nodes[out];
+        if node.is_leaf() {
+            continue;
+        }
+        let l = node.left_first as usize;
+        let new_l = nodes.len();
+        nodes.push(sparse[l]);
+        nodes.push(sparse[l + 1]);
+        nodes[out].left_first = new_l as u32;
+        stack.push(new_l + 1);
+        stack.push(new_l);
     }
     drop(sparse);
     (Bvh::from_nodes(&nodes, depth, n), order)
