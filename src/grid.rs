@@ -646,6 +646,14 @@ unsafe impl Sync for SharedOut {}
 /// order) turns the counts into each chunk's write offsets; each chunk then fills its entries.
 /// Chunks are consecutive runs of `small`, so a cell's spheres come out in increasing index
 /// whatever the chunk count, as the serial count-and-fill made them.
+///
+/// Why: the serial count and fill were most of the grid build. Measured, dense field 1M, 2
+/// threads, alternating with the serial version in one binary: this sort 47.1 → 29.4 ms and
+/// 39.9 → 32.7 ms (medians of 3 and 4 rounds, two sessions); the whole grid build against the
+/// parent commit, 3 alternating rounds each in two sessions: 74.1/91.1/83.2 → 57.6/66.7/66.7 ms
+/// and 88.8/61.1/63.4 → 67.8/55.3/53.9 ms; dense field 100k 8.6/12.7/9.2 → 6.7/6.9/5.6 ms;
+/// million_spheres 85.6/97.4/71.8 → 112.7/73.3/76.1 ms (noise; median 85.6 → 76.1). Costs a
+/// count array of 4 bytes per cell per thread while it runs.
 fn sort_by_cell(
     small: &[u32],
     spans: &[([u32; 3], [u32; 3])],

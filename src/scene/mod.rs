@@ -154,8 +154,9 @@ impl Spheres {
     /// Reorders every array so that new index `k` holds old index `order[k]`.
     pub fn permute(&mut self, order: &[u32]) {
         debug_assert_eq!(order.len(), self.len());
-        // In parallel: the gathers are random reads (one cache miss each), 14 ms serially for the
-        // dense field's 1M spheres on the AMD EPYC machine, part of the BVH build's time.
+        // In parallel: the gathers are random reads (about one cache miss each), and part of
+        // the BVH build's time. Dense field 1M, 2 threads, alternating with the serial gathers:
+        // 21.8 → 19.7 ms and 21.8 → 13.9 ms (medians of 3 and 4 rounds, two sessions).
         fn gather<T: Copy + Send + Sync>(v: &[T], order: &[u32]) -> Vec<T> {
             use rayon::prelude::*;
             order.par_iter().map(|&i| v[i as usize]).collect()
