@@ -457,6 +457,22 @@ impl SphereGrid {
     /// 59–66 ms. A step's time is the wait for its lanes' cell records, one cache line per
     /// lane, whether the lanes are busy or not; a stream's lanes drift apart and share fewer
     /// lines, and the refill costs a gather per ray term. Not kept.
+    ///
+    /// Measured later: the wait is not the records' memory level. With the 1,000,000-sphere
+    /// field (32 MB of records), the 100,000 (3.2 MB) and the 10,000 (0.3 MB, in L2), the
+    /// primary class took the same 86–88 ms (1 thread, one run), though its steps per ray grow
+    /// 0.51 → 0.68; the eight-lane gathers themselves were the cost (see `test_cells`).
+    ///
+    /// Also measured and not kept, with the records already loaded as rows: a leaner DDA (one
+    /// fused multiply-add per axis from a precomputed `cell/d` and `(min + ahead − o)/d`, the
+    /// step's sign from `cell/d`, and lanes stopped by the grid's exit distance instead of
+    /// per-axis index checks): dense field 1M, 2 threads, six alternating rounds (each the
+    /// fastest of 3 frames), frame median 116.2 → 107.0 ms but fastest round 92.2 → 96.8 ms;
+    /// million_spheres 72.9 → 71.5 ms, fastest 58.4 → 67.8 ms. Not clearly faster, and its stop
+    /// rule would have needed its own exactness argument. Walking two packets interleaved, one
+    /// step of each in turn (for more loads in flight), was slower: primary class 55–61 →
+    /// 76–80 ms (three rounds, 2 threads); so was a branch-free step (the hit's record fetched
+    /// once after the walk): frame 124–150 → 151–156 ms.
     #[inline(always)]
     fn walk(&self, p: &RayPacket8, tmax: F8, mut visit: impl FnMut(Mask8, F8, simd::U8) -> Mask8) {
         let (mut dda, enters) = self.dda_start(p.origin, p.dir, tmax);
