@@ -436,7 +436,9 @@ pub fn for_each_lane(mut bits: u32, mut f: impl FnMut(usize)) {
 }
 
 /// For each 8-bit lane mask, the permutation that moves its lanes to the front in lane order
-/// (the rest after them): the table a left-packing store indexes (8 KiB).
+/// (the rest after them): the table a left-packing store indexes (8 KiB). Only the AVX2 path
+/// of `compact_into` uses it.
+#[cfg(all(target_arch = "x86_64", target_feature = "avx2"))]
 static LEFT_PACK: [[u32; LANES]; 256] = {
     let mut t = [[0u32; LANES]; 256];
     let mut m = 0;
