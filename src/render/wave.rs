@@ -52,18 +52,9 @@ impl WaveQueue {
         weight: &Vec3x8,
         pixel: &[u32; LANES],
     ) {
-        for (k, (o, d, w)) in [
-            (origin.x, dir.x, weight.x),
-            (origin.y, dir.y, weight.y),
-            (origin.z, dir.z, weight.z),
-        ]
-        .into_iter()
-        .enumerate()
-        {
-            simd::compact_into(o, bits, &mut self.origin[k]);
-            simd::compact_into(d, bits, &mut self.dir[k]);
-            simd::compact_into(w, bits, &mut self.weight[k]);
-        }
+        compact3(origin, bits, &mut self.origin);
+        compact3(dir, bits, &mut self.dir);
+        compact3(weight, bits, &mut self.weight);
         simd::compact_into_u(simd::U8::from(*pixel), bits, &mut self.pixel);
     }
 
@@ -212,18 +203,9 @@ impl ShadowQueue {
         tmax: F8,
         energy: &Vec3x8,
     ) {
-        for (k, (o, d, e)) in [
-            (origin.x, dir.x, energy.x),
-            (origin.y, dir.y, energy.y),
-            (origin.z, dir.z, energy.z),
-        ]
-        .into_iter()
-        .enumerate()
-        {
-            simd::compact_into(o, lit, &mut self.origin[k]);
-            simd::compact_into(d, lit, &mut self.dir[k]);
-            simd::compact_into(e, lit, &mut self.energy[k]);
-        }
+        compact3(origin, lit, &mut self.origin);
+        compact3(dir, lit, &mut self.dir);
+        compact3(energy, lit, &mut self.energy);
         simd::compact_into(tmax, lit, &mut self.tmax);
         // Lane k's record is `first` plus the number of record lanes below k.
         let rank: [u32; LANES] =
@@ -262,6 +244,14 @@ fn load3(c: &[Vec<f32>; 3], start: usize, fill: f32) -> (Vec3x8, crate::simd::Ma
     let (y, _) = simd::load_packet(&c[1], start, fill);
     let (z, _) = simd::load_packet(&c[2], start, fill);
     (Vec3x8::new(x, y, z), m)
+}
+
+/// Appends the lanes `bits` of `v` to three component arrays (`simd::compact_into`).
+#[inline]
+fn compact3(v: &Vec3x8, bits: u32, out: &mut [Vec<f32>; 3]) {
+    simd::compact_into(v.x, bits, &mut out[0]);
+    simd::compact_into(v.y, bits, &mut out[1]);
+    simd::compact_into(v.z, bits, &mut out[2]);
 }
 
 /// The three components of a `Vec3x8` as lane arrays.

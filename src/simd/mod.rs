@@ -465,33 +465,19 @@ static LEFT_PACK: [[u32; LANES]; 256] = {
 /// change beyond the noise (121.2 → 122.9 ms).
 #[inline]
 pub fn compact_into(v: F8, bits: u32, out: &mut Vec<f32>) -> usize {
-    let bits = bits & 0xff;
-    let n = bits.count_ones() as usize;
-    #[cfg(all(target_arch = "x86_64", target_feature = "avx2"))]
-    {
-        use std::arch::x86_64::*;
-        out.reserve(LANES);
-        let perm = U8::from(LEFT_PACK[bits as usize]);
-        // SAFETY: `reserve` made room for 8 more elements past `len`; the first `n` of them are
-        // written with the selected lanes before `set_len` makes them part of the vector, and
-        // the other stored lanes stay in the spare capacity. AVX2 is enabled for this build.
-        unsafe {
-            let packed = _mm256_permutevar8x32_ps(v.into(), __m256i::from(perm));
-            _mm256_storeu_ps(out.as_mut_ptr().add(out.len()), packed);
-            out.set_len(out.len() + n);
-        }
-    }
-    #[cfg(not(all(target_arch = "x86_64", target_feature = "avx2")))]
-    {
-        let a = v.to_array();
-        for_each_lane(bits, |lane| out.push(a[lane]));
-    }
-    n
+    left_pack(wide::bytemuck::cast(v), bits, out)
 }
 
 /// `compact_into` for `u32` lanes.
 #[inline]
 pub fn compact_into_u(v: U8, bits: u32, out: &mut Vec<u32>) -> usize {
+    left_pack(v, bits, out)
+}
+
+/// `compact_into` for any 4-byte plain-data lane type, the lanes given as their bits.
+#[inline]
+fn left_pack<T: wide::bytemuck::Pod>(v: U8, bits: u32, out: &mut Vec<T>) -> usize {
+    const { assert!(size_of::<T>() == 4) };
     let bits = bits & 0xff;
     let n = bits.count_ones() as usize;
     #[cfg(all(target_arch = "x86_64", target_feature = "avx2"))]
@@ -499,7 +485,10 @@ pub fn compact_into_u(v: U8, bits: u32, out: &mut Vec<u32>) -> usize {
         use std::arch::x86_64::*;
         out.reserve(LANES);
         let perm = U8::from(LEFT_PACK[bits as usize]);
-        // SAFETY: as in `compact_into`.
+        // SAFETY: `reserve` made room for 8 more 4-byte elements past `len`; the first `n` of
+        // them are written with the selected lanes (any bits are a valid `T`: it is `Pod`)
+        // before `set_len` makes them part of the vector, and the other stored lanes stay in
+        // the spare capacity. AVX2 is enabled for this build.
         unsafe {
             let packed = _mm256_permutevar8x32_epi32(__m256i::from(v), __m256i::from(perm));
             _mm256_storeu_si256(out.as_mut_ptr().add(out.len()).cast::<__m256i>(), packed);
@@ -509,7 +498,7 @@ pub fn compact_into_u(v: U8, bits: u32, out: &mut Vec<u32>) -> usize {
     #[cfg(not(all(target_arch = "x86_64", target_feature = "avx2")))]
     {
         let a = v.to_array();
-        for_each_lane(bits, |lane| out.push(a[lane]));
+        for_each_lane(bits, |lane| out.push(wide::bytemuck::cast(a[lane])));
     }
     n
 }
