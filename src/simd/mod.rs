@@ -541,6 +541,15 @@ pub fn gather8(src: &[f32], idx: U8) -> F8 {
     }
 }
 
+/// The lanes' row indices clamped to the last of `len` rows (which must not be zero), as
+/// `load_rows8` and `load_rows4` read them.
+#[inline(always)]
+fn clamped_rows(len: usize, idx: U8) -> [u32; LANES] {
+    assert!(len > 0, "load from an empty slice");
+    idx.min(u_splat((len - 1).min(u32::MAX as usize) as u32))
+        .to_array()
+}
+
 /// The 32-byte rows `rows[idx[i]]` of eight lanes, transposed: vector `k` holds word `k` of
 /// every lane's row. Where AVX2 is enabled that is eight 256-bit loads and an 8×8 transpose (24
 /// shuffles) instead of one gather per word: on AMD Zen 3 a gather of eight lanes is microcoded
@@ -549,10 +558,7 @@ pub fn gather8(src: &[f32], idx: U8) -> F8 {
 /// clamped to the last row, as in `gather8`. `rows` must not be empty.
 #[inline(always)]
 pub fn load_rows8(rows: &[[u32; 8]], idx: U8) -> [U8; 8] {
-    assert!(!rows.is_empty(), "load from an empty slice");
-    let idx = idx
-        .min(u_splat((rows.len() - 1).min(u32::MAX as usize) as u32))
-        .to_array();
+    let idx = clamped_rows(rows.len(), idx);
     #[cfg(all(target_arch = "x86_64", target_feature = "avx2"))]
     {
         use std::arch::x86_64::*;
@@ -602,10 +608,7 @@ pub fn load_rows8(rows: &[[u32; 8]], idx: U8) -> [U8; 8] {
 /// (eight 128-bit loads and a 4×4 transpose in each half where AVX2 is enabled).
 #[inline(always)]
 pub fn load_rows4(rows: &[[f32; 4]], idx: U8) -> [F8; 4] {
-    assert!(!rows.is_empty(), "load from an empty slice");
-    let idx = idx
-        .min(u_splat((rows.len() - 1).min(u32::MAX as usize) as u32))
-        .to_array();
+    let idx = clamped_rows(rows.len(), idx);
     #[cfg(all(target_arch = "x86_64", target_feature = "avx2"))]
     {
         use std::arch::x86_64::*;
