@@ -366,8 +366,8 @@ impl Ctx<'_> {
             stats.shadow_nanos[depth] += t.elapsed().as_nanos() as u64;
         }
         for (i, &p) in q.pixel.iter().enumerate() {
-            let (w, c, s) = (q.weight[i], q.color[i], q.sum[i]);
-            band[p as usize] = std::array::from_fn(|k| w[k] * (c[k] * s[k]));
+            band[p as usize] =
+                std::array::from_fn(|k| q.weight[k][i] * (q.color[k][i] * q.sum[k][i]));
         }
         q.clear();
     }

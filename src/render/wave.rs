@@ -130,10 +130,11 @@ pub struct ShadowQueue {
     pub energy: [Vec<f32>; 3],
     /// The index of the ray's diffuse record.
     pub record: Vec<u32>,
-    /// Per diffuse lane: path weight, surface colour, the sum of visible lights, target pixel.
-    pub weight: Vec<[f32; 3]>,
-    pub color: Vec<[f32; 3]>,
-    pub sum: Vec<[f32; 3]>,
+    /// Per diffuse lane (a record): path weight, surface colour, the sum of visible lights,
+    /// target pixel; components in separate arrays, appended 8 lanes at a time like the rays.
+    pub weight: [Vec<f32>; 3],
+    pub color: [Vec<f32>; 3],
+    pub sum: [Vec<f32>; 3],
     pub pixel: Vec<u32>,
 }
 
@@ -146,9 +147,9 @@ impl ShadowQueue {
             tmax: v(),
             energy: [v(), v(), v()],
             record: Vec::with_capacity(n),
-            weight: Vec::with_capacity(n),
-            color: Vec::with_capacity(n),
-            sum: Vec::with_capacity(n),
+            weight: [v(), v(), v()],
+            color: [v(), v(), v()],
+            sum: [v(), v(), v()],
             pixel: Vec::with_capacity(n),
         }
     }
@@ -159,14 +160,18 @@ impl ShadowQueue {
     }
 
     pub fn clear(&mut self) {
-        for c in [&mut self.origin, &mut self.dir, &mut self.energy] {
+        for c in [
+            &mut self.origin,
+            &mut self.dir,
+            &mut self.energy,
+            &mut self.weight,
+            &mut self.color,
+            &mut self.sum,
+        ] {
             c.iter_mut().for_each(Vec::clear);
         }
         self.tmax.clear();
         self.record.clear();
-        self.weight.clear();
-        self.color.clear();
-        self.sum.clear();
         self.pixel.clear();
     }
 
@@ -179,15 +184,13 @@ impl ShadowQueue {
         color: &Vec3x8,
         pixel: &[u32; LANES],
     ) -> u32 {
-        let first = self.pixel.len() as u32;
-        let (w, c) = (lanes3(weight), lanes3(color));
-        simd::for_each_lane(bits, |lane| {
-            self.weight.push([w[0][lane], w[1][lane], w[2][lane]]);
-            self.color.push([c[0][lane], c[1][lane], c[2][lane]]);
-            self.sum.push([0.0; 3]);
-            self.pixel.push(pixel[lane]);
-        });
-        first
+        let first = self.pixel.len();
+        compact3(weight, bits, &mut self.weight);
+        compact3(color, bits, &mut self.color);
+        simd::compact_into_u(simd::U8::from(*pixel), bits, &mut self.pixel);
+        let records = self.pixel.len();
+        self.sum.iter_mut().for_each(|s| s.resize(records, 0.0));
+        first as u32
     }
 
     /// Queues the shadow rays of the lanes in `lit`, a subset of `records` (the lanes whose
@@ -229,9 +232,9 @@ impl ShadowQueue {
     /// Adds ray `i`'s light to its record's sum (the ray was found unblocked).
     #[inline]
     pub fn add_visible(&mut self, i: usize) {
-        let s = &mut self.sum[self.record[i] as usize];
-        for (k, s) in s.iter_mut().enumerate() {
-            *s += self.energy[k][i];
+        let r = self.record[i] as usize;
+        for k in 0..3 {
+            self.sum[k][r] += self.energy[k][i];
         }
     }
 }
@@ -254,16 +257,6 @@ fn compact3(v: &Vec3x8, bits: u32, out: &mut [Vec<f32>; 3]) {
     simd::compact_into(v.z, bits, &mut out[2]);
 }
 
-/// The three components of a `Vec3x8` as lane arrays.
-#[inline]
-fn lanes3(v: &Vec3x8) -> [[f32; LANES]; 3] {
-    [
-        simd::to_array(v.x),
-        simd::to_array(v.y),
-        simd::to_array(v.z),
-    ]
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -284,6 +277,10 @@ mod tests {
         let first = q.push_records(diffuse, &lane_values, &lane_values, &pixel);
         assert_eq!(first, 2);
         assert_eq!(q.pixel, [100, 101, 101, 102, 104, 105, 107]);
+        // The records' weights and colours are the same lanes' values, in the same order.
+        assert_eq!(q.weight[0], [0.0, 1.0, 1.0, 2.0, 4.0, 5.0, 7.0]);
+        assert_eq!(q.color[0], q.weight[0]);
+        assert_eq!(q.sum[0].len(), 7);
         let tmax = simd::splat(1.0);
         q.push_rays(
             0b0010_0100,
@@ -308,8 +305,7 @@ mod tests {
         for i in 0..q.rays() {
             q.add_visible(i);
         }
-        let sums: Vec<f32> = q.sum.iter().map(|s| s[0]).collect();
-        assert_eq!(sums, [0.0, 0.0, 1.0, 2.0, 0.0, 5.0, 7.0]);
+        assert_eq!(q.sum[0], [0.0, 0.0, 1.0, 2.0, 0.0, 5.0, 7.0]);
         // The packet of the queued rays carries the lanes' values in queue order.
         let p = q.load(0);
         assert_eq!(simd::mask_bits(p.active), 0b1111);
