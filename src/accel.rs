@@ -90,7 +90,9 @@ pub struct Accel {
 /// counting sort, pixel order kept within an octant) measured slower on million_spheres, 2 threads,
 /// same run: frame 56.4 → 60.3 ms, bounce1 25.4 → 21.9 Mrays/s. Within one 16×16 tile the
 /// reflections of neighbouring pixels are already coherent; sorting breaks up the pixel-order
-/// neighbourhoods for little octant gain.
+/// neighbourhoods for little octant gain. With the sphere grid it did not pay either: dense
+/// field 1M, 2 threads, four alternating rounds, frame medians 125.8/95.6/121.5/102.5 →
+/// 122.4/118.3/105.0/105.7 ms, bounce 1 26.4–34.9 → 28.6–38.6 ms.
 pub const SORT_WAVES: bool = false;
 
 /// The default `single_ray_max_lanes`: 0, packets are always traced as packets.

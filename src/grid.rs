@@ -46,7 +46,15 @@ pub struct GridRule {
     /// More cell entries per gridded sphere than this: no grid (the spheres span several cells:
     /// too clustered or too varied in size for a uniform grid).
     pub max_entries_per_sphere: f32,
-    /// Grid cells per gridded sphere.
+    /// Grid cells per gridded sphere: the starting point of `axis_dims`' search, which finds the
+    /// dense field's lattice (one sphere per cell) from 0.5.
+    ///
+    /// Coarser grids (fewer steps, more spheres per step) measured slower: dense field 1M, 2
+    /// threads, one run, 3 frames each: 0.5 → 289×12×289 cells, 1.09 entries per sphere, 0.85
+    /// cells per closest-hit ray, frame median 93.9 ms; 0.25 → 258×12×256, 2.54, 0.76, 143.9
+    /// ms; 0.125 → 201×6×205, 2.13, 0.56, 164.5 ms; 0.0625 → 164×6×161, 1.87, 0.48, 189.9 ms.
+    /// Off the lattice a sphere straddles cells and is tested from each, and a step's extra
+    /// sphere tests (`more_spheres`) cost more than the steps saved.
     pub cells_per_sphere: f32,
 }
 
@@ -290,11 +298,6 @@ impl SphereGrid {
         })
     }
 
-    /// Cells in the grid.
-    pub fn cell_count(&self) -> usize {
-        self.cells.len()
-    }
-
     pub fn bytes(&self) -> usize {
         size_of::<CellRecord>() * self.cells.len()
             + 16 * self.more_spheres.len()
@@ -337,6 +340,11 @@ impl SphereGrid {
         self.walk(p, hit.t, |lanes, t_exit, cell_ids| {
             cells += 1;
             self.test_cells(p, pre, formula, lanes, cell_ids, |t, ids, cand, sphere| {
+                // The branches on `any` here and in `test_cells` stay: updating the hit record
+                // unconditionally (no data-dependent branch per step) measured slower, dense field
+                // 1M, 1 thread, three rounds: primary class 68–71 → 87–90 ms, shadow 22–24 →
+                // 29–30 ms (the record's five vectors then stay live across the walk, and AVX2
+                // has 16 registers).
                 let closer = hit.closer_lanes(t, ids, cand);
                 hit.t = simd::select(closer, t, hit.t);
                 hit.prim = simd::select_u(closer, ids, hit.prim);
@@ -394,6 +402,13 @@ impl SphereGrid {
     /// with the grid in L2 (10,000-sphere field). Dense field 1M, 2 threads, six alternating
     /// rounds (each the fastest of 3 frames): frame median 152.5 → 121.2 ms; 1 thread, three
     /// rounds, primary class 87.6/93.4/118.1 → 85.2/86.7/84.3 ms (images byte-identical).
+    ///
+    /// Measured and not kept: when every active lane's cell is the same, one broadcast load per
+    /// word instead of the eight rows and the transpose (measured together with a bare
+    /// float-to-index conversion in `dda_cell`, four instructions fewer per step). That holds for 21% of the steps on the
+    /// dense field 1M (31% at 100k; counted over a frame), and it was no faster: 1 thread, three
+    /// rounds, primary class 71.3/72.2/72.1 → 71.2/73.5/(a disturbed round) ms; 2 threads, five
+    /// rounds, frame median 106.8 → 106.3 ms. The transpose is not what a step waits on.
     #[allow(clippy::too_many_arguments)]
     #[inline(always)]
     fn test_cells(
@@ -581,7 +596,7 @@ impl SphereGrid {
 
     /// The rays whose origin lies within `safe_radius` (see `accepts`), as a lane mask.
     #[inline]
-    pub fn near_lanes(&self, p: &RayPacket8) -> Mask8 {
+    fn near_lanes(&self, p: &RayPacket8) -> Mask8 {
         let lim = simd::splat(self.safe_radius);
         let o = p.origin;
         // `|o| < lim` is false for a NaN origin, which therefore takes the BVH too.

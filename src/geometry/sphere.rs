@@ -515,6 +515,11 @@ fn max_abs8(v: Vec3x8) -> F8 {
 
 /// The 8-wide `surface1::<f32>` for lanes whose sphere centres and radii were gathered into `c`
 /// and `r`, with the same operations in the same order. Lanes that hit no sphere get garbage.
+///
+/// Plain `#[inline]`: LLVM keeps it out of line since it has two callers. Forcing it inline
+/// measured no clear difference: dense field 1M, 1 thread, three rounds, frame medians
+/// 171/159/158 → 158/160/153 ms; dense field 100k and million_spheres moved by more than that
+/// either way between rounds.
 #[inline]
 pub fn surface8(
     p: &RayPacket8,
