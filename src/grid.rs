@@ -405,10 +405,11 @@ impl SphereGrid {
     ///
     /// Measured and not kept: when every active lane's cell is the same, one broadcast load per
     /// word instead of the eight rows and the transpose (measured together with a bare
-    /// float-to-index conversion in `dda_cell`, four instructions fewer per step). That holds for 21% of the steps on the
-    /// dense field 1M (31% at 100k; counted over a frame), and it was no faster: 1 thread, three
-    /// rounds, primary class 71.3/72.2/72.1 → 71.2/73.5/(a disturbed round) ms; 2 threads, five
-    /// rounds, frame median 106.8 → 106.3 ms. The transpose is not what a step waits on.
+    /// float-to-index conversion in `dda_cell`, four instructions fewer per step). That holds
+    /// for 21% of the steps on the dense field 1M (31% at 100k; counted over a frame), and it
+    /// was no faster: 1 thread, three rounds, primary class 71.3/72.2/72.1 → 71.2/73.5/(a
+    /// disturbed round) ms; 2 threads, five rounds, frame median 106.8 → 106.3 ms. The
+    /// transpose is not what a step waits on.
     #[allow(clippy::too_many_arguments)]
     #[inline(always)]
     fn test_cells(
