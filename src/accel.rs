@@ -549,6 +549,16 @@ impl Accel {
     }
 
     /// The active lanes of the packet that something blocks in `(0, tmax)`.
+    ///
+    /// Measured and not kept: any-hit queries that test the last occluder first (the sphere
+    /// that blocked a lane of the previous shadow packet, tested against the whole packet
+    /// before the walk; the same kernel, so the same answer, checked lane mask for lane mask
+    /// against this function on dense_field_100k, whitted and hundred_spheres). On the dense
+    /// field the next packet's occluder is rarely the same sphere (dense_field_100k at 128×72:
+    /// 3 of 448 shadow packets partly settled by the hint, none wholly), and the extra test cost
+    /// more than it saved: dense field 1M, 2 threads, four alternating rounds, shadow class
+    /// 12.0/12.4/13.0/14.7 → 12.9/13.6/16.5/15.9 ms; seven rounds (each the fastest of 3
+    /// frames), frame median 104.0 → 114.8 ms.
     #[inline]
     pub fn occluded8(&self, p: &RayPacket8, stats: &mut QueryStats) -> Mask8 {
         let blocked = self.planes_occluded8(p, stats);
