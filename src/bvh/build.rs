@@ -271,6 +271,13 @@ fn bounds_of(prims: &[PrimRef]) -> Box4 {
 /// In-place partition; returns how many satisfy `left`. Branch-free Lomuto: every element is
 /// swapped and the boundary advances by the predicate. The branchy two-pointer (Hoare) loop
 /// mispredicted on about half the primitives and was the build's hottest loop.
+///
+/// Tried: a stable out-of-place partition into a second buffer (one read and one write per
+/// primitive, the target index selected branch-free, the left count known from the bins; the
+/// children then partition back, ping-pong, and the leaves write the order): the same tree
+/// (355,173 nodes, SAH cost 9.03), but the BVH build took 228/214/189 → 263/271/236 ms (dense
+/// field 1M, 2 threads, three alternating rounds of five builds). The second 32 MB buffer
+/// costs its page faults, and its writes miss where the in-place swap's lines are in cache.
 fn partition(prims: &mut [PrimRef], left: impl Fn(&PrimRef) -> bool) -> usize {
     let mut boundary = 0usize;
     for i in 0..prims.len() {
