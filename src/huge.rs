@@ -14,6 +14,8 @@
 //! rounds, frame medians 159.1/169.6/157.2/156.4 → 163.1/137.2/159.3/144.6 ms (median of the
 //! rounds 158 → 152 ms); with every page of the process huge (`transparent_hugepage=always`,
 //! an experiment) 157–165 → 134–153 ms. Within the machine's noise, faster in the median.
+//! Also used by the BVH build (`bvh::build`) for its primitive references, its sparse node
+//! array and the finished node pairs, where the gain is fewer page faults (figures there).
 
 use rayon::prelude::*;
 
@@ -31,8 +33,8 @@ pub fn collect<T: Send>(n: usize, f: impl Fn(usize) -> T + Sync + Send) -> Vec<T
 }
 
 /// Asks the OS to back the 2 MB pages wholly inside `ptr..ptr + len` with huge pages when they
-/// are first touched.
-fn advise(ptr: *mut u8, len: usize) {
+/// are first touched (for memory the caller has allocated and not yet written).
+pub(crate) fn advise(ptr: *mut u8, len: usize) {
     #[cfg(target_os = "linux")]
     madvise_huge_pages(ptr, len, libc::MADV_HUGEPAGE);
     #[cfg(not(target_os = "linux"))]

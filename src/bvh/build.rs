@@ -6,7 +6,7 @@
 //! most `2n − 2` descendants), so subtrees build in parallel without locks. A final pass compacts
 //! the sparse array into depth-first order with sibling pairs adjacent.
 
-use super::{Bvh, Node};
+use super::{Bvh, Node, NodePair};
 use crate::geometry::aabb::Aabb;
 use glam::Vec4;
 use rayon::prelude::*;
@@ -120,6 +120,12 @@ impl Bins {
         }
     }
 
+    #[inline]
+    fn add(&mut self, bin: usize, p: &PrimRef) {
+        self.boxes[bin].grow(p);
+        self.counts[bin] += 1;
+    }
+
     fn merge(mut self, o: Bins) -> Self {
         for b in 0..BINS {
             self.boxes[b] = self.boxes[b].union(o.boxes[b]);
@@ -160,9 +166,13 @@ impl BinMap {
         })
     }
 
+    /// The bin of `p` when `A` is `self.axis`. The axis is a type parameter so that the loops
+    /// over primitives read one lane of each box, not a lane chosen at run time (that index
+    /// went through the stack per primitive). Dense field 1M, 1 thread pinned, the fastest two
+    /// of six builds in three alternating rounds: the recursion 210–214 → 195–201 ms.
     #[inline]
-    fn bin(&self, p: &PrimRef) -> usize {
-        let c2 = p.min[self.axis] + p.max[self.axis];
+    fn bin<const A: usize>(&self, p: &PrimRef) -> usize {
+        let c2 = p.min[A] + p.max[A];
         (((c2 - self.origin2) * self.scale) as usize).min(BINS - 1)
     }
 
@@ -178,27 +188,54 @@ impl BinMap {
     /// alternating rounds in each of two sessions (the machine shared with compiles and
     /// benchmarks): median 414 → 364 ms and 210 → 185 ms.
     #[inline]
-    fn goes_left(&self, p: &PrimRef, split: f32) -> bool {
-        let c2 = p.min[self.axis] + p.max[self.axis];
+    fn goes_left<const A: usize>(&self, p: &PrimRef, split: f32) -> bool {
+        let c2 = p.min[A] + p.max[A];
         !((c2 - self.origin2) * self.scale >= split)
     }
 }
 
-/// Tried: four interleaved bin sets (primitive `k` into set `k mod 4`, merged at the end), so
-/// that consecutive primitives in one bin do not wait on each other's store to the bin's box:
-/// recursion 364 → 368 ms and 185 → 185 ms (dense field 1M, 2 threads, 3 alternating rounds,
-/// two sessions); not kept. Also tried: binning the children inside the parent's partition loop
+/// Tried: four interleaved bin sets for every node (primitive `k` into set `k mod 4`, merged at
+/// the end): recursion 364 → 368 ms and 185 → 185 ms (dense field 1M, 2 threads, 3 alternating
+/// rounds, two sessions); not kept. Two sets, and only for nodes of `TWO_BIN_SETS` or more, did
+/// pay later (at `TWO_BIN_SETS`): the sets' clearing and merging is a fixed cost per node, and
+/// most nodes are small. Also tried: binning the children inside the parent's partition loop
 /// (their bin maps follow from the split's boxes, so the bins are the same), saving a pass over
 /// the primitives per level: 414 → 475 ms and 210 → 251 ms; not kept (the loop's extra work
 /// cost more than the pass it saved).
 fn bin_serial(prims: &[PrimRef], map: &BinMap) -> Bins {
-    let mut bins = Bins::empty();
-    for p in prims {
-        let b = map.bin(p);
-        bins.boxes[b].grow(p);
-        bins.counts[b] += 1;
+    match map.axis {
+        0 => bin_axis::<0>(prims, map),
+        1 => bin_axis::<1>(prims, map),
+        _ => bin_axis::<2>(prims, map),
     }
-    bins
+}
+
+/// Nodes with at least this many primitives bin into two sets, even and odd primitives, merged
+/// at the end: neighbouring primitives often fall in the same bin, and with one set each
+/// update's load waits for the previous update's store to that bin. Dense field 1M, 1 thread
+/// pinned, the fastest two of six builds in three alternating rounds: the recursion 146–183 →
+/// 137–160 ms with two sets from 128 primitives up; from 2 up, the nodes below 4,096
+/// primitives got slower (two sets to clear and merge) while the big ones got faster.
+const TWO_BIN_SETS: usize = 128;
+
+fn bin_axis<const A: usize>(prims: &[PrimRef], map: &BinMap) -> Bins {
+    let mut even = Bins::empty();
+    if prims.len() < TWO_BIN_SETS {
+        for p in prims {
+            even.add(map.bin::<A>(p), p);
+        }
+        return even;
+    }
+    let mut odd = Bins::empty();
+    let pairs = prims.chunks_exact(2);
+    if let [last] = pairs.remainder() {
+        even.add(map.bin::<A>(last), last);
+    }
+    for pair in pairs {
+        even.add(map.bin::<A>(&pair[0]), &pair[0]);
+        odd.add(map.bin::<A>(&pair[1]), &pair[1]);
+    }
+    even.merge(odd)
 }
 
 fn bin_prims(prims: &[PrimRef], map: &BinMap) -> Bins {
@@ -303,17 +340,29 @@ fn zeroed_nodes(n: usize) -> Vec<Node> {
         if ptr.is_null() {
             std::alloc::handle_alloc_error(layout);
         }
+        crate::huge::advise(ptr.cast::<u8>(), layout.size());
         Vec::from_raw_parts(ptr, n, n)
     }
 }
 
 struct Ctx {
     params: BuildParams,
+    /// Make the leaves that no split can beat without binning them (always, but for the test
+    /// that checks that this changes no node).
+    early_leaves: bool,
+}
+
+/// What `build_rec` reports about the subtree it built.
+#[derive(Clone, Copy)]
+struct Subtree {
+    /// Levels from its root to its deepest leaf.
+    depth: u32,
+    /// Its nodes, its root included.
+    nodes: usize,
 }
 
 /// Builds the subtree of `prims` (which start at primitive index `first`) into `node`, using
 /// `region` (whose first element is sparse node index `region_base`) for its descendants.
-/// Returns the subtree's depth.
 #[allow(clippy::too_many_arguments)]
 fn build_rec(
     ctx: &Ctx,
@@ -324,7 +373,7 @@ fn build_rec(
     region: &mut [Node],
     region_base: u32,
     depth: u32,
-) -> u32 {
+) -> Subtree {
     let n = prims.len();
     let aabb = bounds.to_aabb();
     node.min = aabb.min;
@@ -332,9 +381,16 @@ fn build_rec(
     let make_leaf = |node: &mut Node| {
         node.left_first = first;
         node.count = n as u32;
-        1
+        Subtree { depth: 1, nodes: 1 }
     };
-    if n <= 1 {
+    // A split costs at least `traversal_cost` (its children's share is never negative), so a
+    // node that may be a leaf and costs no more than that as one is a leaf whatever its bins
+    // say: binning it would decide the same. Most leaves are made here (dense field 1M: the
+    // same 355,173 nodes, bit for bit), and binning them was a third of the recursion's time:
+    // 1 thread, 345 → 215 ms.
+    let leaf_whatever_the_bins =
+        ctx.early_leaves && n <= ctx.params.max_leaf && n as f32 <= ctx.params.traversal_cost;
+    if n <= 1 || leaf_whatever_the_bins {
         return make_leaf(node);
     }
 
@@ -349,7 +405,11 @@ fn build_rec(
                 return make_leaf(node);
             }
             let split = s.bin as f32;
-            let nl = partition(prims, |p| map.goes_left(p, split));
+            let nl = match map.axis {
+                0 => partition(prims, |p| map.goes_left::<0>(p, split)),
+                1 => partition(prims, |p| map.goes_left::<1>(p, split)),
+                _ => partition(prims, |p| map.goes_left::<2>(p, split)),
+            };
             debug_assert!(nl > 0 && nl < n);
             split_at = Some((nl, s.left, s.right));
         } else if n <= ctx.params.max_leaf {
@@ -442,7 +502,10 @@ fn build_rec(
             ),
         )
     };
-    1 + dl.max(dr)
+    Subtree {
+        depth: 1 + dl.depth.max(dr.depth),
+        nodes: 1 + dl.nodes + dr.nodes,
+    }
 }
 
 /// Builds a BVH over primitives with the given boxes. Returns the BVH and the permutation into
@@ -458,19 +521,27 @@ pub fn build_with(
     bounds: impl Fn(usize) -> Aabb + Sync,
     params: BuildParams,
 ) -> (Bvh, Vec<u32>) {
+    let ctx = Ctx {
+        params,
+        early_leaves: true,
+    };
+    build_in(n, bounds, &ctx)
+}
+
+fn build_in(n: usize, bounds: impl Fn(usize) -> Aabb + Sync, ctx: &Ctx) -> (Bvh, Vec<u32>) {
     if n == 0 {
         return (Bvh::default(), Vec::new());
     }
-    let mut prims: Vec<PrimRef> = (0..n)
-        .into_par_iter()
-        .map(|i| {
-            let b = bounds(i);
-            PrimRef {
-                min: Vec4::new(b.min[0], b.min[1], b.min[2], f32::from_bits(i as u32)),
-                max: Vec4::new(b.max[0], b.max[1], b.max[2], 0.0),
-            }
-        })
-        .collect();
+    // Huge pages here and for the sparse nodes: the build's page faults (one per 4 KB on first
+    // touch, each clearing its page) were about a tenth of its time. Dense field 1M, 2 threads,
+    // three alternating rounds of five builds: median 192/191/178 → 158/164/173 ms.
+    let mut prims: Vec<PrimRef> = crate::huge::collect(n, |i| {
+        let b = bounds(i);
+        PrimRef {
+            min: Vec4::new(b.min[0], b.min[1], b.min[2], f32::from_bits(i as u32)),
+            max: Vec4::new(b.max[0], b.max[1], b.max[2], 0.0),
+        }
+    });
     // `w` carries the id bits; keep it out of the box arithmetic.
     let root_bounds = {
         let mut b = bounds_of(&prims);
@@ -478,10 +549,9 @@ pub fn build_with(
         b.max.w = 0.0;
         b
     };
-    let ctx = Ctx { params };
     let mut sparse = zeroed_nodes(2 * n - 1);
     let (root, region) = sparse.split_at_mut(1);
-    let depth = build_rec(&ctx, &mut prims, 0, &mut root[0], root_bounds, region, 1, 1);
+    let tree = build_rec(ctx, &mut prims, 0, &mut root[0], root_bounds, region, 1, 1);
     let order: Vec<u32> = prims.par_iter().map(PrimRef::id).collect();
     drop(prims);
 
@@ -493,23 +563,86 @@ pub fn build_with(
     // `rayon::join` (same layout, bit for bit). This walk took 24.6/25.4 ms → 25.8/22.6 ms (dense
     // field 1M, 355k nodes, 2 threads, medians of 4 and 3 alternating rounds in two sessions):
     // no clear gain for the extra machinery; not kept. It is about one cache miss per node.
-    let mut nodes = Vec::with_capacity(n);
-    nodes.push(sparse[0]);
-    nodes.push(Node::EMPTY);
+    //
+    // Written straight into the pairs, allocated to the exact count (copying a node vector into
+    // pairs afterwards took 2–12 ms at 1M), and advised huge like the grid's records: the
+    // traversal's node reads are scattered over the array.
+    let mut pairs: Vec<NodePair> = Vec::with_capacity(tree.nodes.div_ceil(2));
+    crate::huge::advise(
+        pairs.as_mut_ptr().cast::<u8>(),
+        pairs.capacity() * size_of::<NodePair>(),
+    );
+    pairs.push(NodePair([sparse[0], Node::EMPTY]));
     let mut stack = vec![0usize];
     while let Some(out) = stack.pop() {
-        let node = nodes[out];
+        let node = pairs[out / 2].0[out % 2];
         if node.is_leaf() {
             continue;
         }
         let l = node.left_first as usize;
-        let new_l = nodes.len();
-        nodes.push(sparse[l]);
-        nodes.push(sparse[l + 1]);
-        nodes[out].left_first = new_l as u32;
+        let new_l = 2 * pairs.len();
+        pairs.push(NodePair([sparse[l], sparse[l + 1]]));
+        pairs[out / 2].0[out % 2].left_first = new_l as u32;
         stack.push(new_l + 1);
         stack.push(new_l);
     }
+    debug_assert_eq!(pairs.len(), tree.nodes.div_ceil(2));
     drop(sparse);
-    (Bvh::from_nodes(&nodes, depth, n), order)
+    (Bvh::from_pairs(pairs, tree.depth, n), order)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Boxes of spheres with radii spanning 0.01–1 in a 40³ cube, from a fixed seed.
+    fn random_sphere_boxes(n: usize) -> Vec<Aabb> {
+        let mut state = 0x9E37_79B9_7F4A_7C15u64;
+        let mut next = move || {
+            state ^= state << 13;
+            state ^= state >> 7;
+            state ^= state << 17;
+            (state >> 40) as f32 / (1u64 << 24) as f32
+        };
+        (0..n)
+            .map(|_| {
+                let c = [40.0 * next(), 40.0 * next(), 40.0 * next()];
+                Aabb::of_sphere(c, 0.01 + 0.99 * next() * next())
+            })
+            .collect()
+    }
+
+    /// The early-leaf rule claims to change no node: the tree built with it must equal, node for
+    /// node and in its leaf order, the tree built by binning every node, for cost models where
+    /// the rule applies to every leaf-sized node (traversal cost ≥ leaf cap), to some (below)
+    /// and to none (traversal cost below 2).
+    #[test]
+    fn early_leaves_change_no_node() {
+        let boxes = random_sphere_boxes(20_000);
+        for (traversal_cost, max_leaf) in [(8.0, 8), (4.0, 8), (1.0, 4), (16.0, 16), (1.5, 2)] {
+            let params = BuildParams {
+                traversal_cost,
+                max_leaf,
+            };
+            let build = |early_leaves| {
+                let ctx = Ctx {
+                    params,
+                    early_leaves,
+                };
+                build_in(boxes.len(), |i| boxes[i], &ctx)
+            };
+            let (fast, fast_order) = build(true);
+            let (binned, binned_order) = build(false);
+            assert_eq!(fast.depth, binned.depth, "{params:?}");
+            assert_eq!(fast.nodes(), binned.nodes(), "{params:?}");
+            assert_eq!(fast_order, binned_order, "{params:?}");
+            fast.validate(
+                &fast_order
+                    .iter()
+                    .map(|&i| boxes[i as usize])
+                    .collect::<Vec<_>>(),
+            )
+            .unwrap_or_else(|e| panic!("{params:?}: {e}"));
+        }
+    }
 }

@@ -109,11 +109,7 @@ pub struct Bvh {
 
 impl Bvh {
     /// Wraps nodes laid out with the root at 0, node 1 unused and siblings at even indices.
-    pub(crate) fn from_nodes(nodes: &[Node], depth: u32, prim_count: usize) -> Bvh {
-        let pairs = nodes
-            .chunks(2)
-            .map(|c| NodePair([c[0], *c.get(1).unwrap_or(&Node::EMPTY)]))
-            .collect();
+    pub(crate) fn from_pairs(pairs: Vec<NodePair>, depth: u32, prim_count: usize) -> Bvh {
         Bvh {
             pairs,
             depth,
@@ -191,9 +187,11 @@ impl Bvh {
         }
         let mut seen = vec![0u8; self.prim_count];
         let mut max_depth = 0u32;
+        let mut reached = 0usize;
         let mut stack = vec![(0usize, 1u32)];
         while let Some((i, depth)) = stack.pop() {
             let node = nodes.get(i).ok_or(format!("node {i} out of range"))?;
+            reached += 1;
             max_depth = max_depth.max(depth);
             if node.is_leaf() {
                 let (first, count) = (node.left_first as usize, node.count as usize);
@@ -221,6 +219,14 @@ impl Bvh {
         }
         if let Some(p) = seen.iter().position(|&s| s != 1) {
             return Err(format!("primitive {p} reached {} times", seen[p]));
+        }
+        // Every stored node but the padding slot is in the tree (none left over by the build's
+        // compaction, none reached twice).
+        if reached != self.node_count() {
+            return Err(format!(
+                "{reached} nodes reached from the root, {} stored",
+                self.node_count()
+            ));
         }
         if max_depth != self.depth {
             return Err(format!("depth {max_depth}, recorded {}", self.depth));
