@@ -167,9 +167,10 @@ impl BinMap {
     }
 
     /// The bin of `p` when `A` is `self.axis`. The axis is a type parameter so that the loops
-    /// over primitives read one lane of each box, not a lane chosen at run time (that index
-    /// went through the stack per primitive). Dense field 1M, 1 thread pinned, the fastest two
-    /// of six builds in three alternating rounds: the recursion 210–214 → 195–201 ms.
+    /// over primitives read a fixed lane of each box, not one chosen at run time for every
+    /// primitive. Dense field 1M, 1 thread pinned, the fastest of
+    /// eight builds in alternating rounds: the recursion 210–214 → 192–200 ms (a third round
+    /// was disturbed).
     #[inline]
     fn bin<const A: usize>(&self, p: &PrimRef) -> usize {
         let c2 = p.min[A] + p.max[A];
@@ -213,7 +214,7 @@ fn bin_serial(prims: &[PrimRef], map: &BinMap) -> Bins {
 /// Nodes with at least this many primitives bin into two sets, even and odd primitives, merged
 /// at the end: neighbouring primitives often fall in the same bin, and with one set each
 /// update's load waits for the previous update's store to that bin. Dense field 1M, 1 thread
-/// pinned, the fastest two of six builds in three alternating rounds: the recursion 146–183 →
+/// pinned, the fastest two of six builds in three alternating rounds: the recursion 145–177 →
 /// 137–160 ms with two sets from 128 primitives up; from 2 up, the nodes below 4,096
 /// primitives got slower (two sets to clear and merge) while the big ones got faster.
 const TWO_BIN_SETS: usize = 128;
