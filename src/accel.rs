@@ -186,12 +186,13 @@ impl Accel {
         let sphere_bvh = match search {
             SphereSearch::Bvh | SphereSearch::BvhOnly if !scene.spheres.is_empty() => {
                 let s = &scene.spheres;
-                let (bvh, order) = bvh::build::build_with(
+                let (bvh, permuted) = bvh::build::build_with(
                     s.len(),
                     |i| Aabb::of_sphere(s.center(i), s.r[i]),
                     params,
+                    |order| s.permuted(order),
                 );
-                scene.spheres.permute(&order);
+                scene.spheres = permuted;
                 Some(bvh)
             }
             _ => None,

@@ -510,28 +510,47 @@ fn build_rec(
 }
 
 /// Builds a BVH over primitives with the given boxes. Returns the BVH and the permutation into
-/// leaf order: new primitive `k` is old primitive `order[k]`; the caller permutes its SoA arrays.
+/// leaf order: new primitive `k` is old primitive `order[k]`; the caller permutes its arrays.
 pub fn build(prim_bounds: &[Aabb], params: BuildParams) -> (Bvh, Vec<u32>) {
-    build_with(prim_bounds.len(), |i| prim_bounds[i], params)
+    build_with(
+        prim_bounds.len(),
+        |i| prim_bounds[i],
+        params,
+        <[u32]>::to_vec,
+    )
 }
 
 /// `build` over `n` primitives whose boxes `bounds(i)` computes, so that a caller with SoA
 /// geometry need not materialize a box array (24 bytes per primitive, written and read once).
-pub fn build_with(
+/// The permutation into leaf order goes to `permute`, whose result is returned beside the BVH:
+/// it runs beside the build's last, serial phase (the node compaction), so the caller's
+/// reordering of its arrays (9–20 ms at 1M) overlaps the compaction (12–20 ms). Measured
+/// against the permutation after the build, 2 threads, three alternating rounds of five builds,
+/// in two runs: dense field 1M medians 176/128/130 → 148/123/115 ms and 146/132/126 →
+/// 136/130/123 ms; million_spheres 106/138/100 → 97/109/151 ms (the last round disturbed) and
+/// 132/99/89 → 117/104/94 ms. A small gain on the dense field, within the noise on
+/// million_spheres.
+pub fn build_with<T: Send>(
     n: usize,
     bounds: impl Fn(usize) -> Aabb + Sync,
     params: BuildParams,
-) -> (Bvh, Vec<u32>) {
+    permute: impl FnOnce(&[u32]) -> T + Send,
+) -> (Bvh, T) {
     let ctx = Ctx {
         params,
         early_leaves: true,
     };
-    build_in(n, bounds, &ctx)
+    build_in(n, bounds, &ctx, permute)
 }
 
-fn build_in(n: usize, bounds: impl Fn(usize) -> Aabb + Sync, ctx: &Ctx) -> (Bvh, Vec<u32>) {
+fn build_in<T: Send>(
+    n: usize,
+    bounds: impl Fn(usize) -> Aabb + Sync,
+    ctx: &Ctx,
+    permute: impl FnOnce(&[u32]) -> T + Send,
+) -> (Bvh, T) {
     if n == 0 {
-        return (Bvh::default(), Vec::new());
+        return (Bvh::default(), permute(&[]));
     }
     // Huge pages here and for the sparse nodes: the build's page faults (one per 4 KB on first
     // touch, each clearing its page) were about a tenth of its time. Dense field 1M, 2 threads,
@@ -568,28 +587,32 @@ fn build_in(n: usize, bounds: impl Fn(usize) -> Aabb + Sync, ctx: &Ctx) -> (Bvh,
     // Written straight into the pairs, allocated to the exact count (copying a node vector into
     // pairs afterwards took 2–12 ms at 1M), and advised huge like the grid's records: the
     // traversal's node reads are scattered over the array.
-    let mut pairs: Vec<NodePair> = Vec::with_capacity(tree.nodes.div_ceil(2));
-    crate::huge::advise(
-        pairs.as_mut_ptr().cast::<u8>(),
-        pairs.capacity() * size_of::<NodePair>(),
-    );
-    pairs.push(NodePair([sparse[0], Node::EMPTY]));
-    let mut stack = vec![0usize];
-    while let Some(out) = stack.pop() {
-        let node = pairs[out / 2].0[out % 2];
-        if node.is_leaf() {
-            continue;
+    let compact = || {
+        let mut pairs: Vec<NodePair> = Vec::with_capacity(tree.nodes.div_ceil(2));
+        crate::huge::advise(
+            pairs.as_mut_ptr().cast::<u8>(),
+            pairs.capacity() * size_of::<NodePair>(),
+        );
+        pairs.push(NodePair([sparse[0], Node::EMPTY]));
+        let mut stack = vec![0usize];
+        while let Some(out) = stack.pop() {
+            let node = pairs[out / 2].0[out % 2];
+            if node.is_leaf() {
+                continue;
+            }
+            let l = node.left_first as usize;
+            let new_l = 2 * pairs.len();
+            pairs.push(NodePair([sparse[l], sparse[l + 1]]));
+            pairs[out / 2].0[out % 2].left_first = new_l as u32;
+            stack.push(new_l + 1);
+            stack.push(new_l);
         }
-        let l = node.left_first as usize;
-        let new_l = 2 * pairs.len();
-        pairs.push(NodePair([sparse[l], sparse[l + 1]]));
-        pairs[out / 2].0[out % 2].left_first = new_l as u32;
-        stack.push(new_l + 1);
-        stack.push(new_l);
-    }
-    debug_assert_eq!(pairs.len(), tree.nodes.div_ceil(2));
+        debug_assert_eq!(pairs.len(), tree.nodes.div_ceil(2));
+        pairs
+    };
+    let (pairs, permuted) = rayon::join(compact, || permute(&order));
     drop(sparse);
-    (Bvh::from_pairs(pairs, tree.depth, n), order)
+    (Bvh::from_pairs(pairs, tree.depth, n), permuted)
 }
 
 #[cfg(test)]
@@ -630,7 +653,7 @@ mod tests {
                     params,
                     early_leaves,
                 };
-                build_in(boxes.len(), |i| boxes[i], &ctx)
+                build_in(boxes.len(), |i| boxes[i], &ctx, <[u32]>::to_vec)
             };
             let (fast, fast_order) = build(true);
             let (binned, binned_order) = build(false);

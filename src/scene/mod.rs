@@ -151,8 +151,8 @@ impl Spheres {
         self.material.append(&mut other.material);
     }
 
-    /// Reorders every array so that new index `k` holds old index `order[k]`.
-    pub fn permute(&mut self, order: &[u32]) {
+    /// The spheres reordered: new index `k` holds old index `order[k]`.
+    pub fn permuted(&self, order: &[u32]) -> Spheres {
         debug_assert_eq!(order.len(), self.len());
         // In parallel: the gathers are random reads (about one cache miss each), and part of
         // the BVH build's time. Dense field 1M, 2 threads, alternating with the serial gathers:
@@ -161,15 +161,18 @@ impl Spheres {
             use rayon::prelude::*;
             order.par_iter().map(|&i| v[i as usize]).collect()
         }
-        self.cx = gather(&self.cx, order);
-        self.cy = gather(&self.cy, order);
-        self.cz = gather(&self.cz, order);
-        self.r = gather(&self.r, order);
-        self.material = gather(&self.material, order);
-        if self.has_colors() {
-            for k in 0..3 {
-                self.rgb[k] = gather(&self.rgb[k], order);
-            }
+        let rgb = if self.has_colors() {
+            self.rgb.each_ref().map(|c| gather(c, order))
+        } else {
+            Default::default()
+        };
+        Spheres {
+            cx: gather(&self.cx, order),
+            cy: gather(&self.cy, order),
+            cz: gather(&self.cz, order),
+            r: gather(&self.r, order),
+            material: gather(&self.material, order),
+            rgb,
         }
     }
 
