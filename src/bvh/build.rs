@@ -216,7 +216,9 @@ fn bin_serial(prims: &[PrimRef], map: &BinMap) -> Bins {
 /// update's load waits for the previous update's store to that bin. Dense field 1M, 1 thread
 /// pinned, the fastest two of six builds in three alternating rounds: the recursion 145–177 →
 /// 137–160 ms with two sets from 128 primitives up; from 2 up, the nodes below 4,096
-/// primitives got slower (two sets to clear and merge) while the big ones got faster.
+/// primitives got slower (two sets to clear and merge) while the big ones got faster. Also
+/// tried: four sets from 1,024 primitives up, within the noise (2 threads, four alternating
+/// rounds of six builds, medians 152/178/161/123 → 151/146/144/147 ms); not kept.
 const TWO_BIN_SETS: usize = 128;
 
 fn bin_axis<const A: usize>(prims: &[PrimRef], map: &BinMap) -> Bins {
