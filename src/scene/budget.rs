@@ -5,21 +5,25 @@
 use crate::error::{Error, Result};
 use crate::scene::{Scene, prim_id};
 
-/// Peak bytes one sphere costs a render, conservatively; the peak is during the BVH build:
-/// - 20 B of SoA scene data: `cx, cy, cz, r` as 4 × f32 plus a u32 material;
-/// - 24 B: the sphere's box (`Aabb`, 6 × f32), alive for the whole build;
+/// Peak bytes one sphere costs a render, conservatively; the peak is at the end of the BVH
+/// build, where the node compaction and the spheres' reordering into leaf order run side by side:
+/// - 20 B of SoA scene data (`cx, cy, cz, r` as 4 × f32 plus a u32 material), and 20 B more for
+///   its reordered copy;
 /// - 64 B: the sparse build array of 2n − 1 nodes of 32 B;
-/// - 64 B: the compacted nodes, up to 2n − 1 (leaves average about one sphere: the million-sphere
-///   field has 1.93 M nodes), in a `Vec` grown from capacity n, so up to 2n × 32 B;
+/// - up to 64 B: the compacted node pairs, allocated to the exact node count, which is 2n − 1 at
+///   worst (leaves of one sphere; the dense field 1M has 355,173 nodes);
 /// - 4 B: the leaf-order permutation.
 ///
-/// The 32 B `PrimRef` per sphere is dropped before the compacted nodes exist, so it is not in the
-/// peak. Measured with `/usr/bin/time -v wavetrace info`: peak RSS grows by 163 B per sphere
+/// That is 172 B; the figure keeps the 176 B of earlier builds (which also held a 24 B box per
+/// sphere, no longer made) as its margin. The 32 B `PrimRef` per sphere is dropped before the
+/// compaction, so it is not in the peak (with it, the sparse array and the scene: 116 B).
+/// Measured with `/usr/bin/time -v wavetrace info`: peak RSS grows by 163 B per sphere
 /// between a 1 M and a 4 M field, below this figure. The sphere grid (`grid`) is built after the
 /// BVH's temporaries are freed and peaks lower (spans 24 B, cell arrays about 12 B, entries and
-/// records 22 B per sphere): peak RSS of `info` on the dense field 1M is 123.6 MB with the grid
-/// and 123.7 MB with `--no-grid`.
-pub const BYTES_PER_SPHERE: u64 = 20 + 24 + 64 + 64 + 4; // 176 bytes per sphere
+/// records 22 B per sphere): peak RSS of `info` on the dense field 1M is 123.7 MB with the grid
+/// and 123.6 MB with `--no-grid` (123.5 and 123.4 MB before the reordering moved beside the
+/// compaction).
+pub const BYTES_PER_SPHERE: u64 = 176;
 
 /// Peak bytes one triangle costs a render, conservatively, in the manner of
 /// [`BYTES_PER_SPHERE`]:
