@@ -17,8 +17,9 @@ use crate::scene::{Scene, prim_id};
 /// That is 172 B; the figure keeps the 176 B of earlier builds (which also held a 24 B box per
 /// sphere, no longer made) as its margin. The 32 B `PrimRef` per sphere is dropped before the
 /// compaction, so it is not in the peak (with it, the sparse array and the scene: 116 B).
-/// Measured with `/usr/bin/time -v wavetrace info`: peak RSS grows by 163 B per sphere
-/// between a 1 M and a 4 M field, below this figure. The sphere grid (`grid`) is built after the
+/// Measured with `/usr/bin/time -v wavetrace info`: peak RSS grows by 120 B per sphere
+/// between the dense field at 1 M and at 4 M spheres (123.6 → 475.3 MB; the same with the build
+/// before the reordering moved; 163 B with earlier builds), below this figure. The sphere grid (`grid`) is built after the
 /// BVH's temporaries are freed and peaks lower (spans 24 B, cell arrays about 12 B, entries and
 /// records 22 B per sphere): peak RSS of `info` on the dense field 1M is 123.7 MB with the grid
 /// and 123.6 MB with `--no-grid` (123.5 and 123.4 MB before the reordering moved beside the
