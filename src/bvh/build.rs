@@ -1,10 +1,18 @@
 //! Binned SAH build (Wald, "On fast Construction of SAH-based Bounding Volume Hierarchies", 2007),
 //! parallel over subtrees with `rayon::join` and over primitives for the binning of big nodes.
 //!
-//! Primitive references are partitioned in place, so a subtree owns a contiguous range of them;
-//! each subtree also owns a disjoint range of a sparse node array (a node with `n` primitives has at
-//! most `2n − 2` descendants), so subtrees build in parallel without locks. A final pass compacts
-//! the sparse array into depth-first order with sibling pairs adjacent.
+//! Primitive references are partitioned in place, so a subtree owns a contiguous range of them
+//! and subtrees build in parallel without locks. A subtree built on one thread writes its nodes
+//! straight into its own vector in the final layout (depth-first, sibling pairs adjacent); one
+//! pass at the end copies those vectors into the BVH's node array (`lay_out`).
+//!
+//! That replaced a sparse node array of `2n − 1` slots (64 MB at a million primitives, each
+//! subtree owning a disjoint range of it) and a compaction walk over it: the same nodes in the
+//! same order, bit for bit (a hash of every node compared on the dense field 1M and 100k,
+//! million_spheres, sphere_cube, hundred_spheres and meshes), and a faster build: dense field
+//! 1M, 2 threads, three alternating rounds of five builds, medians 153/145/138 → 143/119/128 ms;
+//! million_spheres 140/140/141 → 113/102/115 ms. The sparse array's pages were faulted and
+//! cleared (64 MB) and the compaction missed the cache about once per node.
 
 use super::{Bvh, Node, NodePair};
 use crate::geometry::aabb::Aabb;
@@ -328,26 +336,6 @@ fn partition(prims: &mut [PrimRef], left: impl Fn(&PrimRef) -> bool) -> usize {
     boundary
 }
 
-/// `n` all-zero nodes from `alloc_zeroed`, so that the kernel hands out zero pages lazily: the
-/// sparse build array reserves `2n − 1` nodes (64 MB for a million spheres) but the build touches
-/// only the slots its subtrees use. Filling it with `vec![Node::EMPTY; ..]` faulted in every page:
-/// together with building boxes straight from the SoA (`build_with`), this took the single-thread
-/// build of million_spheres from 253 to 203 ms.
-fn zeroed_nodes(n: usize) -> Vec<Node> {
-    let layout = std::alloc::Layout::array::<Node>(n).expect("node count fits a layout");
-    // SAFETY: `Node` is `repr(C)` of `f32`s and `u32`s, for which all-zero bits are a valid value;
-    // the pointer comes from the global allocator with `Node`'s layout, which is what `Vec`
-    // deallocates with, and length and capacity are both `n`.
-    unsafe {
-        let ptr = std::alloc::alloc_zeroed(layout).cast::<Node>();
-        if ptr.is_null() {
-            std::alloc::handle_alloc_error(layout);
-        }
-        crate::huge::advise(ptr.cast::<u8>(), layout.size());
-        Vec::from_raw_parts(ptr, n, n)
-    }
-}
-
 struct Ctx {
     params: BuildParams,
     /// Make the leaves that no split can beat without binning them (always, but for the test
@@ -355,7 +343,7 @@ struct Ctx {
     early_leaves: bool,
 }
 
-/// What `build_rec` reports about the subtree it built.
+/// What the recursion reports about a subtree it built.
 #[derive(Clone, Copy)]
 struct Subtree {
     /// Levels from its root to its deepest leaf.
@@ -364,28 +352,24 @@ struct Subtree {
     nodes: usize,
 }
 
-/// Builds the subtree of `prims` (which start at primitive index `first`) into `node`, using
-/// `region` (whose first element is sparse node index `region_base`) for its descendants.
-#[allow(clippy::too_many_arguments)]
-fn build_rec(
+/// A subtree as the recursion returns it, to be laid out once at the end (`lay_out`).
+enum Built {
+    /// Built on one thread, in the BVH's own layout: pair 0 holds its root and an unused slot,
+    /// and its descendants follow as sibling pairs in depth-first order, numbered from node 2.
+    Serial(Vec<NodePair>),
+    /// A node whose two subtrees were built in parallel (its `left_first` is set when laid out).
+    Parallel(Node, Box<(Built, Built)>),
+}
+
+/// Decides how the node over `prims` splits, and partitions `prims` for it: `Some((nl, left
+/// box, right box))` with the first `nl` primitives going left, or `None` for a leaf.
+fn choose_split(
     ctx: &Ctx,
     prims: &mut [PrimRef],
-    first: u32,
-    node: &mut Node,
     bounds: Box4,
-    region: &mut [Node],
-    region_base: u32,
     depth: u32,
-) -> Subtree {
+) -> Option<(usize, Box4, Box4)> {
     let n = prims.len();
-    let aabb = bounds.to_aabb();
-    node.min = aabb.min;
-    node.max = aabb.max;
-    let make_leaf = |node: &mut Node| {
-        node.left_first = first;
-        node.count = n as u32;
-        Subtree { depth: 1, nodes: 1 }
-    };
     // A split costs at least `traversal_cost` (its children's share is never negative), so a
     // node that may be a leaf and costs no more than that as one is a leaf whatever its bins
     // say: binning it would decide the same. Most leaves are made here (dense field 1M: the
@@ -394,18 +378,17 @@ fn build_rec(
     let leaf_whatever_the_bins =
         ctx.early_leaves && n <= ctx.params.max_leaf && n as f32 <= ctx.params.traversal_cost;
     if n <= 1 || leaf_whatever_the_bins {
-        return make_leaf(node);
+        return None;
     }
-
-    let mut split_at = None;
+    let may_be_leaf = n <= ctx.params.max_leaf;
     if depth < FORCE_MEDIAN_DEPTH {
         let map = BinMap::new(&bounds);
         let split = map.and_then(|m| best_split(&bin_prims(prims, &m)).map(|s| (m, s)));
         if let Some((map, s)) = split {
             let leaf_cost = n as f32;
             let split_cost = ctx.params.traversal_cost + s.cost / bounds.half_area().max(1e-30);
-            if split_cost >= leaf_cost && n <= ctx.params.max_leaf {
-                return make_leaf(node);
+            if split_cost >= leaf_cost && may_be_leaf {
+                return None;
             }
             let split = s.bin as f32;
             let nl = match map.axis {
@@ -414,100 +397,148 @@ fn build_rec(
                 _ => partition(prims, |p| map.goes_left::<2>(p, split)),
             };
             debug_assert!(nl > 0 && nl < n);
-            split_at = Some((nl, s.left, s.right));
-        } else if n <= ctx.params.max_leaf {
-            return make_leaf(node);
+            return Some((nl, s.left, s.right));
         }
-    } else if n <= ctx.params.max_leaf {
-        return make_leaf(node);
     }
-    let (nl, lb, rb) = match split_at {
-        Some(s) => s,
-        None => {
-            // Object median along the longest axis: all centroids share one bin (coincident
-            // primitives), or the depth limit was reached.
-            let e = bounds.max - bounds.min;
-            let axis = if e.x >= e.y && e.x >= e.z {
-                0
-            } else if e.y >= e.z {
-                1
-            } else {
-                2
-            };
-            let key = |p: &PrimRef| (p.min + p.max)[axis];
-            let mid = n / 2;
-            prims.select_nth_unstable_by(mid, |a, b| key(a).total_cmp(&key(b)));
-            (mid, bounds_of(&prims[..mid]), bounds_of(&prims[mid..]))
-        }
-    };
-    let nr = n - nl;
-
-    node.left_first = region_base;
-    node.count = 0;
-    let (pair, rest) = region.split_at_mut(2);
-    let (left_region, rest) = rest.split_at_mut(2 * (nl - 1));
-    let right_region = &mut rest[..2 * (nr - 1)];
-    let (left_node, right_node) = pair.split_at_mut(1);
-    let (left_prims, right_prims) = prims.split_at_mut(nl);
-    let left_base = region_base + 2;
-    let right_base = left_base + 2 * (nl as u32 - 1);
-    let left_first = first;
-    let right_first = first + nl as u32;
-
-    let (dl, dr) = if n > PARALLEL_SUBTREE {
-        rayon::join(
-            || {
-                build_rec(
-                    ctx,
-                    left_prims,
-                    left_first,
-                    &mut left_node[0],
-                    lb,
-                    left_region,
-                    left_base,
-                    depth + 1,
-                )
-            },
-            || {
-                build_rec(
-                    ctx,
-                    right_prims,
-                    right_first,
-                    &mut right_node[0],
-                    rb,
-                    right_region,
-                    right_base,
-                    depth + 1,
-                )
-            },
-        )
+    if may_be_leaf {
+        return None;
+    }
+    // Object median along the longest axis: all centroids share one bin (coincident
+    // primitives), or the depth limit was reached.
+    let e = bounds.max - bounds.min;
+    let axis = if e.x >= e.y && e.x >= e.z {
+        0
+    } else if e.y >= e.z {
+        1
     } else {
-        (
-            build_rec(
-                ctx,
-                left_prims,
-                left_first,
-                &mut left_node[0],
-                lb,
-                left_region,
-                left_base,
-                depth + 1,
-            ),
-            build_rec(
-                ctx,
-                right_prims,
-                right_first,
-                &mut right_node[0],
-                rb,
-                right_region,
-                right_base,
-                depth + 1,
-            ),
-        )
+        2
     };
+    let key = |p: &PrimRef| (p.min + p.max)[axis];
+    let mid = n / 2;
+    prims.select_nth_unstable_by(mid, |a, b| key(a).total_cmp(&key(b)));
+    Some((mid, bounds_of(&prims[..mid]), bounds_of(&prims[mid..])))
+}
+
+/// A node with `bounds`: a leaf over `count` primitives from `first`, or (count 0) an interior
+/// node whose children start at `first`.
+fn node(bounds: &Box4, first: u32, count: u32) -> Node {
+    let aabb = bounds.to_aabb();
+    Node {
+        min: aabb.min,
+        left_first: first,
+        max: aabb.max,
+        count,
+    }
+}
+
+/// Builds the subtree of `prims` (which start at primitive index `first`): in parallel above
+/// `PARALLEL_SUBTREE` primitives, on this thread below.
+fn build_rec(
+    ctx: &Ctx,
+    prims: &mut [PrimRef],
+    first: u32,
+    bounds: Box4,
+    depth: u32,
+) -> (Built, Subtree) {
+    let n = prims.len();
+    if n <= PARALLEL_SUBTREE {
+        // Room for the usual node count (leaves of about three primitives); the vector grows
+        // past it where leaves are smaller.
+        let mut pairs = Vec::with_capacity(n / 3 + 2);
+        pairs.push(NodePair([Node::EMPTY; 2]));
+        let tree = build_serial(ctx, prims, first, bounds, depth, &mut pairs, 0);
+        return (Built::Serial(pairs), tree);
+    }
+    let Some((nl, lb, rb)) = choose_split(ctx, prims, bounds, depth) else {
+        let leaf = node(&bounds, first, n as u32);
+        return (
+            Built::Serial(vec![NodePair([leaf, Node::EMPTY])]),
+            Subtree { depth: 1, nodes: 1 },
+        );
+    };
+    let (left_prims, right_prims) = prims.split_at_mut(nl);
+    let ((left, dl), (right, dr)) = rayon::join(
+        || build_rec(ctx, left_prims, first, lb, depth + 1),
+        || build_rec(ctx, right_prims, first + nl as u32, rb, depth + 1),
+    );
+    let tree = Subtree {
+        depth: 1 + dl.depth.max(dr.depth),
+        nodes: 1 + dl.nodes + dr.nodes,
+    };
+    (
+        Built::Parallel(node(&bounds, 0, 0), Box::new((left, right))),
+        tree,
+    )
+}
+
+/// Builds the subtree of `prims` into node `slot` of `pairs`, appending its descendants' pairs
+/// in depth-first order (each node's children pair when the node is split, then the left
+/// subtree, then the right): the layout the BVH keeps, so it is never compacted or copied but
+/// once, by `lay_out`.
+fn build_serial(
+    ctx: &Ctx,
+    prims: &mut [PrimRef],
+    first: u32,
+    bounds: Box4,
+    depth: u32,
+    pairs: &mut Vec<NodePair>,
+    slot: usize,
+) -> Subtree {
+    let n = prims.len();
+    let Some((nl, lb, rb)) = choose_split(ctx, prims, bounds, depth) else {
+        pairs[slot / 2].0[slot % 2] = node(&bounds, first, n as u32);
+        return Subtree { depth: 1, nodes: 1 };
+    };
+    let children = 2 * pairs.len();
+    pairs.push(NodePair([Node::EMPTY; 2]));
+    pairs[slot / 2].0[slot % 2] = node(&bounds, children as u32, 0);
+    let (left_prims, right_prims) = prims.split_at_mut(nl);
+    let dl = build_serial(ctx, left_prims, first, lb, depth + 1, pairs, children);
+    let dr = build_serial(
+        ctx,
+        right_prims,
+        first + nl as u32,
+        rb,
+        depth + 1,
+        pairs,
+        children + 1,
+    );
     Subtree {
         depth: 1 + dl.depth.max(dr.depth),
         nodes: 1 + dl.nodes + dr.nodes,
+    }
+}
+
+/// Lays `built` out with its root in node `slot` of `out` and its descendants appended in
+/// depth-first order, as `build_serial` would have laid out the whole tree: each serial
+/// subtree's pairs are copied once, their child indices moved by where they land.
+fn lay_out(built: Built, out: &mut Vec<NodePair>, slot: usize) {
+    match built {
+        Built::Parallel(mut node, children) => {
+            let l = 2 * out.len();
+            out.push(NodePair([Node::EMPTY; 2]));
+            node.left_first = l as u32;
+            out[slot / 2].0[slot % 2] = node;
+            let (left, right) = *children;
+            lay_out(left, out, l);
+            lay_out(right, out, l + 1);
+        }
+        Built::Serial(pairs) => {
+            // Local node 2 (the first descendant) lands at node `base`.
+            let base = 2 * out.len();
+            let moved = |mut n: Node| {
+                if !n.is_leaf() {
+                    n.left_first = n.left_first - 2 + base as u32;
+                }
+                n
+            };
+            out[slot / 2].0[slot % 2] = moved(pairs[0].0[0]);
+            out.extend(
+                pairs[1..]
+                    .iter()
+                    .map(|p| NodePair([moved(p.0[0]), moved(p.0[1])])),
+            );
+        }
     }
 }
 
@@ -525,13 +556,13 @@ pub fn build(prim_bounds: &[Aabb], params: BuildParams) -> (Bvh, Vec<u32>) {
 /// `build` over `n` primitives whose boxes `bounds(i)` computes, so that a caller with SoA
 /// geometry need not materialize a box array (24 bytes per primitive, written and read once).
 /// The permutation into leaf order goes to `permute`, whose result is returned beside the BVH:
-/// it runs beside the build's last, serial phase (the node compaction), so the caller's
-/// reordering of its arrays (9–20 ms at 1M) overlaps the compaction (12–20 ms). Measured
-/// against the permutation after the build, 2 threads, three alternating rounds of five builds,
-/// in two runs: dense field 1M medians 176/128/130 → 148/123/115 ms and 146/132/126 →
-/// 136/130/123 ms; million_spheres 106/138/100 → 97/109/151 ms (the last round disturbed) and
-/// 132/99/89 → 117/104/94 ms. A small gain on the dense field, within the noise on
-/// million_spheres.
+/// it runs beside the build's last, serial phase (the nodes' layout), so the caller's
+/// reordering of its arrays (9–20 ms at 1M) overlaps it. Measured, when that phase was a
+/// compaction walk of 12–20 ms, against the permutation after the build (2 threads, three
+/// alternating rounds of five builds, two runs): dense field 1M medians 176/128/130 →
+/// 148/123/115 ms and 146/132/126 → 136/130/123 ms; million_spheres 106/138/100 → 97/109/151
+/// ms (the last round disturbed) and 132/99/89 → 117/104/94 ms. A small gain on the dense
+/// field, within the noise on million_spheres.
 pub fn build_with<T: Send>(
     n: usize,
     bounds: impl Fn(usize) -> Aabb + Sync,
@@ -554,9 +585,10 @@ fn build_in<T: Send>(
     if n == 0 {
         return (Bvh::default(), permute(&[]));
     }
-    // Huge pages here and for the sparse nodes: the build's page faults (one per 4 KB on first
-    // touch, each clearing its page) were about a tenth of its time. Dense field 1M, 2 threads,
-    // three alternating rounds of five builds: median 192/191/178 → 158/164/173 ms.
+    // Huge pages for the references (and, with the sparse node array the build had then, for
+    // that array): the build's page faults (one per 4 KB on first touch, each clearing its
+    // page) were about a tenth of its time. Dense field 1M, 2 threads, three alternating rounds
+    // of five builds: median 192/191/178 → 158/164/173 ms.
     let mut prims: Vec<PrimRef> = crate::huge::collect(n, |i| {
         let b = bounds(i);
         PrimRef {
@@ -571,49 +603,25 @@ fn build_in<T: Send>(
         b.max.w = 0.0;
         b
     };
-    let mut sparse = zeroed_nodes(2 * n - 1);
-    let (root, region) = sparse.split_at_mut(1);
-    let tree = build_rec(ctx, &mut prims, 0, &mut root[0], root_bounds, region, 1, 1);
+    let (built, tree) = build_rec(ctx, &mut prims, 0, root_bounds, 1);
     let order: Vec<u32> = prims.par_iter().map(PrimRef::id).collect();
     drop(prims);
 
-    // Compact the sparse array into depth-first order: root at 0, a padding slot at 1, then
-    // sibling pairs at even indices (so each pair is one cache line in `Bvh`).
-    //
-    // Tried: the build recording each subtree's node count (in an array beside the sparse
-    // one), so that this pass splits into the two subtrees' output ranges and runs them with
-    // `rayon::join` (same layout, bit for bit). This walk took 24.6/25.4 ms → 25.8/22.6 ms (dense
-    // field 1M, 355k nodes, 2 threads, medians of 4 and 3 alternating rounds in two sessions):
-    // no clear gain for the extra machinery; not kept. It is about one cache miss per node.
-    //
-    // Written straight into the pairs, allocated to the exact count (copying a node vector into
-    // pairs afterwards took 2–12 ms at 1M), and advised huge like the grid's records: the
-    // traversal's node reads are scattered over the array.
-    let compact = || {
+    // The nodes: root at 0, a padding slot at 1, then sibling pairs at even indices in
+    // depth-first order (so each pair is one cache line). Allocated to the exact count and
+    // advised huge like the grid's records: the traversal's node reads are scattered over it.
+    let lay_out_all = || {
         let mut pairs: Vec<NodePair> = Vec::with_capacity(tree.nodes.div_ceil(2));
         crate::huge::advise(
             pairs.as_mut_ptr().cast::<u8>(),
             pairs.capacity() * size_of::<NodePair>(),
         );
-        pairs.push(NodePair([sparse[0], Node::EMPTY]));
-        let mut stack = vec![0usize];
-        while let Some(out) = stack.pop() {
-            let node = pairs[out / 2].0[out % 2];
-            if node.is_leaf() {
-                continue;
-            }
-            let l = node.left_first as usize;
-            let new_l = 2 * pairs.len();
-            pairs.push(NodePair([sparse[l], sparse[l + 1]]));
-            pairs[out / 2].0[out % 2].left_first = new_l as u32;
-            stack.push(new_l + 1);
-            stack.push(new_l);
-        }
+        pairs.push(NodePair([Node::EMPTY; 2]));
+        lay_out(built, &mut pairs, 0);
         debug_assert_eq!(pairs.len(), tree.nodes.div_ceil(2));
         pairs
     };
-    let (pairs, permuted) = rayon::join(compact, || permute(&order));
-    drop(sparse);
+    let (pairs, permuted) = rayon::join(lay_out_all, || permute(&order));
     (Bvh::from_pairs(pairs, tree.depth, n), permuted)
 }
 

@@ -221,7 +221,7 @@ impl Bvh {
             return Err(format!("primitive {p} reached {} times", seen[p]));
         }
         // Every stored node but the padding slot is in the tree (none left over by the build's
-        // compaction, none reached twice).
+        // layout, none reached twice).
         if reached != self.node_count() {
             return Err(format!(
                 "{reached} nodes reached from the root, {} stored",

@@ -5,25 +5,22 @@
 use crate::error::{Error, Result};
 use crate::scene::{Scene, prim_id};
 
-/// Peak bytes one sphere costs a render, conservatively; the peak is at the end of the BVH
-/// build, where the node compaction and the spheres' reordering into leaf order run side by side:
-/// - 20 B of SoA scene data (`cx, cy, cz, r` as 4 × f32 plus a u32 material), and 20 B more for
-///   its reordered copy;
-/// - 64 B: the sparse build array of 2n − 1 nodes of 32 B;
-/// - up to 64 B: the compacted node pairs, allocated to the exact node count, which is 2n − 1 at
-///   worst (leaves of one sphere; the dense field 1M has 355,173 nodes);
-/// - 4 B: the leaf-order permutation.
+/// Peak bytes one sphere costs a render, conservatively; the peak is in the BVH build:
+/// - 20 B of SoA scene data (`cx, cy, cz, r` as 4 × f32 plus a u32 material);
+/// - 32 B: the build's primitive reference (box and index), during the recursion;
+/// - up to 85 B of nodes: 2n − 1 of 32 B at worst (leaves of one sphere; the dense field 1M has
+///   355,173 nodes), first in the serial subtrees' vectors, which grow by doubling from a third
+///   of that, then in the node array, each subtree's vector freed once it is copied there;
+/// - at the end, instead of the references: 20 B for the scene's copy reordered into leaf
+///   order, made beside the nodes' layout, and 4 B of permutation.
 ///
-/// That is 172 B; the figure keeps the 176 B of earlier builds (which also held a 24 B box per
-/// sphere, no longer made) as its margin. The 32 B `PrimRef` per sphere is dropped before the
-/// compaction, so it is not in the peak (with it, the sparse array and the scene: 116 B).
-/// Measured with `/usr/bin/time -v wavetrace info`: peak RSS grows by 120 B per sphere
-/// between the dense field at 1 M and at 4 M spheres (123.6 → 475.3 MB; the same with the build
-/// before the reordering moved; 163 B with earlier builds), below this figure. The sphere grid (`grid`) is built after the
+/// That is 137 B during the recursion and 129 B at the end; the figure keeps the 176 B of
+/// earlier builds (which held a 64 B sparse node array and a 24 B box per sphere) as its margin.
+/// Measured with `/usr/bin/time -v wavetrace info`: peak RSS grows by 106 B per sphere between
+/// the dense field at 1 M and at 4 M spheres (126.0 → 436.0 MB; 120 B with the sparse array,
+/// 163 B with earlier builds), below this figure. The sphere grid (`grid`) is built after the
 /// BVH's temporaries are freed and peaks lower (spans 24 B, cell arrays about 12 B, entries and
-/// records 22 B per sphere): peak RSS of `info` on the dense field 1M is 123.7 MB with the grid
-/// and 123.6 MB with `--no-grid` (123.5 and 123.4 MB before the reordering moved beside the
-/// compaction).
+/// records 22 B per sphere).
 pub const BYTES_PER_SPHERE: u64 = 176;
 
 /// Peak bytes one triangle costs a render, conservatively, in the manner of
@@ -31,7 +28,8 @@ pub const BYTES_PER_SPHERE: u64 = 176;
 /// - 16 B of faces (`v0, v1, v2` and the mesh id as u32);
 /// - 48 B of vertices: a closed mesh has about half a vertex per face, at 24 B of position and
 ///   normal each, and the loader holds an f64 copy (48 B per vertex) while it builds them;
-/// - 24 B of box, 64 + 64 B of build and compacted nodes, 4 B of permutation, as for spheres.
+/// - 24 B of box, 32 B of build reference, up to 85 B of nodes and 8 B of permutation (and its
+///   copy), as for spheres.
 ///
 /// Not measured yet; an estimate from the data layout.
 pub const BYTES_PER_TRIANGLE: u64 = 16 + 48 + 24 + 64 + 64 + 4; // 220 bytes per triangle
