@@ -14,8 +14,8 @@
 //! rounds, frame medians 159.1/169.6/157.2/156.4 → 163.1/137.2/159.3/144.6 ms (median of the
 //! rounds 158 → 152 ms); with every page of the process huge (`transparent_hugepage=always`,
 //! an experiment) 157–165 → 134–153 ms. Within the machine's noise, faster in the median.
-//! Also used by the BVH build (`bvh::build`) for its primitive references, its sparse node
-//! array and the finished node pairs, where the gain is fewer page faults (figures there).
+//! Also used by the BVH build (`bvh::build`) for its primitive references and the finished
+//! node pairs, where the gain is fewer page faults (figures there).
 
 use rayon::prelude::*;
 

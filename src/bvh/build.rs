@@ -224,7 +224,9 @@ fn bin_serial(prims: &[PrimRef], map: &BinMap) -> Bins {
 /// update's load waits for the previous update's store to that bin. Dense field 1M, 1 thread
 /// pinned, the fastest two of six builds in three alternating rounds: the recursion 145–177 →
 /// 137–160 ms with two sets from 128 primitives up; from 2 up, the nodes below 4,096
-/// primitives got slower (two sets to clear and merge) while the big ones got faster. Also
+/// primitives got slower (two sets to clear and merge) while the big ones got faster. The
+/// merged boxes equal one set's but for the sign of zero bounds (`min(−0, +0)` depends on the
+/// order; sphere boxes never hold −0). Also
 /// tried: four sets from 1,024 primitives up, within the noise (2 threads, four alternating
 /// rounds of six builds, medians 152/178/161/123 → 151/146/144/147 ms); not kept.
 const TWO_BIN_SETS: usize = 128;
@@ -372,7 +374,8 @@ fn choose_split(
     let n = prims.len();
     // A split costs at least `traversal_cost` (its children's share is never negative), so a
     // node that may be a leaf and costs no more than that as one is a leaf whatever its bins
-    // say: binning it would decide the same. Most leaves are made here (dense field 1M: the
+    // say: binning it would decide the same (for finite costs; where the boxes' areas overflow
+    // to infinity the binned cost is NaN, and binning would split, into a valid tree too). Most leaves are made here (dense field 1M: the
     // same 355,173 nodes, bit for bit), and binning them was a third of the recursion's time:
     // 1 thread, 345 → 215 ms.
     let leaf_whatever_the_bins =
@@ -447,6 +450,9 @@ fn build_rec(
         let mut pairs = Vec::with_capacity(n / 3 + 2);
         pairs.push(NodePair([Node::EMPTY; 2]));
         let tree = build_serial(ctx, prims, first, bounds, depth, &mut pairs, 0);
+        // No growth room kept: it would be held beside the node array while `lay_out` copies
+        // (the memory budget counts the nodes twice, not more).
+        pairs.shrink_to_fit();
         return (Built::Serial(pairs), tree);
     }
     let Some((nl, lb, rb)) = choose_split(ctx, prims, bounds, depth) else {
@@ -608,8 +614,9 @@ fn build_in<T: Send>(
     drop(prims);
 
     // The nodes: root at 0, a padding slot at 1, then sibling pairs at even indices in
-    // depth-first order (so each pair is one cache line). Allocated to the exact count and
-    // advised huge like the grid's records: the traversal's node reads are scattered over it.
+    // depth-first order (so each pair is one cache line). Allocated to the exact count, and
+    // advised huge where the allocator hands out fresh memory (a reused block keeps its pages):
+    // the traversal's node reads are scattered over it.
     let lay_out_all = || {
         let mut pairs: Vec<NodePair> = Vec::with_capacity(tree.nodes.div_ceil(2));
         crate::huge::advise(

@@ -192,6 +192,10 @@ impl Bvh {
         while let Some((i, depth)) = stack.pop() {
             let node = nodes.get(i).ok_or(format!("node {i} out of range"))?;
             reached += 1;
+            if reached > self.node_count() {
+                // More visits than nodes: a node is shared or the tree has a cycle.
+                return Err(format!("more than {} nodes reached", self.node_count()));
+            }
             max_depth = max_depth.max(depth);
             if node.is_leaf() {
                 let (first, count) = (node.left_first as usize, node.count as usize);

@@ -5,17 +5,21 @@
 use crate::error::{Error, Result};
 use crate::scene::{Scene, prim_id};
 
-/// Peak bytes one sphere costs a render, conservatively; the peak is in the BVH build:
-/// - 20 B of SoA scene data (`cx, cy, cz, r` as 4 × f32 plus a u32 material);
-/// - 32 B: the build's primitive reference (box and index), during the recursion;
-/// - up to 85 B of nodes: 2n − 1 of 32 B at worst (leaves of one sphere; the dense field 1M has
-///   355,173 nodes), first in the serial subtrees' vectors, which grow by doubling from a third
-///   of that, then in the node array, each subtree's vector freed once it is copied there;
-/// - at the end, instead of the references: 20 B for the scene's copy reordered into leaf
-///   order, made beside the nodes' layout, and 4 B of permutation.
+/// Peak bytes one sphere costs a render, conservatively; the peak is at the end of the BVH
+/// build, where the nodes are laid out beside the spheres' reordering:
+/// - 20 B of SoA scene data (`cx, cy, cz, r` as 4 × f32 plus a u32 material), and 20 B for its
+///   copy reordered into leaf order;
+/// - up to 64 B: the serial subtrees' node vectors (2n − 1 nodes of 32 B at worst, with leaves
+///   of one sphere, e.g. `--bvh-max-leaf 1`; the dense field 1M has 355,173 nodes), each shrunk
+///   to its length, and still held (the allocator may keep freed memory) while
+/// - up to 64 B: the node array is filled from them;
+/// - 4 B: the leaf-order permutation.
 ///
-/// That is 137 B during the recursion and 129 B at the end; the figure keeps the 176 B of
-/// earlier builds (which held a 64 B sparse node array and a 24 B box per sphere) as its margin.
+/// That is 172 B (during the recursion: 20 B, the 32 B primitive reference, the subtrees'
+/// nodes, 116 B). The figure keeps the 176 B of earlier builds (a 64 B sparse node array and a
+/// 24 B box per sphere, no longer made). Per-sphere colours (12 B more in the scene and in its
+/// copy) are not counted: with them the worst case is 196 B, but on the shipped scenes' trees
+/// (at most 0.36 nodes per sphere) each node figure above is about 12 B, not 64.
 /// Measured with `/usr/bin/time -v wavetrace info`: peak RSS grows by 106 B per sphere between
 /// the dense field at 1 M and at 4 M spheres (126.0 → 436.0 MB; 120 B with the sparse array,
 /// 163 B with earlier builds), below this figure. The sphere grid (`grid`) is built after the
@@ -28,11 +32,12 @@ pub const BYTES_PER_SPHERE: u64 = 176;
 /// - 16 B of faces (`v0, v1, v2` and the mesh id as u32);
 /// - 48 B of vertices: a closed mesh has about half a vertex per face, at 24 B of position and
 ///   normal each, and the loader holds an f64 copy (48 B per vertex) while it builds them;
-/// - 24 B of box, 32 B of build reference, up to 85 B of nodes and 8 B of permutation (and its
-///   copy), as for spheres.
+/// - 24 B of box, alive for the whole build; then, as for spheres, up to 64 + 64 B of nodes
+///   (the subtrees' vectors and the node array) and 8 B of permutation (and its copy; the
+///   32 B build reference is gone by then).
 ///
 /// Not measured yet; an estimate from the data layout.
-pub const BYTES_PER_TRIANGLE: u64 = 16 + 48 + 24 + 64 + 64 + 4; // 220 bytes per triangle
+pub const BYTES_PER_TRIANGLE: u64 = 16 + 48 + 24 + 64 + 64 + 8; // 224 bytes per triangle
 
 /// Before an OBJ file is read, its triangles are estimated as its size over this: a face line
 /// (`f 1 2 3`) and half a vertex line (`v x y z`) take at least this many bytes in practice.

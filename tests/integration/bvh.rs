@@ -123,6 +123,28 @@ fn bvh_with_one_sphere_a_million_times_larger_stays_within_stack() {
     compare_with_brute_force("one huge sphere", &a, &brute(scene), 0xb17, 512);
 }
 
+/// The two degenerate cases above, at sizes past the builder's parallel threshold (4096
+/// primitives), so that its parallel levels take the object-median fallback too: 10,000
+/// coincident centroids (no extent to bin), and one huge sphere among 20,000 (SAH peels it off
+/// level after level until the depth limit forces median splits).
+#[test]
+fn bvh_degenerate_cases_stay_valid_past_the_parallel_threshold() {
+    let mut s = Spheres::default();
+    for k in 0..10_000 {
+        s.push([0.25, -0.5, 2.0], 0.01 + 0.0001 * k as f32, (k % 4) as u32);
+    }
+    let scene = scene_with(s);
+    let a = accel(scene.clone());
+    validate("10000 spheres at one centre", &a, BuildParams::default());
+    compare_with_brute_force("10000 spheres at one centre", &a, &brute(scene), 0xcd, 64);
+
+    let mut scene = random_sphere_scene(20_000, 0xb18, false);
+    scene.spheres.push([3.0, -2.0, 1.0], 1e6 * 0.5, 0);
+    let a = accel(scene.clone());
+    validate("one huge sphere among 20000", &a, BuildParams::default());
+    compare_with_brute_force("one huge sphere among 20000", &a, &brute(scene), 0xb19, 64);
+}
+
 #[test]
 fn bvh_over_100k_random_spheres_is_valid() {
     let scene = random_sphere_scene(100_000, 0x100_000, false);
