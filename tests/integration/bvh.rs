@@ -100,14 +100,19 @@ fn bvh_over_one_sphere_is_a_single_leaf() {
     assert_eq!((h.prim, h.t), (prim_id::SPHERE, 12.5));
 }
 
+/// `n` nested spheres with distinct radii (0.01 growing by `step`), so each hit names one
+/// sphere; every centroid coincides.
+fn spheres_at_one_centre(n: usize, step: f32) -> Scene {
+    let mut s = Spheres::default();
+    for k in 0..n {
+        s.push([0.25, -0.5, 2.0], 0.01 + step * k as f32, (k % 4) as u32);
+    }
+    scene_with(s)
+}
+
 #[test]
 fn bvh_over_spheres_sharing_one_centre_is_valid_and_capped() {
-    // Nested spheres with distinct radii, so each hit names one sphere; every centroid coincides.
-    let mut s = Spheres::default();
-    for k in 0..1000 {
-        s.push([0.25, -0.5, 2.0], 0.01 + 0.001 * k as f32, (k % 4) as u32);
-    }
-    let scene = scene_with(s);
+    let scene = spheres_at_one_centre(1000, 0.001);
     let a = accel(scene.clone());
     validate("1000 spheres at one centre", &a, BuildParams::default());
     compare_with_brute_force("1000 spheres at one centre", &a, &brute(scene), 0xcc, 512);
@@ -129,11 +134,7 @@ fn bvh_with_one_sphere_a_million_times_larger_stays_within_stack() {
 /// level after level until the depth limit forces median splits).
 #[test]
 fn bvh_degenerate_cases_stay_valid_past_the_parallel_threshold() {
-    let mut s = Spheres::default();
-    for k in 0..10_000 {
-        s.push([0.25, -0.5, 2.0], 0.01 + 0.0001 * k as f32, (k % 4) as u32);
-    }
-    let scene = scene_with(s);
+    let scene = spheres_at_one_centre(10_000, 0.0001);
     let a = accel(scene.clone());
     validate("10000 spheres at one centre", &a, BuildParams::default());
     compare_with_brute_force("10000 spheres at one centre", &a, &brute(scene), 0xcd, 64);
