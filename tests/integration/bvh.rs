@@ -110,22 +110,33 @@ fn spheres_at_one_centre(n: usize, step: f32) -> Scene {
     scene_with(s)
 }
 
+/// `n` random spheres and one a million times larger (radius 5e5), which makes SAH peel it off
+/// one level at a time.
+fn one_huge_sphere_among(n: usize, seed: u64) -> Scene {
+    let mut scene = random_sphere_scene(n, seed, false);
+    scene.spheres.push([3.0, -2.0, 1.0], 1e6 * 0.5, 0);
+    scene
+}
+
+/// Builds `scene`'s BVH, validates it, and compares `rays` random and adversarial rays with
+/// brute force on the same spheres.
+fn check_against_brute_force(label: &str, scene: Scene, seed: u64, rays: usize) {
+    let a = accel(scene.clone());
+    validate(label, &a, BuildParams::default());
+    compare_with_brute_force(label, &a, &brute(scene), seed, rays);
+}
+
 #[test]
 fn bvh_over_spheres_sharing_one_centre_is_valid_and_capped() {
     let scene = spheres_at_one_centre(1000, 0.001);
-    let a = accel(scene.clone());
-    validate("1000 spheres at one centre", &a, BuildParams::default());
-    compare_with_brute_force("1000 spheres at one centre", &a, &brute(scene), 0xcc, 512);
+    check_against_brute_force("1000 spheres at one centre", scene, 0xcc, 512);
 }
 
 #[test]
 fn bvh_with_one_sphere_a_million_times_larger_stays_within_stack() {
-    let mut scene = random_sphere_scene(4000, 0xb16, false);
-    scene.spheres.push([3.0, -2.0, 1.0], 1e6 * 0.5, 0);
-    let a = accel(scene.clone());
-    validate("one huge sphere among 4000", &a, BuildParams::default());
     // Rays from outside the huge sphere and from inside it, where the small spheres are.
-    compare_with_brute_force("one huge sphere", &a, &brute(scene), 0xb17, 512);
+    let scene = one_huge_sphere_among(4000, 0xb16);
+    check_against_brute_force("one huge sphere among 4000", scene, 0xb17, 512);
 }
 
 /// The two degenerate cases above, at sizes past the builder's parallel threshold (4096
@@ -135,15 +146,9 @@ fn bvh_with_one_sphere_a_million_times_larger_stays_within_stack() {
 #[test]
 fn bvh_degenerate_cases_stay_valid_past_the_parallel_threshold() {
     let scene = spheres_at_one_centre(10_000, 0.0001);
-    let a = accel(scene.clone());
-    validate("10000 spheres at one centre", &a, BuildParams::default());
-    compare_with_brute_force("10000 spheres at one centre", &a, &brute(scene), 0xcd, 64);
-
-    let mut scene = random_sphere_scene(20_000, 0xb18, false);
-    scene.spheres.push([3.0, -2.0, 1.0], 1e6 * 0.5, 0);
-    let a = accel(scene.clone());
-    validate("one huge sphere among 20000", &a, BuildParams::default());
-    compare_with_brute_force("one huge sphere among 20000", &a, &brute(scene), 0xb19, 64);
+    check_against_brute_force("10000 spheres at one centre", scene, 0xcd, 64);
+    let scene = one_huge_sphere_among(20_000, 0xb18);
+    check_against_brute_force("one huge sphere among 20000", scene, 0xb19, 64);
 }
 
 #[test]
