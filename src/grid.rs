@@ -489,6 +489,23 @@ impl SphereGrid {
     /// step of each in turn (for more loads in flight), was slower: primary class 55–61 →
     /// 76–80 ms (three rounds, 2 threads); so was a branch-free step (the hit's record fetched
     /// once after the walk): frame 124–150 → 151–156 ms.
+    ///
+    /// Measured and not kept: a sliced walk for coherent packets (Wald et al. 2006's coherent
+    /// grid traversal, per 8-ray packet): the grid cut into slices one cell thick across the
+    /// axis every lane travels in the same direction; per slice, the rectangle of cells the
+    /// lanes' segments cross, each cell tested against all lanes with one broadcast sphere;
+    /// the DDA took over once a rectangle held more than a limit of cells. The same images, bit
+    /// for bit. Slower on every scene and class: 2 threads, three alternating rounds, frame
+    /// medians of 5, DDA only → at most 2 / 8 cells per slice: dense field 1M 114.2/121.6/107.8
+    /// → 136.9/133.8/131.9 / 136.4/131.8/105.9 ms (primary class 47.3/49.9/39.6 → 55.3/52.0/
+    /// 49.6 ms at 2; shadow 15.5/16.7/13.3 → 20.9/19.5/18.5 ms); dense_field_100k 72.5/74.9/
+    /// 76.0 → 87.6/76.6/97.0 / 109.5/82.1/93.8 ms; million_spheres 63.3/67.9/70.7 → 78.3/83.5/
+    /// 85.2 / 94.3/97.0/79.2 ms. A packet's rectangles held more cells than the DDA takes steps
+    /// (cells tested per closest-hit ray 0.85 → 0.96 at 2, 1.03 at 8; per shadow ray 0.46 →
+    /// 0.57, 0.80): a lane crosses ~1.5 cells per slice, and the lanes' footprints add up. A
+    /// broadcast test costs more than half a step (a step is mostly its sphere test and hit
+    /// update, not its loads and DDA), so the sliced walk did more work. Larger groups of
+    /// packets would only widen the rectangles.
     #[inline(always)]
     fn walk(&self, p: &RayPacket8, tmax: F8, mut visit: impl FnMut(Mask8, F8, simd::U8) -> Mask8) {
         let (mut dda, enters) = self.dda_start(p.origin, p.dir, tmax);

@@ -175,6 +175,11 @@ fn roots8(
             };
             let bb = b * b;
             let ac = pre.a * cc;
+            // Hearn & Baker's discriminant as `a·r² − |f × d|²` (the same quantity, the same
+            // order of error, and not waiting on `b`: a shorter dependency chain) measured no
+            // faster: dense field 1M, 2 threads, three alternating rounds, frame medians
+            // 80.3/87.5/87.9 → 83.8/86.9/86.7 ms, primary class 33.4/34.2/33.7 → 30.3/33.8/33.7
+            // ms. Not kept.
             let l = f + d * (b * pre.inv_a);
             let hearn_baker = pre.a * (rr - l.dot(l));
             let plain = simd::lt(ac, simd::splat(DISC_CANCELLATION) * bb);
