@@ -515,7 +515,79 @@ pub fn dense_field_f64(count: u64, seed: u64, ground: bool) -> Vec<DenseSphere> 
 /// `v` as SCENE.md's file holds it: printed with `%.6f`, then parsed into f32. Going through the
 /// decimal text is what makes the spheres equal the file's: rounding the f64 straight to f32
 /// differs from the file in the last bit for most coordinates of magnitude above 1.
+///
+/// Most values take `via_decimal_exact`, the same result without the text, which was most of
+/// the dense field's load time: `wavetrace info`, 2 threads, three alternating rounds, load
+/// 346/326/392 → 108/145/103 ms at 1M spheres, 45.7 → 11.4 ms at 100k (the same spheres, bit
+/// for bit: the SHA-256 and decimal tests below). The rare value it cannot settle goes through
+/// the text.
 fn via_decimal(v: f64, buf: &mut String) -> f32 {
+    via_decimal_exact(v).unwrap_or_else(|| via_decimal_text(v, buf))
+}
+
+/// `via_decimal` by integer arithmetic, or `None` where that would need more care than it
+/// takes (a tie at the sixth decimal, a magnitude beyond 2⁵³ millionths, a quotient next to
+/// an f32 rounding midpoint; none of them occurs in SCENE.md's field).
+///
+/// 1. The six-decimal rounding: `v = m · 2^e` exactly (`m` < 2⁵³), so `v · 10⁶ = m · 10⁶ · 2^e`
+///    is an exact 128-bit integer shifted right by `−e`; the shifted-out bits decide the
+///    rounding to nearest, and an exact tie (which `{:.6}` and printf might round differently
+///    from each other's conventions) is left to the text.
+/// 2. The parse: `N / 10⁶` for the rounded integer `N` < 2⁵³ is one correctly rounded f64
+///    division (both operands exact), then a rounding to f32. Rounding twice can differ from
+///    rounding once only when the f64 quotient lies within an f64 ulp of a midpoint between
+///    two f32s (the true quotient is within half an ulp of it): the 29 mantissa bits f32
+///    drops are then `2²⁸` or next to it, and those are left to the text.
+fn via_decimal_exact(v: f64) -> Option<f32> {
+    const SCALE: u128 = 1_000_000;
+    let bits = v.to_bits();
+    let negative = bits >> 63 == 1;
+    let exp_bits = ((bits >> 52) & 0x7ff) as i32;
+    let frac = bits & ((1u64 << 52) - 1);
+    if exp_bits == 0x7ff {
+        return None; // inf or NaN
+    }
+    // v = m · 2^e, subnormals included.
+    let (m, e) = if exp_bits == 0 {
+        (frac, -1074)
+    } else {
+        (frac | 1u64 << 52, exp_bits - 1075)
+    };
+    let p = m as u128 * SCALE;
+    let n: u128 = if e >= 0 {
+        if e > 20 {
+            return None;
+        }
+        p << e
+    } else {
+        let s = -e as u32;
+        if s >= 127 {
+            // Below 2⁻⁷⁴ · 10⁶: rounds to zero (the tie at half a millionth is far above).
+            0
+        } else {
+            let (q, rem, half) = (p >> s, p & ((1u128 << s) - 1), 1u128 << (s - 1));
+            if rem == half {
+                return None;
+            }
+            q + (rem > half) as u128
+        }
+    };
+    if n >= 1 << 53 {
+        return None;
+    }
+    let quotient = n as f64 / SCALE as f64;
+    if n != 0 {
+        let dropped = quotient.to_bits() & ((1u64 << 29) - 1);
+        if dropped.abs_diff(1 << 28) <= 1 {
+            return None;
+        }
+    }
+    let f = quotient as f32;
+    Some(if negative { -f } else { f })
+}
+
+/// `via_decimal` through the text itself.
+fn via_decimal_text(v: f64, buf: &mut String) -> f32 {
     use std::fmt::Write;
     buf.clear();
     // Rust's `{:.6}` is exact decimal rounding like C's printf (ties at 6 decimals need an odd
@@ -638,6 +710,78 @@ mod tests {
         assert_eq!(dense_field_layout(1000), (1, 32, 1024));
         assert_eq!(dense_field_layout(100_000), (5, 142, 100_820));
         assert_eq!(dense_field_layout(1_000_000), (12, 289, 1_002_252));
+    }
+
+    /// The integer route of `via_decimal` must give the text's f32 wherever it answers, and
+    /// leave the hard cases to the text: exact ties at the sixth decimal (odd multiples of
+    /// 2⁻⁷), quotients next to an f32 midpoint, huge and non-finite values. The values: the
+    /// generator's own (dense field 100k), uniform draws at the field's and the ground's
+    /// scales, values a hair either side of half a millionth, and random bit patterns.
+    #[test]
+    fn decimal_round_trip_by_integers_matches_the_text() {
+        let mut buf = String::new();
+        let mut check = |v: f64| {
+            let text = via_decimal_text(v, &mut buf);
+            match via_decimal_exact(v) {
+                Some(f) => {
+                    assert_eq!(f.to_bits(), text.to_bits(), "{v:e}: {f:e} against {text:e}");
+                    1
+                }
+                None => 0,
+            }
+        };
+        let mut settled = 0u64;
+        let field = dense_field_f64(100_000, 1, true);
+        for s in &field {
+            for v in s.xyzr {
+                settled += check(v);
+            }
+        }
+        // The field's values nearly all take the integer route (or the speed-up is lost).
+        assert!(
+            settled as f64 >= 0.999 * 4.0 * field.len() as f64,
+            "{settled}"
+        );
+        let mut rng = SplitMix(7);
+        for _ in 0..200_000 {
+            let u = rng.unit() * 2.0 - 1.0;
+            check(u * 200.0);
+            check(u * 1.0e4);
+            check(u * 1.0e-5);
+            check(f64::from_bits(rng.next() >> 2) * if u < 0.0 { -1.0 } else { 1.0 });
+        }
+        for k in 0..10_000u64 {
+            let half = (k as f64 + 0.5) * 1e-6;
+            for v in [
+                half,
+                f64::from_bits(half.to_bits() + 1),
+                f64::from_bits(half.to_bits() - 1),
+            ] {
+                check(v);
+                check(-v);
+            }
+            // An exact tie: an odd multiple of 2⁻⁷.
+            let tie = (2 * k + 1) as f64 / 128.0;
+            assert_eq!(via_decimal_exact(tie), None, "{tie}");
+        }
+        for v in [
+            0.0,
+            -0.0,
+            1e300,
+            -1e300,
+            f64::INFINITY,
+            f64::NAN,
+            5e-324,
+            0.5e-6,
+            9.0e9,
+        ] {
+            let want = via_decimal_text(v, &mut buf);
+            let got = via_decimal(v, &mut buf);
+            assert!(
+                got.to_bits() == want.to_bits() || (got.is_nan() && want.is_nan()),
+                "{v:e}"
+            );
+        }
     }
 
     #[test]
