@@ -20,11 +20,29 @@
 //! only when its hit lies before `(1 − 2⁻¹⁶)` times the exit distance of its current cell. A
 //! sphere not yet tested then lies at least `m` (in space) beyond the cells walked, so its
 //! kernel `t` exceeds the cell's exit distance once `m` exceeds the error of the DDA's boundary
-//! distances (~4ε of the coordinates' magnitude) and the relative slack covers the kernel's
-//! error in `t` (a few ε). `m` is 1/1024 of the smallest cell side and at least 256 ε of the
-//! grid's largest coordinate magnitude; the walk is only used for rays whose origin lies within
-//! `safe_radius = m / 64ε` (at least 4× that magnitude, so the DDA's error stays below m/8),
-//! and only for grids whose bounds do too; other packets take the BVH.
+//! distances and the relative slack covers the kernel's error in `t` (a few ε). `m` is 1/1024
+//! of the smallest cell side and at least `MARGIN_OF_REACH` (64) ε of the grid's largest
+//! coordinate magnitude `R`; the walk is only used for rays whose origin lies within
+//! `safe_radius = m / (SAFE_RADIUS_EPS · ε)` = `m / 16ε` (at least 4 R), and only for grids
+//! whose bounds do too; other packets take the BVH.
+//!
+//! The DDA's error, bounded: a boundary distance is `((i + a)·cell + min − o) · (1/d)`, four
+//! roundings of at most ε/2 each, of terms no larger than `2R` (`(i + a)·cell`), `R` (the
+//! plane), `R + |o|` (the difference) and the product; across the boundary's own axis the
+//! crossing point it places is off by at most `ε/2 · (6R + 3|o|)`, and a lane's cell differs
+//! from its ray's true cell only within that distance of a cell face. With `|o| ≤ safe_radius`
+//! that is `3εR + 1.5ε · m/16ε ≤ m · (3/64 + 3/32) ≈ 0.14 m`: the margin covers the DDA's error
+//! seven times over, and the rest of `m` covers the kernel's position error (4 ε of `R + |o|`
+//! is at most 0.31 m at the safe radius).
+//!
+//! (These were 256 ε and `m / 64ε` until 2026-12-17. At 256 ε of the reach the margin, 0.003 on
+//! the dense field, was 4.4× its 1/1024 of a cell, and the spheres within it of a cell face,
+//! one in eleven, were entered in two cells or more: 1.09 entries per sphere, so that half of
+//! the 8-lane steps had some lane with a second sphere to test. At 64 ε: 1.02 entries per
+//! sphere, and dense field 1M, 2 threads, six alternating rounds, frame medians of five:
+//! 90.0/88.5/95.3/93.7/75.5/86.5 → 82.8/84.4/86.6/84.4/80.5/79.1 ms, shadow class
+//! 13.5/11.7/12.4/11.1/10.2/11.1 → 9.4/12.8/11.0/9.2/9.6/10.9 ms; measured with 32 ε and
+//! `m / 8ε`, which gives the dense field the same margin within 12%.)
 
 use crate::geometry::aabb::Aabb;
 use crate::geometry::sphere::{self, SphereRay8};
@@ -76,6 +94,14 @@ const MAX_CELLS: f64 = (1u32 << 23) as f64;
 /// The margin by which sphere boxes are widened before they are binned, as a fraction of the
 /// smallest cell side (see the module doc).
 const MARGIN_OF_CELL: f32 = 1.0 / 1024.0;
+
+/// The margin is at least this many ε of the grid's largest coordinate magnitude (see the
+/// module doc).
+const MARGIN_OF_REACH: f32 = 64.0;
+
+/// `safe_radius = margin / (SAFE_RADIUS_EPS · ε)`: with `MARGIN_OF_REACH` = 64, at least 4× the
+/// grid's largest coordinate magnitude (see the module doc).
+const SAFE_RADIUS_EPS: f32 = 16.0;
 
 /// The smallest cell side the grid accepts, relative to the largest coordinate magnitude of its
 /// box.
@@ -204,7 +230,7 @@ impl SphereGrid {
         // `safe_radius` below).
         let reach = reach0;
         let margin = (cell_min * MARGIN_OF_CELL)
-            .max(4.0 * 64.0 * f32::EPSILON * reach)
+            .max(MARGIN_OF_REACH * f32::EPSILON * reach)
             .max(f32::MIN_POSITIVE);
         for k in 0..3 {
             bounds.min[k] -= margin;
@@ -216,7 +242,7 @@ impl SphereGrid {
         if !inv_cell.iter().all(|v| v.is_finite()) {
             return None;
         }
-        let safe_radius = margin / (64.0 * f32::EPSILON);
+        let safe_radius = margin / (SAFE_RADIUS_EPS * f32::EPSILON);
         let reach = reach + margin;
         if !(reach < safe_radius) {
             return None;
