@@ -575,7 +575,8 @@ fn via_decimal_exact(v: f64) -> Option<f32> {
     if n >= 1 << 53 {
         return None;
     }
-    let quotient = n as f64 / SCALE as f64;
+    // `n` < 2⁵³ (checked above): through u64, one instruction instead of a 128-bit conversion.
+    let quotient = n as u64 as f64 / SCALE as f64;
     if n != 0 {
         let dropped = quotient.to_bits() & ((1u64 << 29) - 1);
         if dropped.abs_diff(1 << 28) <= 1 {
