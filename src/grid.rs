@@ -532,6 +532,14 @@ impl SphereGrid {
     /// broadcast test costs more than half a step (a step is mostly its sphere test and hit
     /// update, not its loads and DDA), so the sliced walk did more work. Larger groups of
     /// packets would only widen the rectangles.
+    ///
+    /// Also measured and not kept: finishing a packet's last lanes one ray at a time (once at
+    /// most 1, 2 or 3 lanes were left, each walked on alone, the same DDA and stop rule with
+    /// the scalar kernel; 37% of the primary class's steps had at most two busy lanes). Dense
+    /// field 1M, 2 threads, three alternating rounds, frame medians of 5: packet only
+    /// 108.3/109.3/83.6 ms, one lane 108.6/91.4/76.9, two 123.6/98.6/95.9, three
+    /// 118.8/121.3/106.8; million_spheres 50.9/63.4/68.7, 55.1/65.4/71.2, 52.9/78.8/68.9,
+    /// 62.7/82.3/71.9 ms. A lone lane's scalar step costs nearly what the packet's step does.
     #[inline(always)]
     fn walk(&self, p: &RayPacket8, tmax: F8, mut visit: impl FnMut(Mask8, F8, simd::U8) -> Mask8) {
         let (mut dda, enters) = self.dda_start(p.origin, p.dir, tmax);
