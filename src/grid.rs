@@ -26,14 +26,20 @@
 //! `safe_radius = m / (SAFE_RADIUS_EPS · ε)` = `m / 16ε` (at least 4 R), and only for grids
 //! whose bounds do too; other packets take the BVH.
 //!
-//! The DDA's error, bounded: a boundary distance is `((i + a)·cell + min − o) · (1/d)`, four
-//! roundings of at most ε/2 each, of terms no larger than `2R` (`(i + a)·cell`), `R` (the
-//! plane), `R + |o|` (the difference) and the product; across the boundary's own axis the
-//! crossing point it places is off by at most `ε/2 · (6R + 3|o|)`, and a lane's cell differs
-//! from its ray's true cell only within that distance of a cell face. With `|o| ≤ safe_radius`
-//! that is `3εR + 1.5ε · m/16ε ≤ m · (3/64 + 3/32) ≈ 0.14 m`: the margin covers the DDA's error
-//! seven times over, and the rest of `m` covers the kernel's position error (4 ε of `R + |o|`
-//! is at most 0.31 m at the safe radius).
+//! The DDA's error, bounded (`R` the grid's reach, `|o|` the largest coordinate of the origin,
+//! at most `safe_radius`): a boundary distance is `((i + a)·cell + min − o) · (1/d)`, five
+//! roundings of at most ε/2 each (the reciprocal among them), of terms no larger than `2R`,
+//! `R`, `R + |o|` and the product, so the crossing point it places is off across that face by
+//! at most `ε · (3R + 1.5|o|)`; the entry point `o + d·t0` and its cell index add about
+//! `2ε|o| + 5.5εR`, and the binning's own formula `3.5εR`. At the safe radius (`|o| = m/16ε`,
+//! `R ≤ m/64ε`) these are about 0.14 m, 0.21 m and 0.055 m, and the kernel's hit point lies
+//! within 4 ε of `R + |f|` of its sphere (≤ 0.31 m per coordinate, 0.54 m with `|f|` taken
+//! Euclidean): in the worst case about 0.6–0.8 m in all, under `m` but by less than 2×. A
+//! review that attacked these constants (spheres moved to within a float step of their cell's
+//! faces, 80,000 rays from the safe cube's faces and corners: grazing, face-crossing,
+//! near-parallel, `tmax` one step past the hit) found no miss down to a margin 16× smaller
+//! than this one; its first misses came from the lane drop at `t_exit ≥ tmax`, which therefore
+//! takes the same relative slack as the stop rule (`walk`).
 //!
 //! (These were 256 ε and `m / 64ε` until 2026-12-17. At 256 ε of the reach the margin, 0.003 on
 //! the dense field, was 4.4× its 1/1024 of a cell, and the spheres within it of a cell face,
@@ -551,8 +557,11 @@ impl SphereGrid {
             let (exit, t_exit, ids) = self.dda_cell(&dda);
             lanes = visit(lanes, t_exit, ids);
             let out = self.dda_advance(&mut dda, &exit);
-            // Leaving the grid, or past the segment's end.
-            lanes = simd::and_not(lanes, simd::or(out, simd::ge(t_exit, tmax)));
+            // Leaving the grid, or past the segment's end (with the stop rule's slack: the
+            // exit distance's rounding must not drop a lane whose segment reaches the next
+            // cell).
+            let past_end = simd::ge(t_exit * simd::splat(1.0 - STOP_SLACK), tmax);
+            lanes = simd::and_not(lanes, simd::or(out, past_end));
             if simd::none(lanes) {
                 return;
             }
