@@ -765,6 +765,29 @@ mod tests {
             let tie = (2 * k + 1) as f64 / 128.0;
             assert_eq!(via_decimal_exact(tie), None, "{tie}");
         }
+        // The integer route's other branches and limits: magnitudes from 2⁵² to 2⁷³ (the
+        // left shift), around 2⁵³ millionths (its upper limit), negative subnormals, ties far
+        // above 1 (2²⁰ + 2⁻⁷), and values at an f32 midpoint above 2¹⁸ (`2¹⁸ + 2⁻⁶` and its
+        // neighbours; there the midpoint guard sends them to the text).
+        let limit = 9_007_199_254.740_992f64;
+        for step in 0..2_000u64 {
+            let u = rng.unit();
+            check(2f64.powi(52) * (1.0 + u) * 2f64.powi((step % 22) as i32));
+            check(f64::from_bits(limit.to_bits() - 1_000 + step));
+            check(-f64::from_bits(step + 1));
+            let tie = 2f64.powi(20) + (2 * step + 1) as f64 / 128.0;
+            assert_eq!(via_decimal_exact(tie), None, "{tie}");
+            let midpoint = 262_144.0 + (2 * step + 1) as f64 / 64.0;
+            for v in [
+                midpoint,
+                f64::from_bits(midpoint.to_bits() - 1),
+                f64::from_bits(midpoint.to_bits() + 1),
+            ] {
+                // On the midpoint itself the guard must leave the value to the text.
+                assert!(v != midpoint || via_decimal_exact(v).is_none(), "{v}");
+                check(v);
+            }
+        }
         for v in [
             0.0,
             -0.0,
