@@ -113,8 +113,9 @@ const SAFE_RADIUS_EPS: f32 = 16.0;
 /// box.
 const MIN_CELL_OF_REACH: f32 = 1.0 / 4096.0;
 
-/// A lane stops when its hit `t ≤ (1 − STOP_SLACK) · t_exit` of its current cell.
-const STOP_SLACK: f32 = 1.0 / 65536.0;
+/// A lane stops when its hit `t ≤ (1 − STOP_SLACK) · t_exit` of its current cell: the BVH's
+/// cull slack (`aabb::CULL_SLACK`), which covers the same error of the kernel's `t`.
+const STOP_SLACK: f32 = crate::geometry::aabb::CULL_SLACK;
 
 /// One grid cell: its first sphere inline, and where the rest of its spheres are.
 ///
@@ -357,6 +358,19 @@ impl SphereGrid {
     /// `hit` (whose `t` starts at each lane's `tmax`) exactly as the BVH walk over all spheres
     /// would, and `rec` with the hit sphere of every lane whose hit changes. Returns the cells
     /// visited (packet steps), for the statistics.
+    ///
+    /// The box check every sphere query applies to a candidate (`sphere::admits1`) is made here
+    /// once per lane, on the final hit of the walk and the `rest` spheres, not on every closer
+    /// candidate. That is exact: if
+    /// the walk's nearest candidate is admitted it is also the nearest admitted one, and the
+    /// checked walk would have taken it at the same step with the same `t` from there on. A
+    /// lane whose final hit is not admitted (a grazing hit, see there; none in the shipped
+    /// scenes' renders) is walked again, checking every candidate. Dense field 1M, 2 threads,
+    /// four alternating rounds, frame medians: 68.9/69.2/68.7/69.1 ms before the check existed,
+    /// 72.5/73.1/72.2/71.8 checking every candidate in the one walk, 71.1/70.6/72.1/71.0 as
+    /// here (primary class 28.0 → 29.4 ms: the one check is ~45 vector operations, 3% of a
+    /// primary packet's 5.4 steps). With the re-walk inlined beside the first walk, the first
+    /// ran slower (73.9 ms in the same run as 70.3 before).
     #[inline]
     pub fn closest8(
         &self,
@@ -367,7 +381,54 @@ impl SphereGrid {
         hit: &mut Hit8,
         rec: &mut SphereRecord8,
     ) -> u64 {
-        self.closest8_rest(p, pre, s, formula, hit, rec);
+        let start = *hit;
+        self.closest8_rest::<false>(p, pre, s, formula, hit, rec);
+        let mut cells = self.closest8_walk::<false>(p, pre, formula, hit, rec);
+        let changed = simd::and_not(p.active, simd::u_eq(hit.prim, start.prim));
+        let counted = sphere::admits8(p.origin, pre, rec.center, rec.radius, hit.t);
+        let recheck = simd::and_not(changed, counted);
+        if simd::any(recheck) {
+            cells += self.closest8_recheck(p, recheck, start, pre, s, formula, hit, rec);
+        }
+        cells
+    }
+
+    /// `closest8` again for the lanes in `recheck`, from their hit at the start, checking every
+    /// closer candidate. Out of line: inlined, the second copy of the walk slowed the first.
+    #[cold]
+    #[inline(never)]
+    #[allow(clippy::too_many_arguments)]
+    fn closest8_recheck(
+        &self,
+        p: &RayPacket8,
+        recheck: Mask8,
+        start: Hit8,
+        pre: &SphereRay8,
+        s: &Spheres,
+        formula: SphereFormula,
+        hit: &mut Hit8,
+        rec: &mut SphereRecord8,
+    ) -> u64 {
+        hit.t = simd::select(recheck, start.t, hit.t);
+        hit.prim = simd::select_u(recheck, start.prim, hit.prim);
+        let q = RayPacket8 {
+            active: recheck,
+            ..*p
+        };
+        self.closest8_rest::<true>(&q, pre, s, formula, hit, rec);
+        self.closest8_walk::<true>(&q, pre, formula, hit, rec)
+    }
+
+    /// The walk of `closest8`, with each closer candidate put to the box check when `CHECKED`.
+    #[inline(always)]
+    fn closest8_walk<const CHECKED: bool>(
+        &self,
+        p: &RayPacket8,
+        pre: &SphereRay8,
+        formula: SphereFormula,
+        hit: &mut Hit8,
+        rec: &mut SphereRecord8,
+    ) -> u64 {
         let mut cells = 0u64;
         self.walk(p, hit.t, |lanes, t_exit, cell_ids| {
             cells += 1;
@@ -377,7 +438,11 @@ impl SphereGrid {
                 // 1M, 1 thread, three rounds: primary class 68–71 → 87–90 ms, shadow 22–24 →
                 // 29–30 ms (the record's five vectors then stay live across the walk, and AVX2
                 // has 16 registers).
-                let closer = hit.closer_lanes(t, ids, cand);
+                let mut closer = hit.closer_lanes(t, ids, cand);
+                if CHECKED && simd::any(closer) {
+                    let (c, r, _) = sphere();
+                    closer = simd::and(closer, sphere::admits8(p.origin, pre, c, r, t));
+                }
                 hit.t = simd::select(closer, t, hit.t);
                 hit.prim = simd::select_u(closer, ids, hit.prim);
                 if simd::any(closer) {
@@ -413,8 +478,13 @@ impl SphereGrid {
         self.walk(&q, p.tmax, |lanes, t_exit, cell_ids| {
             cells += 1;
             let tmax = p.tmax;
-            self.test_cells(&q, pre, formula, lanes, cell_ids, |t, _, cand, _| {
-                blocked = simd::or(blocked, simd::and(cand, simd::lt(t, tmax)));
+            self.test_cells(&q, pre, formula, lanes, cell_ids, |t, _, cand, sphere| {
+                let hits = simd::and(cand, simd::lt(t, tmax));
+                if simd::any(hits) {
+                    let (c, r, _) = sphere();
+                    let counted = sphere::admits8(q.origin, pre, c, r, t);
+                    blocked = simd::or(blocked, simd::and(hits, counted));
+                }
             });
             // Done: blocked, or the segment ends within this cell.
             let ends = simd::le(tmax, t_exit * simd::splat(1.0 - STOP_SLACK));
@@ -671,9 +741,9 @@ impl SphereGrid {
     }
 
     /// The `rest` spheres' closest hits for the packet (the part of `closest8` beside the walk),
-    /// with their records.
+    /// with their records; each closer candidate put to the box check when `CHECKED`.
     #[inline]
-    fn closest8_rest(
+    fn closest8_rest<const CHECKED: bool>(
         &self,
         p: &RayPacket8,
         pre: &SphereRay8,
@@ -684,7 +754,7 @@ impl SphereGrid {
     ) {
         for &i in &self.rest {
             let i = i as usize;
-            sphere::intersect8_pre(p, pre, s, i, formula, hit);
+            sphere::intersect8_pre_checked::<CHECKED>(p, pre, s, i, formula, hit);
             let won = simd::and(p.active, simd::u_eq(hit.prim, simd::u_splat(i as u32)));
             if simd::any(won) {
                 let c = Vec3x8::splat(s.center(i));

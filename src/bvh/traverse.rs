@@ -3,10 +3,12 @@
 //! range, so the walk knows nothing about the primitive kind.
 //!
 //! Both walks visit the nearer child first and keep the farther one on a stack with its entry
-//! distance, which is re-checked against the (possibly shrunk) `t` when it is popped.
+//! distance, which is re-checked against the (possibly shrunk) `t` when it is popped. Every
+//! cull by distance, in the box tests and at the pop, allows the kernels' error through
+//! `aabb::reach`.
 
 use super::{Bvh, STACK_SIZE, WalkStack};
-use crate::geometry::aabb::{SlabRay1, SlabRay8, slab1, slab8};
+use crate::geometry::aabb::{SlabRay1, SlabRay8, reach, reach8, slab1, slab8};
 use crate::geometry::{Hit1, Hit8};
 use crate::real::Real;
 use crate::simd::{self, F8, Mask8};
@@ -84,8 +86,9 @@ impl Bvh {
                 }
                 sp -= 1;
                 let (i, tnear) = stack.get(sp);
-                // `<=`: a primitive at exactly `hit.t` can still win by the tie rule.
-                if tnear <= hit.t {
+                // `<=`: a primitive at exactly `hit.t` can still win by the tie rule; `reach`:
+                // one a little past the box's entry can still be nearer (`aabb::CULL_SLACK`).
+                if tnear <= reach(hit.t) {
                     node = &nodes[i as usize];
                     break;
                 }
@@ -212,7 +215,7 @@ impl Bvh {
                 }
                 sp -= 1;
                 let (i, tnear) = stack.get(sp);
-                if simd::any(simd::and(active, simd::le(tnear, hit.t))) {
+                if simd::any(simd::and(active, simd::le(tnear, reach8(hit.t)))) {
                     node = &nodes[i as usize];
                     break;
                 }

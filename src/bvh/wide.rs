@@ -8,7 +8,7 @@
 
 use super::{Bvh, Node, WalkStack};
 use crate::geometry::Hit1;
-use crate::geometry::aabb::{Aabb, SlabRay8, slab8_boxes};
+use crate::geometry::aabb::{Aabb, SlabRay8, reach, slab8_boxes};
 use crate::simd::{self, F8, LANES, Vec3x8};
 
 /// Children per node.
@@ -169,7 +169,8 @@ impl WideBvh {
     /// Closest-hit walk of one f32 ray, nearest child first. `leaf(first, count, hit)` tests the
     /// leaf's primitives (at most 8) and records a closer hit; `hit.t` starts at the ray's
     /// `tmax`. Boxes entered at exactly `hit.t` are still opened, so that a primitive tying with
-    /// the current hit can win by the tie rule (`Hit1::closer`).
+    /// the current hit can win by the tie rule (`Hit1::closer`), and so are those entered up to
+    /// `reach(hit.t)` (`aabb::CULL_SLACK`).
     #[inline]
     pub fn closest1(
         &self,
@@ -187,7 +188,7 @@ impl WideBvh {
         while sp > 0 {
             sp -= 1;
             let (child, count, tnear) = stack.get(sp);
-            if tnear > hit.t {
+            if tnear > reach(hit.t) {
                 continue;
             }
             stats.nodes += 1;

@@ -3,6 +3,16 @@
 //! The slab test multiplies by a *safe* reciprocal of the direction (`simd::safe_rcp`): a zero
 //! component gives a huge finite value instead of inf, so `(min − o) · inv` is never `0 · inf =
 //! NaN`. Any remaining inf is ordered correctly by min/max.
+//!
+//! **Culling by distance, and the kernels' error.** A box is skipped only when the ray enters
+//! it beyond `reach(tmax)`, a little past `tmax` (`CULL_SLACK`), and a walk's pending node is
+//! reopened on the same rule. The box's entry distance is good to a few ε, but a kernel's `t`
+//! for a primitive touching the box's face can come out below it (a sphere's pole touches its
+//! box, whose padding is relative to the face's own coordinate: nothing near 0). Culled at
+//! `tmax` exactly, such a hit with `tmax` a float step above it was skipped by the BVH walks
+//! and found by the grid, which tests no boxes. The slack counts the hits a few ε early; the
+//! sphere kernels' box check (`sphere::admits1`) makes the walks agree on the rest, which
+//! graze (the test `pole_hits_with_tmax_a_float_step_away_match_the_scalar_walk`).
 
 use crate::real::{Real, Vec3R};
 use crate::simd::{self, F8, Mask8, Vec3x8};
@@ -69,12 +79,18 @@ impl Aabb {
         ]
     }
 
-    /// The box of a sphere, widened by a few ULPs so that it encloses the exact sphere even though
-    /// `c ± r` was rounded, and the f64 reference (which tests the same f32 sphere exactly) is
-    /// never culled by a box that is half an ULP too small.
+    /// The box of a sphere, widened so that it holds every hit the kernels can place on the
+    /// sphere, not only the exact f32 sphere: by 4 ε of `|x| + r` at each face `x`. The `|x|`
+    /// part covers the rounding of `c ± r` itself (the f64 reference, which tests the same f32
+    /// sphere exactly, is then never culled by a box half an ULP too small); the `r` part the
+    /// kernels' error at the sphere's own scale, where `O − C` rounds to ε/2 of `|O − C| ≤ r +
+    /// t·|d|`: a camera 1e-2 above a floor sphere of radius 1e4 (its top face at y = 0) is placed
+    /// up to 5e-4 nearer the surface than it is, and its hits, which the kernel then puts above
+    /// the exact top, used to be rejected by the box check (`sphere::admits1`). The `t·|d|`
+    /// part is relative to `t` and left to `CULL_SLACK`.
     #[inline]
     pub fn of_sphere(c: [f32; 3], r: f32) -> Aabb {
-        let pad = |x: f32| x.abs() * (4.0 * f32::EPSILON) + f32::MIN_POSITIVE;
+        let pad = |x: f32| (x.abs() + r) * (4.0 * f32::EPSILON) + f32::MIN_POSITIVE;
         let mut b = Aabb::EMPTY;
         for k in 0..3 {
             let lo = c[k] - r;
@@ -84,6 +100,49 @@ impl Aabb {
         }
         b
     }
+}
+
+/// The 8-wide `Aabb::of_sphere`, lane for lane the same bits: the boxes of eight spheres as
+/// `(min, max)`.
+#[inline(always)]
+pub fn sphere_boxes8(c: Vec3x8, r: F8) -> (Vec3x8, Vec3x8) {
+    let pad =
+        |x: F8| (x.abs() + r) * simd::splat(4.0 * f32::EPSILON) + simd::splat(f32::MIN_POSITIVE);
+    let lo = |c: F8| {
+        let v = c - r;
+        v - pad(v)
+    };
+    let hi = |c: F8| {
+        let v = c + r;
+        v + pad(v)
+    };
+    (
+        Vec3x8::new(lo(c.x), lo(c.y), lo(c.z)),
+        Vec3x8::new(hi(c.x), hi(c.y), hi(c.z)),
+    )
+}
+
+/// The relative slack of every cull by distance: a box entered at `t` is opened for a ray whose
+/// closest hit (or segment end) is `tmax` while `t ≤ tmax · (1 + CULL_SLACK)`. 2⁻¹⁶ is 512 ε,
+/// well above a kernel's error in `t` for a ray that meets a sphere at a fair angle (a few ε),
+/// so those hits are never lost to a box a float step too far; the error of a grazing hit
+/// grows as ε/α at an angle α to the surface, past any fixed slack, and `sphere::admits1`
+/// handles those. The grid's stop rule takes the same slack the other way (`grid::walk`). The
+/// extra boxes opened are those entered within 2⁻¹⁶ of `t` past it: images and node counts per
+/// ray of the shipped scenes are unchanged.
+pub const CULL_SLACK: f32 = 1.0 / 65536.0;
+
+/// How far a ray with closest hit (or segment end) `tmax` must still look: `tmax · (1 +
+/// CULL_SLACK)`, rounded up by at most an ulp, and ∞ for ∞.
+#[inline]
+pub fn reach<R: Real>(tmax: R) -> R {
+    tmax * R::from_f32(1.0 + CULL_SLACK)
+}
+
+/// The 8-wide `reach`, lane for lane the same value.
+#[inline]
+pub fn reach8(tmax: F8) -> F8 {
+    tmax * simd::splat(1.0 + CULL_SLACK)
 }
 
 /// A ray prepared for slab tests: origin and safe reciprocal direction.
@@ -96,6 +155,15 @@ pub struct SlabRay1<R: Real> {
 impl<R: Real> SlabRay1<R> {
     #[inline]
     pub fn new(origin: R::V, dir: R::V) -> Self {
+        SlabRay1 {
+            origin,
+            inv_dir: Self::inv_dir_of(dir),
+        }
+    }
+
+    /// The safe reciprocal of each direction component (the scalar `simd::safe_rcp`).
+    #[inline]
+    pub fn inv_dir_of(dir: R::V) -> R::V {
         let rcp = |x: R| {
             let min = R::from_f32(simd::SAFE_RCP_MIN);
             let d = if x.abs() < min {
@@ -109,14 +177,11 @@ impl<R: Real> SlabRay1<R> {
             };
             R::ONE / d
         };
-        SlabRay1 {
-            origin,
-            inv_dir: R::v(rcp(dir.x()), rcp(dir.y()), rcp(dir.z())),
-        }
+        R::v(rcp(dir.x()), rcp(dir.y()), rcp(dir.z()))
     }
 }
 
-/// Entry distance of the ray into `b` within `[0, tmax]`, or `None` when it misses.
+/// Entry distance of the ray into `b` within `[0, reach(tmax)]`, or `None` when it misses.
 /// `tnear <= tfar` is inclusive, so a ray grazing a face still enters.
 #[inline]
 pub fn slab1<R: Real>(ray: &SlabRay1<R>, b: &Aabb, tmax: R) -> Option<R> {
@@ -129,7 +194,7 @@ pub fn slab1<R: Real>(ray: &SlabRay1<R>, b: &Aabb, tmax: R) -> Option<R> {
     let (ny, fy) = axis(ray.origin.y(), ray.inv_dir.y(), b.min[1], b.max[1]);
     let (nz, fz) = axis(ray.origin.z(), ray.inv_dir.z(), b.min[2], b.max[2]);
     let tnear = nx.max(ny).max(nz).max(R::ZERO);
-    let tfar = fx.min(fy).min(fz).min(tmax);
+    let tfar = fx.min(fy).min(fz).min(reach(tmax));
     if tnear <= tfar { Some(tnear) } else { None }
 }
 
@@ -155,7 +220,7 @@ impl SlabRay8 {
 }
 
 /// The 8-wide `slab1`: per-lane entry distance, and the mask of lanes that enter `b` before
-/// their `tmax`. Same operations as `slab1`, so with the exact reciprocal the lanes agree bit for
+/// their `reach(tmax)`. Same operations as `slab1`, so with the exact reciprocal the lanes agree bit for
 /// bit. `min`/`max` here drop a NaN operand the way `f32::min`/`max` do.
 #[inline]
 pub fn slab8(ray: &SlabRay8, b: &Aabb, tmax: F8) -> (F8, Mask8) {
@@ -188,7 +253,7 @@ pub fn slab8_boxes(ray: &SlabRay8, min: Vec3x8, max: Vec3x8, tmax: F8) -> (F8, M
             simd::fast_min(simd::fast_max(t1x, t2x), simd::fast_max(t1y, t2y)),
             simd::fast_max(t1z, t2z),
         ),
-        tmax,
+        reach8(tmax),
     );
     (tnear, simd::le(tnear, tfar))
 }

@@ -14,19 +14,22 @@
 //!
 //! The naive form (`b² − a·c` always, `(b ± √disc)/a`) is kept as a speed-against-error knob.
 
+use super::aabb::{Aabb, SlabRay1, SlabRay8, slab1, slab8_boxes, sphere_boxes8};
 use super::{Hit1, Hit8, Ray1, RayPacket8};
 use crate::real::{Real, Vec3R};
 use crate::scene::{SphereFormula, Spheres, prim_id};
 use crate::simd::{self, F8, Mask8, Vec3x8};
 
 /// What the sphere kernels need of a ray beyond origin and direction: `a = d·d` and `1/a`,
-/// computed once per ray instead of once per sphere. Dividing by `a` twice per sphere cost as
-/// much divider throughput as the rest of the test; multiplying by `1/a` rounds once more (one
-/// ulp at most), the same in both widths.
+/// computed once per ray instead of once per sphere, and the direction's safe reciprocal for
+/// the box check of a candidate hit (`admits1`). Dividing by `a` twice per sphere cost as much
+/// divider throughput as the rest of the test; multiplying by `1/a` rounds once more (one ulp
+/// at most), the same in both widths.
 #[derive(Clone, Copy, Debug)]
 pub struct SphereRay1<R: Real> {
     pub a: R,
     pub inv_a: R,
+    pub inv_dir: R::V,
 }
 
 impl<R: Real> SphereRay1<R> {
@@ -36,6 +39,7 @@ impl<R: Real> SphereRay1<R> {
         SphereRay1 {
             a,
             inv_a: R::ONE / a,
+            inv_dir: SlabRay1::<R>::inv_dir_of(d),
         }
     }
 }
@@ -45,6 +49,7 @@ impl<R: Real> SphereRay1<R> {
 pub struct SphereRay8 {
     pub a: F8,
     pub inv_a: F8,
+    pub inv_dir: Vec3x8,
 }
 
 impl SphereRay8 {
@@ -54,8 +59,54 @@ impl SphereRay8 {
         SphereRay8 {
             a,
             inv_a: simd::splat(1.0) / a,
+            inv_dir: Vec3x8::new(
+                simd::safe_rcp(d.x),
+                simd::safe_rcp(d.y),
+                simd::safe_rcp(d.z),
+            ),
         }
     }
+}
+
+/// Whether a kernel hit at `t` on sphere `i` counts: the ray must enter the sphere's box
+/// (`Aabb::of_sphere`, the box the BVH was built from, padded by the kernels' error at the
+/// sphere's scale) within `aabb::reach(t)`. Every sphere query, in every walk and width, applies this same
+/// check to a candidate before it can become the hit or block the ray.
+///
+/// Why: the BVH walks skip a box entered beyond `reach(hit.t)`, and a kernel's `t` can lie
+/// below its sphere's box entry by more than that slack (a hit that grazes the sphere near a
+/// pole, where the box's face touches it: the kernel's error grows as ε/α at an angle α to
+/// the surface, the box's does not). The grid, which tests no boxes, found such hits and the
+/// BVH walks did not. With the check, a counted hit's box is entered by `reach(t)`, and so is
+/// every box that holds it: the slab test's entry distance can only decrease, and its exit
+/// distance only increase, as a box grows (each rounded operation is monotone), and `reach`
+/// is monotone in `t ≤ hit.t`. So no BVH walk culls a node holding a hit that counts, and all
+/// walks return the same hit. What it rejects is a hit the kernel places before its sphere's
+/// box by more than 2⁻¹⁶ of `t`, which only a grazing ray gets (none in the shipped scenes'
+/// renders: their images are unchanged by it).
+///
+/// The check costs a box test per candidate (a hit closer than the current one), not per
+/// sphere tested; the grid's closest-hit walk makes it once per lane (`SphereGrid::closest8`).
+#[inline]
+pub fn admits1<R: Real>(origin: R::V, pre: &SphereRay1<R>, s: &Spheres, i: usize, t: R) -> bool {
+    let ray = SlabRay1 {
+        origin,
+        inv_dir: pre.inv_dir,
+    };
+    let b = Aabb::of_sphere(s.center(i), s.r[i]);
+    slab1(&ray, &b, t).is_some()
+}
+
+/// The 8-wide `admits1`, for spheres `(c, r)` (one per lane, or a broadcast one) and
+/// candidate distances `t`: the lanes whose hit counts.
+#[inline(always)]
+pub fn admits8(origin: Vec3x8, pre: &SphereRay8, c: Vec3x8, r: F8, t: F8) -> Mask8 {
+    let ray = SlabRay8 {
+        origin,
+        inv_dir: pre.inv_dir,
+    };
+    let (min, max) = sphere_boxes8(c, r);
+    slab8_boxes(&ray, min, max, t).1
 }
 
 /// The two roots (near, far) of the ray/sphere quadratic and the terms shading reuses
@@ -279,6 +330,7 @@ pub fn intersect1_pre<R: Real>(
     if let Some(t) = sphere_t1(ray.origin, ray.dir, pre, c, r, formula)
         && t > R::ZERO
         && hit.closer(t, id)
+        && admits1(ray.origin, pre, s, i, t)
     {
         hit.t = t;
         hit.prim = id;
@@ -301,14 +353,31 @@ pub fn intersect8_pre(
     formula: SphereFormula,
     hit: &mut Hit8,
 ) {
+    intersect8_pre_checked::<true>(p, pre, s, i, formula, hit)
+}
+
+/// `intersect8_pre`, with the box check (`admits8`) made only when `CHECKED`: a caller that
+/// checks its final hit itself (`SphereGrid::closest8`) passes `false`.
+#[inline(always)]
+pub fn intersect8_pre_checked<const CHECKED: bool>(
+    p: &RayPacket8,
+    pre: &SphereRay8,
+    s: &Spheres,
+    i: usize,
+    formula: SphereFormula,
+    hit: &mut Hit8,
+) {
     let (c, r) = center8(s, i);
     let (t, valid) = sphere_t8(p.origin, p.dir, pre, c, r, formula);
     let id = prim_id::SPHERE | i as u32;
-    let closer = simd::and(
+    let mut closer = simd::and(
         simd::and(p.active, valid),
         simd::and(simd::gt(t, simd::splat(0.0)), hit.closer(t, id)),
     );
     if simd::any(closer) {
+        if CHECKED {
+            closer = simd::and(closer, admits8(p.origin, pre, c, r, t));
+        }
         hit.t = simd::select(closer, t, hit.t);
         hit.prim = simd::select_u(closer, simd::u_splat(id), hit.prim);
     }
@@ -352,6 +421,7 @@ impl SphereRay1x8 {
             pre: SphereRay8 {
                 a: simd::splat(pre.a),
                 inv_a: simd::splat(pre.inv_a),
+                inv_dir: v(pre.inv_dir),
             },
         }
     }
@@ -380,8 +450,9 @@ pub fn intersect1x8(
                 simd::le(t, simd::splat(hit.t)),
             ),
         );
-        let bits = simd::mask_bits(cand) & lanes;
+        let mut bits = simd::mask_bits(cand) & lanes;
         if bits != 0 {
+            bits &= simd::mask_bits(admits8(ray.origin, &ray.pre, c, r, t));
             let t = simd::to_array(t);
             simd::for_each_lane(bits, |k| {
                 let id = prim_id::SPHERE | (start + k) as u32;
@@ -415,6 +486,8 @@ pub fn occluded1x8(
             ),
         );
         simd::mask_bits(blocked) & lanes != 0
+            && simd::mask_bits(simd::and(blocked, admits8(ray.origin, &ray.pre, c, r, t))) & lanes
+                != 0
     })
 }
 
@@ -434,7 +507,8 @@ pub fn occluded1_pre<R: Real>(
     formula: SphereFormula,
 ) -> bool {
     let (c, r) = center1::<R>(s, i);
-    matches!(sphere_t1(ray.origin, ray.dir, pre, c, r, formula), Some(t) if t > R::ZERO && t < ray.tmax)
+    matches!(sphere_t1(ray.origin, ray.dir, pre, c, r, formula),
+        Some(t) if t > R::ZERO && t < ray.tmax && admits1(ray.origin, pre, s, i, t))
 }
 
 /// The lanes of `p` that sphere `i` blocks in `(0, tmax)`, among the active ones.
@@ -454,10 +528,15 @@ pub fn occluded8_pre(
 ) -> Mask8 {
     let (c, r) = center8(s, i);
     let (t, valid) = sphere_t8(p.origin, p.dir, pre, c, r, formula);
-    simd::and(
+    let blocked = simd::and(
         simd::and(p.active, valid),
         simd::and(simd::gt(t, simd::splat(0.0)), simd::lt(t, p.tmax)),
-    )
+    );
+    if simd::any(blocked) {
+        simd::and(blocked, admits8(p.origin, pre, c, r, t))
+    } else {
+        blocked
+    }
 }
 
 /// Where the hit of `ray` on sphere `i` lies and the sphere's unit normal there, facing the

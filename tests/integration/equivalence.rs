@@ -960,6 +960,88 @@ fn packet_and_wide_queries_match_scalar_on_dense_field_100k() {
     check_all_ray_sets("dense_field_100k", accel, 0xd3, 2048);
 }
 
+/// Hard case: **a hit at a sphere's pole with `tmax` a float step from it.** A pole touches its
+/// sphere's box face, so the box's entry distance and the kernel's `t` are the same number up to
+/// rounding, and the kernel's `t` can come out a step *below* the box's entry. A BVH walk that
+/// culled a box entered past `tmax` then skipped a hit that the grid (which tests no boxes)
+/// reported: `closest8` returned a sphere that `closest1` missed. The first ray is the case a
+/// review found on this scene (bit patterns below); the rest aim at all six poles of 4,000
+/// spheres, from 0.05 r to 3 r and from 1 to 40 away, steeply (within 1e-3 of the face normal)
+/// or grazing (1e-1 to 1e-4 rad to the face), with `tmax` one step below, at, and one and two
+/// steps above each walk's own `t`.
+#[test]
+fn pole_hits_with_tmax_a_float_step_away_match_the_scalar_walk() {
+    let accel = shipped("dense_field_100k.toml");
+    let v = |x: u32, y: u32, z: u32| {
+        Vec3A::new(f32::from_bits(x), f32::from_bits(y), f32::from_bits(z))
+    };
+    let found = ray(
+        v(0x40b3fe9a, 0x40e42448, 0xc22dc3bd),
+        v(0xbf7f22a2, 0x3d2ba13b, 0x3d90a5ba),
+        f32::from_bits(0x40b73048),
+    );
+    compare_queries(accel, &[found]).unwrap_or_else(|e| panic!("the review's ray: {e}"));
+    // And it is a hit, met along the pole's normal a float step before the box's face: the box
+    // check's slack (`aabb::CULL_SLACK`) counts it, so the walks agree by finding it.
+    let mut qs = QueryStats::default();
+    let h = accel.closest1(&found, &mut qs);
+    assert!(
+        h.prim == prim_id::SPHERE | 22977 && h.t.to_bits() == 0x40b73047,
+        "the review's ray: {} at t = {}",
+        describe_prim(h.prim),
+        describe_t(h.t)
+    );
+
+    let s = &accel.scene.spheres;
+    let mut rng = Rng::new(0x901e);
+    let mut rays = vec![found];
+    let mut pole_hits = 0;
+    for _ in 0..4000 {
+        let i = (rng.unit() * (s.len() - 1) as f32) as usize;
+        let (c, r) = (Vec3A::from(s.center(i)), s.r[i]);
+        for axis in 0..6 {
+            let mut out = Vec3A::ZERO;
+            out[axis % 3] = if axis < 3 { 1.0 } else { -1.0 };
+            let pole = c + out * r;
+            // Steeply (within 1e-3 of the face's normal), or grazing: at 1e-1 to 1e-4 rad to the
+            // face, which is the pole's tangent plane.
+            let tilt = Vec3A::new(rng.unit() - 0.5, rng.unit() - 0.5, rng.unit() - 0.5);
+            let from = if rng.coin() {
+                out + tilt * 2e-3
+            } else {
+                let along = (tilt - out * tilt.dot(out)).normalize();
+                let angle = 10f32.powf(-rng.range(1.0, 4.0));
+                out * angle.sin() + along * angle.cos()
+            };
+            // Half from close by (most of the field's poles are hidden from 40 away), half far.
+            let dist = if rng.coin() {
+                r * rng.range(0.05, 3.0)
+            } else {
+                rng.range(1.0, 40.0)
+            };
+            let origin = pole + from.normalize() * dist;
+            let dir = (pole - origin).normalize();
+            let probe = ray(origin, dir, f32::INFINITY);
+            let mut ts = vec![accel.closest1(&probe, &mut qs)];
+            let p = RayPacket8::from_rays(&[probe; LANES], 1);
+            ts.push(accel.closest8(&p, &mut qs).lane(0));
+            for h in ts.iter().filter(|h| h.is_hit()) {
+                pole_hits += (h.prim == i as u32) as usize;
+                let t = h.t;
+                for tmax in [t.next_down(), t, t.next_up(), t.next_up().next_up()] {
+                    rays.push(ray(origin, dir, tmax));
+                }
+            }
+        }
+    }
+    assert!(
+        pole_hits > 4000,
+        "only {pole_hits} rays hit their pole's sphere"
+    );
+    let tally = compare_queries(accel, &rays).unwrap_or_else(|e| panic!("{e}"));
+    assert!(tally.hits > rays.len() / 3, "{tally:?}");
+}
+
 /// Packets whose origins lie beyond the grid's safe radius take the BVH (a lane far away is
 /// enough), and those near it take the grid; both must return the scalar BVH walk's hits. The
 /// rays are aimed at random spheres of the 100k field from origins at 1e2, 1e3 and 1e4, mixed
