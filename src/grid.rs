@@ -18,9 +18,16 @@
 //! they agree as long as the grid walk tests every sphere that can beat its current hit. Spheres
 //! are registered in every cell their box *widened by a margin `m`* overlaps, and a lane stops
 //! only when its hit lies before `(1 − 2⁻¹⁶)` times the exit distance of its current cell. A
-//! sphere not yet tested then lies at least `m` (in space) beyond the cells walked, so its
-//! kernel `t` exceeds the cell's exit distance once `m` exceeds the error of the DDA's boundary
-//! distances and the relative slack covers the kernel's error in `t` (a few ε). `m` is 1/1024
+//! sphere not yet tested then has its box at least `m` (in space) beyond the cells walked. A
+//! hit counts only if the ray enters its sphere's box by `(1 + 2⁻¹⁶)·t` (`sphere::admits1`, in
+//! every walk), so a counted hit on that sphere has `t ≥ t_box / (1 + 2⁻¹⁶)`, and `t_box`
+//! exceeds the cell's exit distance once `m` exceeds the error of the DDA's boundary distances
+//! and of the box's entry distance; then `t > (1 − 2⁻¹⁶)·t_exit ≥` the lane's hit, which it
+//! cannot beat. The kernel's own error in `t` does not enter (it grows without bound as a ray
+//! grazes: the box check is there for it), but the two slacks must be the same
+//! (`STOP_SLACK = aabb::CULL_SLACK`), and the lane's clip to the grid's bounds (`dda_start`,
+//! through `slab8`) reaches as far as the check does. (`closest8` makes the check once, on
+//! each lane's final hit; see there.) `m` is 1/1024
 //! of the smallest cell side and at least `MARGIN_OF_REACH` (64) ε of the grid's largest
 //! coordinate magnitude `R`; the walk is only used for rays whose origin lies within
 //! `safe_radius = m / (SAFE_RADIUS_EPS · ε)` = `m / 16ε` (at least 4 R), and only for grids
@@ -32,9 +39,10 @@
 //! `R`, `R + |o|` and the product, so the crossing point it places is off across that face by
 //! at most `ε · (3R + 1.5|o|)`; the entry point `o + d·t0` and its cell index add about
 //! `2ε|o| + 5.5εR`, and the binning's own formula `3.5εR`. At the safe radius (`|o| = m/16ε`,
-//! `R ≤ m/64ε`) these are about 0.14 m, 0.21 m and 0.055 m, and the kernel's hit point lies
-//! within 4 ε of `R + |f|` of its sphere (≤ 0.31 m per coordinate, 0.54 m with `|f|` taken
-//! Euclidean): in the worst case about 0.6–0.8 m in all, under `m` but by less than 2×. A
+//! `R ≤ m/64ε`) these are about 0.14 m, 0.21 m and 0.055 m, and the box's entry distance is
+//! good to 3 ε of `t`, which places the entry within 3 ε of `|o| + R` (≤ 0.23 m per coordinate,
+//! 0.41 m taken Euclidean): in the worst case about 0.6–0.8 m in all, under `m` but by less
+//! than 2×. A
 //! review that attacked these constants (spheres moved to within a float step of their cell's
 //! faces, 80,000 rays from the safe cube's faces and corners: grazing, face-crossing,
 //! near-parallel, `tmax` one step past the hit) found no miss down to a margin 16× smaller
@@ -113,8 +121,9 @@ const SAFE_RADIUS_EPS: f32 = 16.0;
 /// box.
 const MIN_CELL_OF_REACH: f32 = 1.0 / 4096.0;
 
-/// A lane stops when its hit `t ≤ (1 − STOP_SLACK) · t_exit` of its current cell: the BVH's
-/// cull slack (`aabb::CULL_SLACK`), which covers the same error of the kernel's `t`.
+/// A lane stops when its hit `t ≤ (1 − STOP_SLACK) · t_exit` of its current cell. It must be
+/// the box check's slack (`aabb::CULL_SLACK`): a smaller one would stop a lane before a sphere
+/// whose hit the check counts (see the module doc).
 const STOP_SLACK: f32 = crate::geometry::aabb::CULL_SLACK;
 
 /// One grid cell: its first sphere inline, and where the rest of its spheres are.
@@ -355,8 +364,9 @@ impl SphereGrid {
     }
 
     /// Closest hit of the packet's active lanes over the gridded and the `rest` spheres: updates
-    /// `hit` (whose `t` starts at each lane's `tmax`) exactly as the BVH walk over all spheres
-    /// would, and `rec` with the hit sphere of every lane whose hit changes. Returns the cells
+    /// `hit` (which comes as `Hit8::miss(tmax)`: a lane whose id is unchanged at the end found no
+    /// sphere here) exactly as the BVH walk over all spheres would, and `rec` with the hit sphere
+    /// of every lane whose hit changes. Returns the cells
     /// visited (packet steps), for the statistics.
     ///
     /// The box check every sphere query applies to a candidate (`sphere::admits1`) is made here

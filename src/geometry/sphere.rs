@@ -85,6 +85,11 @@ impl SphereRay8 {
 /// box by more than 2⁻¹⁶ of `t`, which only a grazing ray gets (none in the shipped scenes'
 /// renders: their images are unchanged by it).
 ///
+/// All of this holds with exact reciprocals (`approx_math = Exact`, the default): the packet BVH
+/// walk's boxes are tested with `KernelConfig::rcp8`, an estimate under approximate math, and
+/// the check with the exact `safe_rcp`, so under approximate math (which makes no claim to
+/// match the reference) a counted hit can be culled.
+///
 /// The check costs a box test per candidate (a hit closer than the current one), not per
 /// sphere tested; the grid's closest-hit walk makes it once per lane (`SphereGrid::closest8`).
 #[inline]

@@ -16,7 +16,7 @@ use wavetrace::render::camera::{CENTER, CameraBasis, sample_offset};
 use wavetrace::render::{self, Framebuffer, Mode, Stats, packet, reference};
 use wavetrace::scene::{
     self, Camera, Light, Material, MaterialKind, OffsetMode, Planes, Projection, Scene, Settings,
-    Spheres, prim_id,
+    SphereFormula, Spheres, prim_id,
 };
 use wavetrace::simd::{self, LANES};
 
@@ -962,13 +962,15 @@ fn packet_and_wide_queries_match_scalar_on_dense_field_100k() {
 
 /// Hard case: **a hit at a sphere's pole with `tmax` a float step from it.** A pole touches its
 /// sphere's box face, so the box's entry distance and the kernel's `t` are the same number up to
-/// rounding, and the kernel's `t` can come out a step *below* the box's entry. A BVH walk that
-/// culled a box entered past `tmax` then skipped a hit that the grid (which tests no boxes)
-/// reported: `closest8` returned a sphere that `closest1` missed. The first ray is the case a
-/// review found on this scene (bit patterns below); the rest aim at all six poles of 4,000
-/// spheres, from 0.05 r to 3 r and from 1 to 40 away, steeply (within 1e-3 of the face normal)
-/// or grazing (1e-1 to 1e-4 rad to the face), with `tmax` one step below, at, and one and two
-/// steps above each walk's own `t`.
+/// rounding, and the kernel's `t` can come out *below* the box's entry. A BVH walk that culled a
+/// box entered past `tmax` then skipped a hit that the grid (which tests no boxes) reported:
+/// `closest8` returned a sphere that `closest1` missed. The first ray is the case a review found
+/// on this scene (bit patterns below). The rest (`pole_rays`) aim at poles steeply and grazing,
+/// with `tmax` a float step around each walk's own `t`. With the robust kernel the box's padding
+/// and the cull slack keep every such hit counted; the naive kernel, whose `t` at a grazed pole
+/// is off by up to 13% (a review measured), exercises the box check every hit must pass
+/// (`sphere::admits1`) and the grid's re-walk of a lane whose final hit fails it: all walks must
+/// still agree.
 #[test]
 fn pole_hits_with_tmax_a_float_step_away_match_the_scalar_walk() {
     let accel = shipped("dense_field_100k.toml");
@@ -981,8 +983,8 @@ fn pole_hits_with_tmax_a_float_step_away_match_the_scalar_walk() {
         f32::from_bits(0x40b73048),
     );
     compare_queries(accel, &[found]).unwrap_or_else(|e| panic!("the review's ray: {e}"));
-    // And it is a hit, met along the pole's normal a float step before the box's face: the box
-    // check's slack (`aabb::CULL_SLACK`) counts it, so the walks agree by finding it.
+    // And it is a hit, met along the pole's normal a float step before the box's face: the
+    // cull slack (`aabb::CULL_SLACK`) counts it, so the walks agree by finding it.
     let mut qs = QueryStats::default();
     let h = accel.closest1(&found, &mut qs);
     assert!(
@@ -992,9 +994,26 @@ fn pole_hits_with_tmax_a_float_step_away_match_the_scalar_walk() {
         describe_t(h.t)
     );
 
+    let mut naive_scene = accel.scene.clone();
+    naive_scene.settings.sphere_formula = SphereFormula::Naive;
+    let naive = crate::common::accel(naive_scene);
+    assert!(naive.sphere_grid.is_some(), "the naive variant has no grid");
+    for (label, a) in [("robust", accel), ("naive", &naive)] {
+        let rays = pole_rays(a, 0x901e);
+        let tally = compare_queries(a, &rays).unwrap_or_else(|e| panic!("{label}: {e}"));
+        assert!(tally.hits > rays.len() / 3, "{label}: {tally:?}");
+    }
+}
+
+/// Rays at the six poles of 4,000 spheres of `accel`: from 0.05 r to 3 r and from 1 to 40 away,
+/// steeply (within 1e-3 of the face normal) or grazing (1e-1 to 1e-4 rad to the face, the pole's
+/// tangent plane), each with `tmax` one step below, at, and one and two steps above the `t` of
+/// `closest1` and of `closest8` (when they hit).
+fn pole_rays(accel: &Accel, seed: u64) -> Vec<Ray1<f32>> {
     let s = &accel.scene.spheres;
-    let mut rng = Rng::new(0x901e);
-    let mut rays = vec![found];
+    let mut rng = Rng::new(seed);
+    let mut qs = QueryStats::default();
+    let mut rays = Vec::new();
     let mut pole_hits = 0;
     for _ in 0..4000 {
         let i = (rng.unit() * (s.len() - 1) as f32) as usize;
@@ -1003,8 +1022,6 @@ fn pole_hits_with_tmax_a_float_step_away_match_the_scalar_walk() {
             let mut out = Vec3A::ZERO;
             out[axis % 3] = if axis < 3 { 1.0 } else { -1.0 };
             let pole = c + out * r;
-            // Steeply (within 1e-3 of the face's normal), or grazing: at 1e-1 to 1e-4 rad to the
-            // face, which is the pole's tangent plane.
             let tilt = Vec3A::new(rng.unit() - 0.5, rng.unit() - 0.5, rng.unit() - 0.5);
             let from = if rng.coin() {
                 out + tilt * 2e-3
@@ -1022,10 +1039,12 @@ fn pole_hits_with_tmax_a_float_step_away_match_the_scalar_walk() {
             let origin = pole + from.normalize() * dist;
             let dir = (pole - origin).normalize();
             let probe = ray(origin, dir, f32::INFINITY);
-            let mut ts = vec![accel.closest1(&probe, &mut qs)];
             let p = RayPacket8::from_rays(&[probe; LANES], 1);
-            ts.push(accel.closest8(&p, &mut qs).lane(0));
-            for h in ts.iter().filter(|h| h.is_hit()) {
+            let walks = [
+                accel.closest1(&probe, &mut qs),
+                accel.closest8(&p, &mut qs).lane(0),
+            ];
+            for h in walks.iter().filter(|h| h.is_hit()) {
                 pole_hits += (h.prim == i as u32) as usize;
                 let t = h.t;
                 for tmax in [t.next_down(), t, t.next_up(), t.next_up().next_up()] {
@@ -1035,11 +1054,10 @@ fn pole_hits_with_tmax_a_float_step_away_match_the_scalar_walk() {
         }
     }
     assert!(
-        pole_hits > 4000,
+        pole_hits > 12_000,
         "only {pole_hits} rays hit their pole's sphere"
     );
-    let tally = compare_queries(accel, &rays).unwrap_or_else(|e| panic!("{e}"));
-    assert!(tally.hits > rays.len() / 3, "{tally:?}");
+    rays
 }
 
 /// Packets whose origins lie beyond the grid's safe radius take the BVH (a lane far away is
