@@ -21,7 +21,13 @@ use crate::scene::{MaterialKind, prim_id};
 use crate::simd::{self, F8, LANES, Mask8, Vec3x8};
 use rayon::prelude::*;
 
-/// Primary packet footprint: 4 columns × 2 rows. (2×4 measured the same on million_spheres.)
+/// Primary packet footprint: 4 columns × 2 rows. Measured against it (2 threads, three
+/// alternating rounds, frame medians of five, 2026-12-18): 8×1 slower on the dense field 1M
+/// (69.1/69.3/69.5 → 72.0/71.9/71.9 ms; grid steps per primary ray 0.68 → 0.78) and the 100k
+/// field (56.4/57.9/57.1 → 59.5/59.8/59.6), the same on million_spheres; 2×4 a little faster on
+/// the dense field 1M (→ 68.3/67.9/68.6 ms, steps 0.68 → 0.66) and the 100k field (→
+/// 56.3/56.5/56.7) but slower on million_spheres, whose camera looks at the horizon
+/// (38.8/39.9/40.0 → 41.4/40.8/42.4 ms, primary class 23.4 → 24.8 ms). Not changed.
 ///
 /// A wavefront is one `TILE`×`TILE` tile. Wider tiles (16 rows × 64 or 256 columns) fill the deep
 /// waves' packets better (dense_field_100k at 256: bounce 5 occupancy 28% → 86%, shadow 89% →
