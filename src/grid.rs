@@ -447,7 +447,12 @@ impl SphereGrid {
                 // unconditionally (no data-dependent branch per step) measured slower, dense field
                 // 1M, 1 thread, three rounds: primary class 68–71 → 87–90 ms, shadow 22–24 →
                 // 29–30 ms (the record's five vectors then stay live across the walk, and AVX2
-                // has 16 registers).
+                // has 16 registers). Nor does keeping one vector instead, each lane's winning
+                // record index selected without a branch, the record read once after the walk
+                // (2026-12-18, 2 threads, three alternating rounds, frame medians of five: dense
+                // field 1M 70.9/71.6/69.6 → 72.8/73.6/73.8 ms, 100k 57.8/57.4/57.6 →
+                // 60.2/59.8/60.2, million_spheres 40.3/40.1/40.1 → 41.3/41.7/41.5; images
+                // identical).
                 let mut closer = hit.closer_lanes(t, ids, cand);
                 if CHECKED && simd::any(closer) {
                     let (c, r, _) = sphere();
