@@ -631,6 +631,23 @@ impl SphereGrid {
     /// 108.3/109.3/83.6 ms, one lane 108.6/91.4/76.9, two 123.6/98.6/95.9, three
     /// 118.8/121.3/106.8; million_spheres 50.9/63.4/68.7, 55.1/65.4/71.2, 52.9/78.8/68.9,
     /// 62.7/82.3/71.9 ms. A lone lane's scalar step costs nearly what the packet's step does.
+    ///
+    /// Also measured and not kept: a budgeted walk with re-packing. Each packet walked at most
+    /// 3 cells (also tried: 5); the lanes still walking were queued with their DDA state and
+    /// best hit (19 words per lane), packed densely into new packets and walked another leg,
+    /// until none was left; a tile's 32 primary packets, and each wave's reflection packets,
+    /// went through as one batch and were shaded afterwards in their own order. The images
+    /// were the same bit for bit, and the steps per ray fell as a simulation from per-lane
+    /// step counts had predicted (dense field 1M: primary 0.68 → 0.47, bounce 1 1.07 → 0.67,
+    /// bounce 2 1.30 → 0.90), but the time did not: dense field 1M, 2 threads, five alternating
+    /// rounds, frame medians of 5: 129.7/136.3/133.3/130.4/129.8 → 166.1/153.2/153.9/171.5/
+    /// 169.3 ms (primary class 54.0/61.3/54.9/59.3/53.6 → 77.2/67.9/65.0/69.0/86.2 ms, bounce 1
+    /// 32.5/37.0/32.9/35.1/32.1 → 38.7/34.9/34.5/33.4/40.8 ms); million_spheres 77.6/90.4/81.6
+    /// → 99.7/94.3/94.1 ms; dense_field_100k 106.4/115.6 → 129.1/140.8 ms. (On the previous
+    /// machine, one run: bounce 1 25.8/26.5 → 20.6/20.1 ms, primary the same.) The queue's
+    /// compaction stores, the reloads and the per-leg restarts (the sphere box check, the
+    /// cold recheck of done lanes) cost more than the idle lanes' steps they saved: a step's
+    /// cost barely falls with fewer busy lanes, as the stream experiment above also showed.
     #[inline(always)]
     fn walk(&self, p: &RayPacket8, tmax: F8, mut visit: impl FnMut(Mask8, F8, simd::U8) -> Mask8) {
         let (mut dda, enters) = self.dda_start(p.origin, p.dir, tmax);
