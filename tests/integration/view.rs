@@ -481,8 +481,13 @@ fn bench_orbit_reports_median_p95_and_max_in_json() {
 }
 
 /// Set by `.ci/run` (to the reason) when Xvfb cannot be installed: the one test that needs a
-/// display server then says why and skips. Unset, a missing `xvfb-run` fails the test.
+/// display server then says why and skips.
 const SKIP_XVFB: &str = "WAVETRACE_SKIP_XVFB";
+
+/// Set by `.ci/run` once Xvfb is present: a missing `xvfb-run` then fails the test. Unset (a
+/// new user's `cargo test --release` on a machine without Xvfb), the test says why and skips,
+/// so that the README's test command passes on a machine with only the Rust toolchain.
+const REQUIRE_XVFB: &str = "WAVETRACE_REQUIRE_XVFB";
 
 /// The real window, under Xvfb: a scripted run exits 0, prints its summary line, and its
 /// screenshot is `wavetrace render` of the same scene byte for byte, and not black.
@@ -500,9 +505,21 @@ fn real_window_under_xvfb_screenshot_equals_render() {
     c.args(["-a", env!("CARGO_BIN_EXE_wavetrace"), "view", &scene])
         .args(size)
         .args(["--exit-after", "5", "--screenshot", s(&shot)]);
-    let o = c.output().unwrap_or_else(|e| {
-        panic!("xvfb-run: {e} (install xvfb, as .ci/run does, or set {SKIP_XVFB}=reason)")
-    });
+    let o = match c.output() {
+        Ok(o) => o,
+        Err(e)
+            if e.kind() == std::io::ErrorKind::NotFound && std::env::var(REQUIRE_XVFB).is_err() =>
+        {
+            eprintln!(
+                "skipped: xvfb-run not found ({e}); install xvfb (apt-get install xvfb) to run \
+                 the viewer's window test, as .ci/run does"
+            );
+            return;
+        }
+        Err(e) => {
+            panic!("xvfb-run: {e} (install xvfb, as .ci/run does, or set {SKIP_XVFB}=reason)")
+        }
+    };
     assert_eq!(o.status.code(), Some(0), "stderr: {}", text(&o.stderr));
     let out = text(&o.stdout);
     assert!(out.contains("frames 5, median"), "summary line: {out}");
