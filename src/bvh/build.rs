@@ -179,10 +179,26 @@ impl BinMap {
     /// primitive. Dense field 1M, 1 thread pinned, the fastest of
     /// eight builds in alternating rounds: the recursion 210–214 → 192–200 ms (a third round
     /// was disturbed).
+    ///
+    /// The scaled position is clamped to `[0, BINS − 1]` in float before it is truncated, which
+    /// gives every finite or infinite `x` the bin `min(x as usize, BINS − 1)` gives it (`as`
+    /// saturates negatives to 0) and NaN bin 0 as well (`f32::max` returns the other operand),
+    /// so the tree is unchanged (the same 355,173 nodes and SAH cost on the dense field 1M); the
+    /// truncation is then one instruction, without the range checks and branches of a
+    /// saturating `as`. Measured against the saturating form, 2 threads, alternating rounds,
+    /// medians of seven builds (2026-12-21): dense field 1M, the recursion 228.9 / 284.2 /
+    /// 253.7 → 203.3 / 220.9 / 188.5 ms and, in a quieter hour, 183.7 / 203.3 / 212.4 →
+    /// 161.3 / 167.9 / 155.4 ms, the whole BVH build 224.1 / 265.8 / 255.5 → 192.2 / 209.1 /
+    /// 190.6 ms; million_spheres, the recursion 158.3 / 163.2 → 141.4 / 143.9 ms, the build
+    /// 194.3 / 199.1 → 174.9 / 176.2 ms.
     #[inline]
     fn bin<const A: usize>(&self, p: &PrimRef) -> usize {
         let c2 = p.min[A] + p.max[A];
-        (((c2 - self.origin2) * self.scale) as usize).min(BINS - 1)
+        let x = ((c2 - self.origin2) * self.scale)
+            .max(0.0)
+            .min((BINS - 1) as f32);
+        // SAFETY: `x` is finite and within `[0, BINS − 1]`, so it fits in a `u32`.
+        unsafe { x.to_int_unchecked::<u32>() as usize }
     }
 
     /// Whether `bin(p) < split` (for `1 ≤ split < BINS`), by one float comparison: with `x` the
@@ -684,6 +700,44 @@ mod tests {
                     .collect::<Vec<_>>(),
             )
             .unwrap_or_else(|e| panic!("{params:?}: {e}"));
+        }
+    }
+
+    /// `BinMap::bin` clamps in float and truncates without range checks; it must give every
+    /// centroid the bin the saturating conversion `min(x as usize, BINS − 1)` gives, or the
+    /// tree would change: checked on every bin edge and its float neighbours, far outside the
+    /// node on both sides, the infinities and NaN (a degenerate box), and a sweep across it.
+    #[test]
+    fn float_clamped_bin_matches_the_saturating_conversion() {
+        let map = BinMap {
+            axis: 0,
+            origin2: -3.0,
+            scale: 0.75,
+        };
+        let saturating = |c2: f32| (((c2 - map.origin2) * map.scale) as usize).min(BINS - 1);
+        let prim = |c2: f32| PrimRef {
+            min: Vec4::new(c2, 0.0, 0.0, 0.0),
+            max: Vec4::new(0.0, 0.0, 0.0, 0.0),
+        };
+        let mut centroids = vec![
+            f32::NAN,
+            f32::INFINITY,
+            f32::NEG_INFINITY,
+            f32::MAX,
+            f32::MIN,
+            0.0,
+            -0.0,
+            -3.0,
+            1e30,
+            -1e30,
+        ];
+        for edge in 0..=BINS + 2 {
+            let c2 = edge as f32 / map.scale + map.origin2;
+            centroids.extend([c2.next_down(), c2, c2.next_up()]);
+        }
+        centroids.extend((-4000..4000).map(|k| k as f32 * 0.01));
+        for c2 in centroids {
+            assert_eq!(map.bin::<0>(&prim(c2)), saturating(c2), "centroid {c2}");
         }
     }
 }
