@@ -344,6 +344,13 @@ fn bounds_of(prims: &[PrimRef]) -> Box4 {
 /// (355,173 nodes, SAH cost 9.03), but the BVH build took 228/214/189 → 263/271/236 ms (dense
 /// field 1M, 2 threads, three alternating rounds of five builds). The second 32 MB buffer
 /// costs its page faults, and its writes miss where the in-place swap's lines are in cache.
+///
+/// Also tried (2026-12-21): the same swaps with the boundary's element held in registers (the
+/// loop as written swaps through the stack, and reloads the slot it has just stored when the
+/// boundary stays), tested to make the same permutation: no faster, the recursion 170.5 /
+/// 171.2 / 160.7 → 168.7 / 172.6 / 186.1 ms on the dense field 1M, 146.5 / 145.7 / 138.4 →
+/// 155.1 / 148.1 / 145.9 ms on million_spheres (2 threads, three alternating rounds, medians of
+/// seven builds).
 fn partition(prims: &mut [PrimRef], left: impl Fn(&PrimRef) -> bool) -> usize {
     let mut boundary = 0usize;
     for i in 0..prims.len() {

@@ -157,6 +157,10 @@ impl Spheres {
         // In parallel: the gathers are random reads (about one cache miss each), and part of
         // the BVH build's time. Dense field 1M, 2 threads, alternating with the serial gathers:
         // 21.8 → 19.7 ms and 21.8 → 13.9 ms (medians of 3 and 4 rounds, two sessions).
+        // One fused pass over `order` for the five arrays (each task gathering all five for its
+        // chunk of 16,384 spheres) was slower: 2 threads, three alternating rounds, medians of
+        // seven: 17.5/33.2/27.0 → 20.6/36.3/32.2 ms (2026-12-21; one array per pass reads a
+        // 4 MB source at random, where the fused pass reads five at once).
         fn gather<T: Copy + Send + Sync>(v: &[T], order: &[u32]) -> Vec<T> {
             use rayon::prelude::*;
             order.par_iter().map(|&i| v[i as usize]).collect()
