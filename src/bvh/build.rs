@@ -281,6 +281,8 @@ fn bin_prims(prims: &[PrimRef], map: &BinMap) -> Bins {
 struct Split {
     /// Primitives in bins `< bin` go left.
     bin: usize,
+    /// How many primitives go left.
+    left_count: usize,
     cost: f32,
     left: Box4,
     right: Box4,
@@ -310,6 +312,7 @@ fn best_split(bins: &Bins) -> Option<Split> {
         if best.as_ref().is_none_or(|s| cost < s.cost) {
             best = Some(Split {
                 bin: b,
+                left_count: n as usize,
                 cost,
                 left: acc,
                 right: right_box[b],
@@ -334,32 +337,90 @@ fn bounds_of(prims: &[PrimRef]) -> Box4 {
     }
 }
 
-/// In-place partition; returns how many satisfy `left`. Branch-free Lomuto: every element is
-/// swapped and the boundary advances by the predicate. The branchy two-pointer (Hoare) loop
-/// mispredicted on about half the primitives and was the build's hottest loop.
+/// In-place partition of `prims` whose first `nl` elements are to be those that satisfy
+/// `left` (the binning has counted them): only the misplaced elements move, each swapped once
+/// with one misplaced on the other side. Both parts are scanned in blocks of `BLOCK`, each
+/// block's misplaced offsets gathered without a branch (Edelkamp & Weiß's BlockQuicksort
+/// scheme, 2016), then swapped pairwise.
 ///
-/// Tried: a stable out-of-place partition into a second buffer (one read and one write per
-/// primitive, the target index selected branch-free, the left count known from the bins; the
-/// children then partition back, ping-pong, and the leaves write the order): the same tree
-/// (355,173 nodes, SAH cost 9.03), but the BVH build took 228/214/189 → 263/271/236 ms (dense
-/// field 1M, 2 threads, three alternating rounds of five builds). The second 32 MB buffer
-/// costs its page faults, and its writes miss where the in-place swap's lines are in cache.
+/// Why: the branch-free Lomuto loop it replaced (every element swapped with the boundary's,
+/// the boundary advanced by the predicate) stored every element twice and was 30% of the
+/// build's samples; the branchy two-pointer (Hoare) loop before it mispredicted on about half
+/// the primitives. The order within each side differs from Lomuto's, so the leaf order and the
+/// primitive ids do; the tree's nodes do not (the bins are order-independent). Measured: see
+/// `BLOCK`.
 ///
-/// Also tried (2026-12-21): the same swaps with the boundary's element held in registers (the
-/// loop as written swaps through the stack, and reloads the slot it has just stored when the
-/// boundary stays), tested to make the same permutation: no faster, the recursion 170.5 /
-/// 171.2 / 160.7 → 168.7 / 172.6 / 186.1 ms on the dense field 1M, 146.5 / 145.7 / 138.4 →
-/// 155.1 / 148.1 / 145.9 ms on million_spheres (2 threads, three alternating rounds, medians of
-/// seven builds).
-fn partition(prims: &mut [PrimRef], left: impl Fn(&PrimRef) -> bool) -> usize {
-    let mut boundary = 0usize;
-    for i in 0..prims.len() {
-        let goes_left = left(&prims[i]);
-        prims.swap(i, boundary);
-        boundary += goes_left as usize;
+/// Tried with Lomuto: a stable out-of-place partition into a second buffer (one read and one
+/// write per primitive, the target index selected branch-free, the left count known from the
+/// bins; the children then partition back, ping-pong, and the leaves write the order): the
+/// same tree (355,173 nodes, SAH cost 9.03), but the BVH build took 228/214/189 → 263/271/236
+/// ms (dense field 1M, 2 threads, three alternating rounds of five builds). The second 32 MB
+/// buffer costs its page faults, and its writes miss where the in-place swap's lines are in
+/// cache. And (2026-12-21) Lomuto's swaps with the boundary's element held in registers (the
+/// loop swapped through the stack, and reloaded the slot it had just stored when the boundary
+/// stayed): no faster, the recursion 170.5 / 171.2 / 160.7 → 168.7 / 172.6 / 186.1 ms on the
+/// dense field 1M, 146.5 / 145.7 / 138.4 → 155.1 / 148.1 / 145.9 ms on million_spheres (2
+/// threads, three alternating rounds, medians of seven builds).
+fn partition(prims: &mut [PrimRef], nl: usize, left: impl Fn(&PrimRef) -> bool) {
+    let n = prims.len();
+    debug_assert!(nl <= n);
+    // Per side: the misplaced offsets of its current block, the next one to swap, how many
+    // there are, the block's start, and the next element not yet scanned.
+    let (mut l_off, mut r_off) = ([0u8; BLOCK], [0u8; BLOCK]);
+    let (mut l_at, mut l_len, mut l_base, mut l_next) = (0usize, 0usize, 0usize, 0usize);
+    let (mut r_at, mut r_len, mut r_base, mut r_next) = (0usize, 0usize, nl, nl);
+    loop {
+        if l_at == l_len {
+            if l_next >= nl {
+                break;
+            }
+            let end = (l_next + BLOCK).min(nl);
+            (l_at, l_len, l_base) = (0, 0, l_next);
+            for (k, p) in prims[l_next..end].iter().enumerate() {
+                l_off[l_len] = k as u8;
+                l_len += !left(p) as usize;
+            }
+            l_next = end;
+            continue;
+        }
+        if r_at == r_len {
+            if r_next >= n {
+                break;
+            }
+            let end = (r_next + BLOCK).min(n);
+            (r_at, r_len, r_base) = (0, 0, r_next);
+            for (k, p) in prims[r_next..end].iter().enumerate() {
+                r_off[r_len] = k as u8;
+                r_len += left(p) as usize;
+            }
+            r_next = end;
+            continue;
+        }
+        let m = (l_len - l_at).min(r_len - r_at);
+        for t in 0..m {
+            let (a, b) = (
+                l_base + l_off[l_at + t] as usize,
+                r_base + r_off[r_at + t] as usize,
+            );
+            prims.swap(a, b);
+        }
+        l_at += m;
+        r_at += m;
     }
-    boundary
+    debug_assert!(prims[..nl].iter().all(&left) && !prims[nl..].iter().any(&left));
 }
+
+/// Elements per block of `partition`'s scans (offsets fit a byte).
+///
+/// Measured against the Lomuto loop, 2 threads, six alternating rounds, medians of seven
+/// builds (2026-12-21): dense field 1M 192.8 / 190.3 / 205.9 / 195.0 / 192.5 / 197.4 → 173.5 /
+/// 187.1 / 203.8 / 182.8 / 142.0 / 201.4 ms (median of the rounds 194 → 185), million_spheres
+/// 167.7 / 164.7 / 182.2 / 170.7 / 161.7 / 171.2 → 168.6 / 157.5 / 133.4 / 158.1 / 125.1 /
+/// 170.9 ms (169 → 158). Faster in ten rounds of twelve, by less than the machine's noise in
+/// most; the same nodes and SAH cost, and the renders of the dense field 1M and 100k,
+/// million_spheres and sphere_cube byte-identical (no exact tie between spheres changed its
+/// winner with the ids).
+const BLOCK: usize = 64;
 
 struct Ctx {
     params: BuildParams,
@@ -417,11 +478,12 @@ fn choose_split(
                 return None;
             }
             let split = s.bin as f32;
-            let nl = match map.axis {
-                0 => partition(prims, |p| map.goes_left::<0>(p, split)),
-                1 => partition(prims, |p| map.goes_left::<1>(p, split)),
-                _ => partition(prims, |p| map.goes_left::<2>(p, split)),
-            };
+            let nl = s.left_count;
+            match map.axis {
+                0 => partition(prims, nl, |p| map.goes_left::<0>(p, split)),
+                1 => partition(prims, nl, |p| map.goes_left::<1>(p, split)),
+                _ => partition(prims, nl, |p| map.goes_left::<2>(p, split)),
+            }
             debug_assert!(nl > 0 && nl < n);
             return Some((nl, s.left, s.right));
         }
@@ -745,6 +807,56 @@ mod tests {
         centroids.extend((-4000..4000).map(|k| k as f32 * 0.01));
         for c2 in centroids {
             assert_eq!(map.bin::<0>(&prim(c2)), saturating(c2), "centroid {c2}");
+        }
+    }
+
+    /// `partition` moves only misplaced elements and trusts the count it is given: with that
+    /// count right, the first `nl` elements must be exactly those that go left, the rest those
+    /// that go right, and nothing lost or duplicated. Checked on random, all-left, all-right,
+    /// alternating and block-edge patterns, for every length up to 200 and at 10,000.
+    #[test]
+    fn partition_puts_every_element_on_its_side() {
+        let mut state = 0x2545_F491_4F6C_DD1Du64;
+        let mut next = move || {
+            state ^= state << 13;
+            state ^= state >> 7;
+            state ^= state << 17;
+            state
+        };
+        for n in (0..=200).chain([10_000]) {
+            for rule in 0..5 {
+                let key = |i: usize, r: u64| match rule {
+                    0 => (r % 2) as f32,
+                    1 => 0.0,
+                    2 => 1.0,
+                    3 => (i % 2) as f32,
+                    // Runs of 64 and 65: misplaced elements at block edges on both sides.
+                    _ => ((i / (64 + i % 2)) % 2) as f32,
+                };
+                let mut prims: Vec<PrimRef> = (0..n)
+                    .map(|i| PrimRef {
+                        min: Vec4::new(key(i, next()), 0.0, 0.0, f32::from_bits(i as u32)),
+                        max: Vec4::ZERO,
+                    })
+                    .collect();
+                let left = |p: &PrimRef| p.min.x < 0.5;
+                let nl = prims.iter().filter(|p| left(p)).count();
+                partition(&mut prims, nl, left);
+                assert!(
+                    prims[..nl].iter().all(left),
+                    "n {n}, rule {rule}: left part"
+                );
+                assert!(
+                    !prims[nl..].iter().any(left),
+                    "n {n}, rule {rule}: right part"
+                );
+                let mut ids: Vec<u32> = prims.iter().map(PrimRef::id).collect();
+                ids.sort_unstable();
+                assert!(
+                    ids.iter().enumerate().all(|(i, &id)| id == i as u32),
+                    "n {n}, rule {rule}: ids"
+                );
+            }
         }
     }
 }
