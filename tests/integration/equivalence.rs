@@ -986,9 +986,20 @@ fn pole_hits_with_tmax_a_float_step_away_match_the_scalar_walk() {
     // And it is a hit, met along the pole's normal a float step before the box's face: the
     // cull slack (`aabb::CULL_SLACK`) counts it, so the walks agree by finding it.
     let mut qs = QueryStats::default();
+    // The sphere is named by its centre and radius (bit patterns): its id is its place in the
+    // BVH's leaf order, which a change of the build's partition moves.
     let h = accel.closest1(&found, &mut qs);
+    let s = &accel.scene.spheres;
+    let sphere_bits = |i: usize| {
+        let [x, y, z] = s.center(i);
+        [x, y, z, s.r[i]].map(f32::to_bits)
+    };
+    let index = (h.prim & prim_id::INDEX_MASK) as usize;
+    let is_the_sphere = h.prim & !prim_id::INDEX_MASK == prim_id::SPHERE
+        && index < s.len()
+        && sphere_bits(index) == [0xbf25ee24, 0x40ebd152, 0xc22c25b6, 0x3f1153ef];
     assert!(
-        h.prim == prim_id::SPHERE | 22977 && h.t.to_bits() == 0x40b73047,
+        is_the_sphere && h.t.to_bits() == 0x40b73047,
         "the review's ray: {} at t = {}",
         describe_prim(h.prim),
         describe_t(h.t)
