@@ -288,6 +288,15 @@ struct Split {
     right: Box4,
 }
 
+/// The cheapest split between bins (the first of equal costs), or `None` when every split leaves
+/// a side empty.
+///
+/// Tried (2026-12-21): the best bin and its cost selected without a branch, the split's boxes
+/// formed once at the end (the update of a whole `Split` on each improvement is a
+/// data-dependent branch, and most of `choose_split`'s samples), tested to pick the same split:
+/// not clearly faster, the BVH build 284.3 / 262.0 / 259.5 → 267.8 / 224.4 / 241.9 ms on the
+/// dense field 1M but 189.6 / 202.8 / 211.4 → 209.0 / 258.4 / 226.6 ms on million_spheres (2
+/// threads, three alternating rounds, medians of seven builds). Not kept.
 fn best_split(bins: &Bins) -> Option<Split> {
     let mut best: Option<Split> = None;
     let mut right_area = [0.0f32; BINS];
