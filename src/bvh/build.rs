@@ -384,11 +384,8 @@ fn partition(prims: &mut [PrimRef], nl: usize, left: impl Fn(&PrimRef) -> bool) 
                 break;
             }
             let end = (l_next + BLOCK).min(nl);
-            (l_at, l_len, l_base) = (0, 0, l_next);
-            for (k, p) in prims[l_next..end].iter().enumerate() {
-                l_off[l_len] = k as u8;
-                l_len += !left(p) as usize;
-            }
+            (l_at, l_base) = (0, l_next);
+            l_len = misplaced(&prims[l_next..end], true, &left, &mut l_off);
             l_next = end;
             continue;
         }
@@ -397,11 +394,8 @@ fn partition(prims: &mut [PrimRef], nl: usize, left: impl Fn(&PrimRef) -> bool) 
                 break;
             }
             let end = (r_next + BLOCK).min(n);
-            (r_at, r_len, r_base) = (0, 0, r_next);
-            for (k, p) in prims[r_next..end].iter().enumerate() {
-                r_off[r_len] = k as u8;
-                r_len += left(p) as usize;
-            }
+            (r_at, r_base) = (0, r_next);
+            r_len = misplaced(&prims[r_next..end], false, &left, &mut r_off);
             r_next = end;
             continue;
         }
@@ -417,6 +411,24 @@ fn partition(prims: &mut [PrimRef], nl: usize, left: impl Fn(&PrimRef) -> bool) 
         r_at += m;
     }
     debug_assert!(prims[..nl].iter().all(&left) && !prims[nl..].iter().any(&left));
+}
+
+/// For one block of `partition`'s scans (at most `BLOCK` elements) on the left side
+/// (`left_side`) or the right: writes to `off` the offsets of the elements that belong on the
+/// other side, without a branch, and returns how many there are.
+#[inline(always)]
+fn misplaced(
+    block: &[PrimRef],
+    left_side: bool,
+    left: &impl Fn(&PrimRef) -> bool,
+    off: &mut [u8; BLOCK],
+) -> usize {
+    let mut len = 0;
+    for (k, p) in block.iter().enumerate() {
+        off[len] = k as u8;
+        len += (left(p) != left_side) as usize;
+    }
+    len
 }
 
 /// Elements per block of `partition`'s scans (offsets fit a byte).
