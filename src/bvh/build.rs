@@ -795,8 +795,10 @@ mod tests {
 
     /// `BinMap::bin` clamps in float and truncates without range checks; it must give every
     /// centroid the bin the saturating conversion `min(x as usize, BINS − 1)` gives, or the
-    /// tree would change: checked on every bin edge and its float neighbours, far outside the
-    /// node on both sides, the infinities and NaN (a degenerate box), and a sweep across it.
+    /// tree would change, and `goes_left` must send it to the side its bin says, or the
+    /// partition (which moves primitives by the bins' count) would misplace it: checked on
+    /// every bin edge and its float neighbours, far outside the node on both sides, the
+    /// infinities and NaN (a degenerate box), and a sweep across it.
     #[test]
     fn float_clamped_bin_matches_the_saturating_conversion() {
         let map = BinMap {
@@ -827,7 +829,17 @@ mod tests {
         }
         centroids.extend((-4000..4000).map(|k| k as f32 * 0.01));
         for c2 in centroids {
-            assert_eq!(map.bin::<0>(&prim(c2)), saturating(c2), "centroid {c2}");
+            let bin = map.bin::<0>(&prim(c2));
+            assert_eq!(bin, saturating(c2), "centroid {c2}");
+            // The partition trusts the bins' left count, so each split's one-compare side test
+            // must agree with the bin.
+            for split in 1..BINS {
+                assert_eq!(
+                    map.goes_left::<0>(&prim(c2), split as f32),
+                    bin < split,
+                    "centroid {c2}, split {split}"
+                );
+            }
         }
     }
 
