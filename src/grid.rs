@@ -774,6 +774,17 @@ impl SphereGrid {
 
     /// The `rest` spheres' closest hits for the packet (the part of `closest8` beside the walk),
     /// with their records; each closer candidate put to the box check when `CHECKED`.
+    ///
+    /// Measured and not kept (2026-12-21): skipping a `rest` sphere that every active lane
+    /// moves away from (here and in `occluded8_rest`). Exact by a padded test: `b = −f·d < 0`
+    /// as the kernel evaluates it, and `f·f > r²·(1 + 2⁻²⁰)`, which make both roots ≤ 0 in
+    /// either formula. The dense field's ground sphere is behind every shadow ray (the light is
+    /// above), and the kernel takes its f64 `c` there (`c` cancels near the surface). Images
+    /// byte-identical, but no faster: dense field 1M, 2 threads, five alternating rounds, frame
+    /// medians of 5: 216.2/206.7/200.2/222.2/212.5 → 207.3/204.1/214.0/204.3/205.5 ms, shadow
+    /// class median 27.2 → 26.6 ms; 1 thread, five rounds: shadow class median 52.6 → 52.3 ms,
+    /// bounce 2 35.5 → 38.1 ms (there the packets mix directions and the check rarely pays).
+    /// The profile had put the ground sphere's f64 path at ~0.3% of the frame.
     #[inline]
     fn closest8_rest<const CHECKED: bool>(
         &self,
