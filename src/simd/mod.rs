@@ -514,10 +514,14 @@ pub fn load_packet(src: &[f32], start: usize, fill: f32) -> (F8, Mask8) {
     (F8::new(a), mask_from_bits((1u32 << n) - 1))
 }
 
-/// `F8` lanes holding non-negative integers (< 2²⁴, so exact) as `u32` lanes.
+/// `F8` lanes holding non-negative integers (< 2²⁴, so exact) as `u32` lanes. Any other lane
+/// (negative, NaN, too large) gives an unspecified value (x86's truncation gives 2³¹), so a
+/// caller that indexes with the result must clamp it, as `load_rows8` and `gather8` do. One
+/// instruction: the saturating `trunc_int` added four per grid step to mend the lanes that
+/// the clamp already makes harmless.
 #[inline]
 pub fn f_to_u(x: F8) -> U8 {
-    x.trunc_int().cast_unsigned()
+    x.fast_trunc_int().cast_unsigned()
 }
 
 /// `src[idx[i]]` for every lane: one gather instruction where AVX2 is enabled. Indices past the
@@ -544,10 +548,9 @@ pub fn gather8(src: &[f32], idx: U8) -> F8 {
 /// The lanes' row indices clamped to the last of `len` rows (which must not be zero), as
 /// `load_rows8` and `load_rows4` read them.
 #[inline(always)]
-fn clamped_rows(len: usize, idx: U8) -> [u32; LANES] {
+fn clamped_rows(len: usize, idx: U8) -> U8 {
     assert!(len > 0, "load from an empty slice");
     idx.min(u_splat((len - 1).min(u32::MAX as usize) as u32))
-        .to_array()
 }
 
 /// The 32-byte rows `rows[idx[i]]` of eight lanes, transposed: vector `k` holds word `k` of
@@ -556,18 +559,32 @@ fn clamped_rows(len: usize, idx: U8) -> [u32; LANES] {
 /// and waited on for about as long as the rest of a grid step (see `grid::SphereGrid::
 /// test_cells`, where this replaced five to seven gathers per step). Indices past the end are
 /// clamped to the last row, as in `gather8`. `rows` must not be empty.
+///
+/// The byte offsets are formed in the vector (one shift, not one per lane) and, with `f_to_u`
+/// a plain truncation, a grid step runs about ten instructions fewer. Measured together,
+/// frame medians of 5 in alternating rounds: dense field 1M, 1 thread, eight rounds, median
+/// of rounds 390.6 → 341.8 ms (faster in 7 of 8); 2 threads, five rounds, 192.7 → 194.3 ms;
+/// million_spheres, 2 threads, 128.4/127.3/128.4 → 110.8/125.3/122.0 ms; dense_field_100k,
+/// 1 thread, medians of four rounds 308.5 → 273.6 ms, 2 threads 172.3 → 178.8 ms; sphere_cube,
+/// 2 threads, 137.2/149.0/149.4 → 145.7/137.1/138.7 ms. Faster in 20 of 27 rounds, by less
+/// than the machine's noise in most; images byte-identical.
 #[inline(always)]
 pub fn load_rows8(rows: &[[u32; 8]], idx: U8) -> [U8; 8] {
-    let idx = clamped_rows(rows.len(), idx);
     #[cfg(all(target_arch = "x86_64", target_feature = "avx2"))]
-    {
+    if rows.len() <= ROWS8_MAX {
         use std::arch::x86_64::*;
-        // SAFETY: every index is clamped into `rows` above, each row is 32 readable bytes
-        // (`loadu` needs no alignment), and AVX2 is enabled for this build.
-        unsafe {
+        // The rows' byte offsets, formed in the vector (one shift instead of one per lane).
+        let offsets = (clamped_rows(rows.len(), idx) << 5u32).to_array();
+        // SAFETY: every index is clamped into `rows` above (and below 2²⁷, so its byte offset
+        // fits in a `u32`), each row is 32 readable bytes (`loadu` needs no alignment), and
+        // AVX2 is enabled for this build.
+        return unsafe {
             let row = |i: usize| {
                 _mm256_castsi256_ps(_mm256_loadu_si256(
-                    rows.as_ptr().add(idx[i] as usize).cast::<__m256i>(),
+                    rows.as_ptr()
+                        .cast::<u8>()
+                        .add(offsets[i] as usize)
+                        .cast::<__m256i>(),
                 ))
             };
             let (r0, r1, r2, r3) = (row(0), row(1), row(2), row(3));
@@ -596,19 +613,21 @@ pub fn load_rows8(rows: &[[u32; 8]], idx: U8) -> [U8; 8] {
                 word(_mm256_permute2f128_ps::<0x31>(q2, q6)),
                 word(_mm256_permute2f128_ps::<0x31>(q3, q7)),
             ]
-        }
+        };
     }
-    #[cfg(not(all(target_arch = "x86_64", target_feature = "avx2")))]
-    {
-        std::array::from_fn(|k| U8::new(std::array::from_fn(|i| rows[idx[i] as usize][k])))
-    }
+    let idx = clamped_rows(rows.len(), idx).to_array();
+    std::array::from_fn(|k| U8::new(std::array::from_fn(|i| rows[idx[i] as usize][k])))
 }
+
+/// The most rows `load_rows8`'s AVX2 path takes (byte offsets below 2³²); more take the plain
+/// path.
+const ROWS8_MAX: usize = 1 << 27;
 
 /// `load_rows8` for 16-byte rows of `f32`: vector `k` holds element `k` of every lane's row
 /// (eight 128-bit loads and a 4×4 transpose in each half where AVX2 is enabled).
 #[inline(always)]
 pub fn load_rows4(rows: &[[f32; 4]], idx: U8) -> [F8; 4] {
-    let idx = clamped_rows(rows.len(), idx);
+    let idx = clamped_rows(rows.len(), idx).to_array();
     #[cfg(all(target_arch = "x86_64", target_feature = "avx2"))]
     {
         use std::arch::x86_64::*;

@@ -990,3 +990,52 @@ fn load_rows_transposes_the_named_rows() {
         }
     }
 }
+
+/// `f_to_u` (a plain truncation since 2026-12-21) is exact on the integers a grid cell id can
+/// be (below 2²⁴), and whatever it gives for a lane outside them (a lane that left the grid
+/// has index −1 or past the last cell; NaN, infinities) still reads a row in bounds through
+/// `load_rows8`'s clamp: the last one.
+#[test]
+fn f_to_u_is_exact_on_cell_ids_and_its_other_lanes_load_the_last_row() {
+    let mut rng = Rng::new(41);
+    for _ in 0..200 {
+        let ints: [u32; LANES] = std::array::from_fn(|_| rng.next_u32() % (1 << 24));
+        let got = f_to_u(F8::new(ints.map(|i| i as f32))).to_array();
+        assert_eq!(got, ints);
+    }
+    let edges = [
+        0u32,
+        1,
+        (1 << 23) - 1,
+        1 << 23,
+        (1 << 24) - 1,
+        7,
+        1000,
+        289 * 12 * 289,
+    ];
+    assert_eq!(f_to_u(F8::new(edges.map(|i| i as f32))).to_array(), edges);
+    let rows: Vec<[u32; 8]> = (0..5u32).map(|r| [r; 8]).collect();
+    let odd = [
+        -1.0,
+        -0.5,
+        f32::NAN,
+        f32::INFINITY,
+        f32::NEG_INFINITY,
+        3.0e9,
+        -3.0e9,
+        1.0e30,
+    ];
+    let ids = f_to_u(F8::new(odd)).to_array();
+    let words = load_rows8(&rows, U8::from(ids));
+    for (lane, x) in odd.iter().enumerate() {
+        // The value is the platform's (x86 gives 2³¹ for NaN and out-of-range lanes, −1 as
+        // 2³² − 1); the row read is the one the clamp to the last row names.
+        assert_eq!(
+            words[0].to_array()[lane],
+            ids[lane].min(4),
+            "lane {lane} ({x})"
+        );
+    }
+    // −0.5 truncates towards zero, to row 0.
+    assert_eq!(ids[1], 0);
+}
