@@ -568,6 +568,14 @@ fn clamped_rows(len: usize, idx: U8) -> U8 {
 /// 1 thread, medians of four rounds 308.5 → 273.6 ms, 2 threads 172.3 → 178.8 ms; sphere_cube,
 /// 2 threads, 137.2/149.0/149.4 → 145.7/137.1/138.7 ms. Faster in 20 of 27 rounds, by less
 /// than the machine's noise in most; images byte-identical.
+///
+/// Measured after that and not kept: the walk checking the rows' length once (a table type
+/// holding the checked slice, so that a step keeps only the clamp, not the length tests and
+/// their two branches) together with the cell id formed by two fused multiply-adds (exact:
+/// integers below 2²⁴). Against this version, frame medians of 5: dense field 1M, 1 thread,
+/// four rounds, 354.0/365.4/381.8/382.5 → 375.4/378.0/331.6/356.2 ms; 2 threads, four rounds,
+/// 193.9/235.7/226.9/219.2 → 199.9/207.8/183.1/201.9 ms; million_spheres, 2 threads,
+/// 113.7/109.3/125.1 → 122.7/117.1/129.0 ms. No clear gain.
 #[inline(always)]
 pub fn load_rows8(rows: &[[u32; 8]], idx: U8) -> [U8; 8] {
     #[cfg(all(target_arch = "x86_64", target_feature = "avx2"))]
