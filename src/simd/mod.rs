@@ -629,6 +629,7 @@ pub fn load_rows8(rows: &[[u32; 8]], idx: U8) -> [U8; 8] {
 
 /// The most rows `load_rows8`'s AVX2 path takes (byte offsets below 2³²); more take the plain
 /// path.
+#[cfg(all(target_arch = "x86_64", target_feature = "avx2"))]
 const ROWS8_MAX: usize = 1 << 27;
 
 /// `load_rows8` for 16-byte rows of `f32`: vector `k` holds element `k` of every lane's row

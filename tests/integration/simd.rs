@@ -993,8 +993,8 @@ fn load_rows_transposes_the_named_rows() {
 
 /// `f_to_u` (a plain truncation since 2026-12-21) is exact on the integers a grid cell id can
 /// be (below 2²⁴), and whatever it gives for a lane outside them (a lane that left the grid
-/// has index −1 or past the last cell; NaN, infinities) still reads a row in bounds through
-/// `load_rows8`'s clamp: the last one.
+/// has index −1 or past the last cell; NaN, infinities) still reads a row in bounds: the one
+/// `load_rows8`'s clamp to the last row names.
 #[test]
 fn f_to_u_is_exact_on_cell_ids_and_its_other_lanes_load_the_last_row() {
     let mut rng = Rng::new(41);
