@@ -578,7 +578,8 @@ impl SphereGrid {
 
     /// The lockstep DDA: clips each active lane to the grid and `(0, tmax)`, then calls
     /// `visit(lanes, t_exit, cell_ids)` for the lanes' current cells until it returns no lane;
-    /// lanes that leave the grid drop out.
+    /// lanes that leave the grid drop out. `visit` must drop every lane whose segment ends in
+    /// the cell (`tmax ≤ (1 − STOP_SLACK) · t_exit`): the walk itself does not test it.
     ///
     /// A packet walks until its last lane is done: on the dense field 1M the lanes of a step
     /// were 55% busy for primary rays, 43% for reflections and 48% for shadow rays. Walking a
@@ -658,12 +659,14 @@ impl SphereGrid {
         loop {
             let (exit, t_exit, ids) = self.dda_cell(&dda);
             lanes = visit(lanes, t_exit, ids);
-            let out = self.dda_advance(&mut dda, &exit);
-            // Leaving the grid, or past the segment's end (with the stop rule's slack: the
+            // Leaving the grid. A lane whose segment ends in this cell, `tmax ≤ (1 − STOP_SLACK)
+            // · t_exit`, is already dropped by `visit`: `occluded8`'s visitor makes that very
+            // test, and `closest8`'s drops a lane whose hit lies before that bound, where the
+            // hit (which only shortens) is at most the `tmax` passed in. (With the slack: the
             // exit distance's rounding must not drop a lane whose segment reaches the next
-            // cell).
-            let past_end = simd::ge(t_exit * simd::splat(1.0 - STOP_SLACK), tmax);
-            lanes = simd::and_not(lanes, simd::or(out, past_end));
+            // cell.)
+            let out = self.dda_advance(&mut dda, &exit);
+            lanes = simd::and_not(lanes, out);
             if simd::none(lanes) {
                 return;
             }
@@ -698,7 +701,10 @@ impl SphereGrid {
             let step = simd::select(up, simd::splat(1.0), simd::splat(-1.0));
             // The next boundary's offset from the cell's index: +1 going up, 0 going down.
             let ahead = simd::select(up, simd::splat(1.0), simd::splat(0.0));
-            (i, step, ahead)
+            // The index a lane reaches when it steps out of the grid along this axis: it starts
+            // within `[0, dims − 1]` and moves by `step` only.
+            let outside = simd::select(up, simd::splat(self.dims[k] as f32), simd::splat(-1.0));
+            (i, step, ahead, outside)
         };
         let ax = [
             axis(o.x, d.x, inv.x, 0),
@@ -709,6 +715,7 @@ impl SphereGrid {
             index: ax.map(|a| a.0),
             step: ax.map(|a| a.1),
             ahead: ax.map(|a| a.2),
+            outside: ax.map(|a| a.3),
             origin: [o.x, o.y, o.z],
             inv: [inv.x, inv.y, inv.z],
         };
@@ -735,6 +742,17 @@ impl SphereGrid {
     /// Steps every lane into its next cell, along the axis whose boundary comes first (x before
     /// y before z on ties); returns the lanes that thereby leave the grid.
     ///
+    /// A lane leaves when one axis's index reaches `Dda::outside`, one comparison per axis,
+    /// and the walk no longer makes the segment-end test that its visitors make (see `walk`):
+    /// about eight instructions fewer per step (six in the exit test, two in the end test).
+    /// Measured against the previous build (2026-12-21), frame medians of 5, alternating
+    /// rounds, medians of the rounds: dense field 1M, 1 thread, five rounds, 413.2 → 407.7 ms;
+    /// 2 threads, four rounds, 207.2 → 202.3 ms; million_spheres, 2 threads, four rounds,
+    /// 133.1 → 130.0 ms (shadow class 18.0–22.9 → 17.9–19.1 ms); dense_field_100k, three
+    /// rounds, 172.6 → 170.2 ms; sphere_cube, three rounds, 154.4 → 137.0 ms. Faster in 12 of
+    /// 19 rounds and in every median, each by less than the machine's noise; images
+    /// byte-identical on all four scenes.
+    ///
     /// (Prefetching the record of that next cell while the current cell's spheres are tested
     /// measured slower: dense field 1M, 2 threads, three alternating rounds, frame median
     /// 127–137 → 155–171 ms; the out-of-order core already runs ahead into the next step's
@@ -748,11 +766,10 @@ impl SphereGrid {
         for (k, m) in [sx, sy, sz].into_iter().enumerate() {
             let i = simd::select(m, dda.index[k] + dda.step[k], dda.index[k]);
             dda.index[k] = i;
-            let last = simd::splat((self.dims[k] - 1) as f32);
-            out = simd::or(
-                out,
-                simd::or(simd::lt(i, simd::splat(0.0)), simd::gt(i, last)),
-            );
+            // One comparison per axis: an index leaves `[0, dims − 1]` only by stepping onto
+            // `outside` (the two-sided range test it replaces cost five instructions more per
+            // step).
+            out = simd::or(out, simd::eq(i, dda.outside[k]));
         }
         out
     }
@@ -971,14 +988,16 @@ fn sort_by_cell(
     Some((start, items, more_start, entries))
 }
 
-/// Eight lanes' DDA state: per axis the cell index (as `f32`, exact below 2²⁴), the step (±1)
-/// and the next boundary's offset from the index (1 going up, 0 going down); the rays'
+/// Eight lanes' DDA state: per axis the cell index (as `f32`, exact below 2²⁴), the step (±1),
+/// the next boundary's offset from the index (1 going up, 0 going down) and the first index
+/// outside the grid in the step's direction (`dims` going up, −1 going down); the rays'
 /// origins and reciprocal directions, from which the boundary distances are formed.
 #[derive(Clone, Copy)]
 struct Dda {
     index: [F8; 3],
     step: [F8; 3],
     ahead: [F8; 3],
+    outside: [F8; 3],
     origin: [F8; 3],
     inv: [F8; 3],
 }

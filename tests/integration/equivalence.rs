@@ -1166,6 +1166,64 @@ fn the_grid_is_built_where_it_suits_and_walked_there() {
     assert!(accel(far).sphere_grid.is_none(), "tiny far cluster: a grid");
 }
 
+/// The grid walk's exit: a lane leaves the grid exactly when it steps past the last cell along
+/// its direction, neither a step early (a sphere missed) nor late. On a 20³ lattice of small
+/// spheres, packets whose eight rays run parallel to an axis between the spheres' rows (0.35
+/// from every centre line, radius 0.1: every ray misses) walk, in lockstep, exactly the grid's
+/// cell count along that axis, in both directions of each axis, for the closest-hit and the
+/// shadow walks; and they hit nothing. (The walk stops a lane when its index reaches the first
+/// one outside the grid, `Dda::outside`; a stop one step late would count one cell more.)
+#[test]
+fn a_grid_walk_between_the_spheres_visits_every_cell_of_its_row_once() {
+    let mut scene = random_sphere_scene(8, 0x9e1d, false);
+    scene.spheres = Spheres::default();
+    for i in 0..8000usize {
+        let c = [
+            (i % 20) as f32 + 0.5,
+            ((i / 20) % 20) as f32 + 0.5,
+            (i / 400) as f32 + 0.5,
+        ];
+        scene.spheres.push(c, 0.1, (i % 4) as u32);
+    }
+    let a = accel(scene);
+    let g = a.sphere_grid.as_ref().expect("the lattice gets a grid");
+    assert_eq!(g.rest.len(), 0);
+    for axis in 0..3 {
+        for sign in [1.0f32, -1.0] {
+            let (u, v) = ((axis + 1) % 3, (axis + 2) % 3);
+            let rays: Vec<Ray1<f32>> = (0..LANES)
+                .map(|lane| {
+                    let mut o = [0.0f32; 3];
+                    o[axis] = if sign > 0.0 { -5.0 } else { 25.0 };
+                    o[u] = (lane * 2) as f32 + 0.25;
+                    o[v] = (18 - 2 * lane) as f32 + 0.75;
+                    let mut d = [0.0f32; 3];
+                    d[axis] = sign;
+                    ray(Vec3A::from(o), Vec3A::from(d), f32::INFINITY)
+                })
+                .collect();
+            let p = RayPacket8::from_rays(&rays.try_into().expect("8 rays"), 0xff);
+            let mut qs = QueryStats::default();
+            let hit = a.closest8(&p, &mut qs);
+            assert_eq!(
+                simd::u_to_array(hit.prim),
+                [prim_id::MISS; LANES],
+                "axis {axis}, sign {sign}: a ray between the rows hit a sphere"
+            );
+            let blocked = a.occluded8(&p, &mut qs);
+            assert!(simd::none(blocked), "axis {axis}, sign {sign}: blocked");
+            let expected = g.dims[axis] as u64;
+            assert_eq!(
+                (qs.closest.cells, qs.occluded.cells),
+                (expected, expected),
+                "axis {axis}, sign {sign}: cells walked (grid {:?})",
+                g.dims
+            );
+            assert_eq!(qs.closest.nodes + qs.occluded.nodes, 0, "the BVH answered");
+        }
+    }
+}
+
 /// The tie rule: spheres at exactly the same place give exactly the same `t`, and every walk
 /// (binary single-ray, wide single-ray, packet) must return the lowest id among them, whatever
 /// order its traversal met them in.
