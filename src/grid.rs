@@ -47,7 +47,7 @@
 //! faces, 80,000 rays from the safe cube's faces and corners: grazing, face-crossing,
 //! near-parallel, `tmax` one step past the hit) found no miss down to a margin 16× smaller
 //! than this one; its first misses came from the lane drop at `t_exit ≥ tmax`, which therefore
-//! takes the same relative slack as the stop rule (`walk`).
+//! takes the same relative slack as the stop rule (made by `walk`'s visitors).
 //!
 //! (These were 256 ε and `m / 64ε` until 2026-12-17. At 256 ε of the reach the margin, 0.003 on
 //! the dense field, was 4.4× its 1/1024 of a cell, and the spheres within it of a cell face,
