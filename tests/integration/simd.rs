@@ -996,7 +996,7 @@ fn load_rows_transposes_the_named_rows() {
 /// has index −1 or past the last cell; NaN, infinities) still reads a row in bounds: the one
 /// `load_rows8`'s clamp to the last row names.
 #[test]
-fn f_to_u_is_exact_on_cell_ids_and_its_other_lanes_load_the_last_row() {
+fn f_to_u_is_exact_on_cell_ids_and_its_other_lanes_load_in_bounds() {
     let mut rng = Rng::new(41);
     for _ in 0..200 {
         let ints: [u32; LANES] = std::array::from_fn(|_| rng.next_u32() % (1 << 24));
