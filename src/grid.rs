@@ -1,7 +1,8 @@
 //! A uniform grid over a field of similar-sized spheres, walked by 8-wide packets in lockstep: a
 //! 3D-DDA per lane (Amanatides & Woo 1987), each lane in its own cell, the cell's record loaded
-//! per lane (one 32-byte row each, transposed: `simd::load_rows8`) and its spheres tested by the
-//! same 8-wide kernel as the BVH leaves (`sphere::sphere_t8`).
+//! per lane (one 32-byte row each, or its first half where that is all a step needs,
+//! transposed: `simd::load_rows8`, `simd::load_half_rows8`) and its spheres tested by the same
+//! 8-wide kernel as the BVH leaves (`sphere::sphere_t8`).
 //!
 //! Why: on SCENE.md's dense field a BVH packet walk costs ~22 node visits (two box tests each)
 //! and ~19 sphere tests per primary packet, and reflection rays that start deep inside the field
@@ -129,9 +130,11 @@ const STOP_SLACK: f32 = crate::geometry::aabb::CULL_SLACK;
 /// One grid cell: its first sphere inline, and where the rest of its spheres are.
 ///
 /// Words 0–3 are the first sphere's centre and radius (`f32` bits; NaN for an empty cell, which
-/// no ray meets), word 4 its primitive id (`prim_id::MISS` for an empty cell), words 5 and 6 the
-/// first index and the count of the cell's further spheres in `SphereGrid::more_spheres`, word
-/// 7 its material (handed to shading with the hit, see `SphereRecord8`).
+/// no ray meets; the radius's sign bit set, `RADIUS_MORE`, when the cell has further spheres, so
+/// that `closest8`'s step needs only the first 16 bytes), word 4 its primitive id
+/// (`prim_id::MISS` for an empty cell), words 5 and 6 the first index and the count of the
+/// cell's further spheres in `SphereGrid::more_spheres`, word 7 its material (handed to shading
+/// with the hit, see `SphereRecord8`).
 /// Aligned to 32 bytes so that a record never straddles a cache line: one step of a lane is
 /// then one cache line.
 ///
@@ -152,6 +155,21 @@ const STOP_SLACK: f32 = crate::geometry::aabb::CULL_SLACK;
 #[derive(Clone, Copy, Debug)]
 #[repr(C, align(32))]
 pub struct CellRecord([u32; 8]);
+
+/// `closest8`'s winner vector: no sphere of the walk won the lane; a winner from the overflow
+/// arrays (its slot with this bit set; a cell id is below 2²³).
+const WIN_NONE: u32 = u32::MAX;
+const WIN_MORE: u32 = 1 << 31;
+
+/// The sign bit of a cell record's radius word: set when the cell has further spheres (a radius
+/// is never negative, and the kernels read it through `abs`).
+const RADIUS_MORE: u32 = 1 << 31;
+
+/// The radii of a record's word 3 (`RADIUS_MORE` cleared).
+#[inline(always)]
+fn record_radius(word: simd::U8) -> F8 {
+    wide::bytemuck::cast::<simd::U8, F8>(word & simd::u_splat(!RADIUS_MORE))
+}
 
 /// Word offsets in a `CellRecord`.
 const REC_ID: usize = 4;
@@ -195,6 +213,11 @@ impl SphereGrid {
         let large = median * rule.large_radius;
         let (mut small, mut rest) = (Vec::with_capacity(n), Vec::new());
         for i in 0..n {
+            // A record's radius carries `RADIUS_MORE` in its sign bit: no negative radius (the
+            // scene checks refuse them; a sphere built in code might not be).
+            if s.r[i].is_sign_negative() {
+                return None;
+            }
             if s.r[i] > large {
                 rest.push(i as u32);
             } else {
@@ -292,6 +315,9 @@ impl SphereGrid {
                 let i = items[a] as usize;
                 let [x, y, z] = s.center(i);
                 w[..4].copy_from_slice(&[x, y, z, s.r[i]].map(f32::to_bits));
+                if b - a > 1 {
+                    w[3] |= RADIUS_MORE;
+                }
                 w[REC_ID] = prim_id::SPHERE | i as u32;
                 w[REC_MORE] = more_start[c];
                 w[REC_MORE_COUNT] = (b - a - 1) as u32;
@@ -313,6 +339,10 @@ impl SphereGrid {
                 })
             })
             .collect();
+        // Overflow slots must stay clear of `WIN_MORE`.
+        if further.len() >= WIN_MORE as usize {
+            return None;
+        }
         let more_spheres = further
             .par_iter()
             .map(|&i| {
@@ -393,7 +423,7 @@ impl SphereGrid {
     ) -> u64 {
         let start = *hit;
         self.closest8_rest::<false>(p, pre, s, formula, hit, rec);
-        let mut cells = self.closest8_walk::<false>(p, pre, formula, hit, rec);
+        let mut cells = self.closest8_walk_unchecked(p, pre, formula, hit, rec);
         let changed = simd::and_not(p.active, simd::u_eq(hit.prim, start.prim));
         let counted = sphere::admits8(p.origin, pre, rec.center, rec.radius, hit.t);
         let recheck = simd::and_not(changed, counted);
@@ -426,12 +456,176 @@ impl SphereGrid {
             ..*p
         };
         self.closest8_rest::<true>(&q, pre, s, formula, hit, rec);
-        self.closest8_walk::<true>(&q, pre, formula, hit, rec)
+        self.closest8_walk_checked(&q, pre, formula, hit, rec)
     }
 
-    /// The walk of `closest8`, with each closer candidate put to the box check when `CHECKED`.
+    /// The walk of `closest8` without the box check. A step reads only the first half of each
+    /// lane's record (the sphere; the sign of its radius word flags further spheres,
+    /// `RADIUS_MORE`) and has no data-dependent branch on its inline sphere: `roots8`'s early
+    /// exit is off, and the hit's `t` and each lane's winner (its cell, or its overflow slot
+    /// with `WIN_MORE` set) are selected every step. The winner's id and record are read once
+    /// after the walk, and at an exact tie in `t` (rare) then and there. The cell's further
+    /// spheres, about 2% of cells on the dense field, stay behind a branch.
+    ///
+    /// Measured against the previous walk (a branch on each step's candidates, the hit's id and
+    /// record updated there, full rows transposed), 2026-12-21, the two walks alternating frame
+    /// by frame in one process (a switch used only for the measurement), medians of the
+    /// frame-pair ratios: dense field 1M, 1 thread, 15 pairs, 0.962 (faster in 10); 2 threads, 20
+    /// pairs, 0.962 (16); dense_field_100k, 1 thread, 20 pairs, 0.970 (16); sphere_cube, 15
+    /// pairs, 0.983 (12); million_spheres, 1 thread, 15 pairs, 1.021 (6), 2 threads, 20 pairs,
+    /// 1.000 (10). Images byte-identical. Of that, the branch-free step alone (full rows): dense
+    /// field 1M 0.959 (13 of 15), million_spheres 0.998 (8 of 15); the half rows and lazy ids
+    /// against it, 0.982 (11 of 15) and 0.989 (10 of 15).
+    ///
+    /// Measured before and not kept: the hit's record (five vectors) selected unconditionally
+    /// every step, with the candidate branches left in: dense field 1M, 1 thread, three rounds,
+    /// primary class 68–71 → 87–90 ms, shadow 22–24 → 29–30 ms (the record's vectors stay live
+    /// across the walk, and AVX2 has 16 registers); and one winner vector as here but with the
+    /// candidate branches and full rows (2026-12-18, 2 threads, three alternating rounds, frame
+    /// medians of five): dense field 1M 70.9/71.6/69.6 → 72.8/73.6/73.8 ms, 100k 57.8/57.4/57.6
+    /// → 60.2/59.8/60.2, million_spheres 40.3/40.1/40.1 → 41.3/41.7/41.5.
     #[inline(always)]
-    fn closest8_walk<const CHECKED: bool>(
+    fn closest8_walk_unchecked(
+        &self,
+        p: &RayPacket8,
+        pre: &SphereRay8,
+        formula: SphereFormula,
+        hit: &mut Hit8,
+        rec: &mut SphereRecord8,
+    ) -> u64 {
+        let mut cells = 0u64;
+        let mut win = simd::u_splat(WIN_NONE);
+        let rows = self.rows();
+        let as_f = |u: simd::U8| wide::bytemuck::cast::<simd::U8, F8>(u);
+        self.walk(p, hit.t, |lanes, t_exit, cell_ids| {
+            cells += 1;
+            let [x, y, z, r_more] = simd::load_half_rows8::<0>(rows, cell_ids);
+            let c = Vec3x8::new(as_f(x), as_f(y), as_f(z));
+            let r = record_radius(r_more);
+            let (t, valid) = sphere::sphere_t8_exits::<false>(p.origin, p.dir, pre, c, r, formula);
+            let cand = simd::and(simd::and(lanes, valid), simd::gt(t, simd::splat(0.0)));
+            let mut closer = simd::and(cand, simd::lt(t, hit.t));
+            if simd::any(simd::and(cand, simd::eq(t, hit.t))) {
+                let now = Hit8 {
+                    t: hit.t,
+                    prim: self.winner_ids(win, hit.prim),
+                };
+                let ids = simd::load_half_rows8::<1>(rows, cell_ids)[REC_ID - 4];
+                closer = now.closer_lanes(t, ids, cand);
+            }
+            hit.t = simd::select(closer, t, hit.t);
+            win = simd::select_u(closer, cell_ids, win);
+            let more = simd::and(lanes, simd::u_lt(simd::u_splat(!RADIUS_MORE), r_more));
+            if simd::any(more) {
+                let w = simd::load_half_rows8::<1>(rows, cell_ids);
+                let (first, count) = (w[REC_MORE - 4], w[REC_MORE_COUNT - 4]);
+                self.test_more(
+                    p,
+                    pre,
+                    formula,
+                    more,
+                    first,
+                    count,
+                    |t, ids, cand, slot, _, _| {
+                        let now = Hit8 {
+                            t: hit.t,
+                            prim: self.winner_ids(win, hit.prim),
+                        };
+                        let closer = now.closer_lanes(t, ids, cand);
+                        hit.t = simd::select(closer, t, hit.t);
+                        win = simd::select_u(closer, slot | simd::u_splat(WIN_MORE), win);
+                    },
+                );
+            }
+            // Lanes whose hit lies before the cell's exit are done (see the module doc).
+            let done = simd::le(hit.t, t_exit * simd::splat(1.0 - STOP_SLACK));
+            simd::and_not(lanes, done)
+        });
+        let won = simd::and(p.active, simd::u_lt(win, simd::u_splat(WIN_NONE)));
+        if simd::any(won) {
+            hit.prim = self.winner_ids(win, hit.prim);
+            let in_cell = simd::and(won, simd::u_lt(win, simd::u_splat(WIN_MORE)));
+            if simd::any(in_cell) {
+                let w = simd::load_rows8(rows, win);
+                let c = Vec3x8::new(as_f(w[0]), as_f(w[1]), as_f(w[2]));
+                rec.set(in_cell, c, record_radius(w[3]), w[REC_MATERIAL]);
+            }
+            let in_more = simd::and_not(won, in_cell);
+            if simd::any(in_more) {
+                let slot = simd::select_u(in_more, win ^ simd::u_splat(WIN_MORE), simd::u_splat(0));
+                let [x, y, z, r] = simd::load_rows4(&self.more_spheres, slot);
+                let material = simd::gather8_u(&self.more_materials, slot);
+                rec.set(in_more, Vec3x8::new(x, y, z), r, material);
+            }
+        }
+        cells
+    }
+
+    /// The primitive ids of `closest8_walk_unchecked`'s winners (`win`), and `prim` in the
+    /// lanes the walk has not won.
+    #[inline]
+    fn winner_ids(&self, win: simd::U8, prim: simd::U8) -> simd::U8 {
+        let in_cell = simd::u_lt(win, simd::u_splat(WIN_MORE));
+        let in_more = simd::and_not(simd::u_lt(win, simd::u_splat(WIN_NONE)), in_cell);
+        let mut ids = prim;
+        if simd::any(in_cell) {
+            let cell = simd::select_u(in_cell, win, simd::u_splat(0));
+            let id = simd::load_half_rows8::<1>(self.rows(), cell)[REC_ID - 4];
+            ids = simd::select_u(in_cell, id, ids);
+        }
+        if simd::any(in_more) {
+            let slot = simd::select_u(in_more, win ^ simd::u_splat(WIN_MORE), simd::u_splat(0));
+            ids = simd::select_u(in_more, simd::gather8_u(&self.more_ids, slot), ids);
+        }
+        ids
+    }
+
+    /// Tests the further spheres of each lane's cell (lanes in `more`, `count` of them from
+    /// slot `first` of the overflow arrays), one slot per lane at a time, and hands every valid
+    /// candidate to `found(t, ids, candidates, slots, centres, radii)`.
+    #[allow(clippy::too_many_arguments)]
+    #[inline(always)]
+    fn test_more(
+        &self,
+        p: &RayPacket8,
+        pre: &SphereRay8,
+        formula: SphereFormula,
+        more: Mask8,
+        first: simd::U8,
+        count: simd::U8,
+        mut found: impl FnMut(F8, simd::U8, Mask8, simd::U8, Vec3x8, F8),
+    ) {
+        let end = first + count;
+        let mut slot = first;
+        loop {
+            let here = simd::and(more, simd::u_lt(slot, end));
+            if simd::none(here) {
+                return;
+            }
+            let slot_here = simd::select_u(here, slot, simd::u_splat(0));
+            let [x, y, z, r] = simd::load_rows4(&self.more_spheres, slot_here);
+            let c = Vec3x8::new(x, y, z);
+            let (t, valid) = sphere::sphere_t8(p.origin, p.dir, pre, c, r, formula);
+            let cand = simd::and(simd::and(here, valid), simd::gt(t, simd::splat(0.0)));
+            if simd::any(cand) {
+                found(
+                    t,
+                    simd::gather8_u(&self.more_ids, slot_here),
+                    cand,
+                    slot_here,
+                    c,
+                    r,
+                );
+            }
+            slot += simd::u_splat(1);
+        }
+    }
+
+    /// The walk of `closest8_recheck`: each closer candidate put to the box check. Cold (see
+    /// there), so it keeps the plain form: a branch on each candidate, the record updated with
+    /// the hit.
+    #[inline(always)]
+    fn closest8_walk_checked(
         &self,
         p: &RayPacket8,
         pre: &SphereRay8,
@@ -443,18 +637,8 @@ impl SphereGrid {
         self.walk(p, hit.t, |lanes, t_exit, cell_ids| {
             cells += 1;
             self.test_cells(p, pre, formula, lanes, cell_ids, |t, ids, cand, sphere| {
-                // The branches on `any` here and in `test_cells` stay: updating the hit record
-                // unconditionally (no data-dependent branch per step) measured slower, dense field
-                // 1M, 1 thread, three rounds: primary class 68–71 → 87–90 ms, shadow 22–24 →
-                // 29–30 ms (the record's five vectors then stay live across the walk, and AVX2
-                // has 16 registers). Nor does keeping one vector instead, each lane's winning
-                // record index selected without a branch, the record read once after the walk
-                // (2026-12-18, 2 threads, three alternating rounds, frame medians of five: dense
-                // field 1M 70.9/71.6/69.6 → 72.8/73.6/73.8 ms, 100k 57.8/57.4/57.6 →
-                // 60.2/59.8/60.2, million_spheres 40.3/40.1/40.1 → 41.3/41.7/41.5; images
-                // identical).
                 let mut closer = hit.closer_lanes(t, ids, cand);
-                if CHECKED && simd::any(closer) {
+                if simd::any(closer) {
                     let (c, r, _) = sphere();
                     closer = simd::and(closer, sphere::admits8(p.origin, pre, c, r, t));
                 }
@@ -541,7 +725,7 @@ impl SphereGrid {
         let w = simd::load_rows8(self.rows(), cell_ids);
         let as_f = |u: simd::U8| wide::bytemuck::cast::<simd::U8, F8>(u);
         let c = Vec3x8::new(as_f(w[0]), as_f(w[1]), as_f(w[2]));
-        let r = as_f(w[3]);
+        let r = record_radius(w[3]);
         let (id, material, more_count) = (w[REC_ID], w[REC_MATERIAL], w[REC_MORE_COUNT]);
         let (t, valid) = sphere::sphere_t8(p.origin, p.dir, pre, c, r, formula);
         let cand = simd::and(simd::and(lanes, valid), simd::gt(t, simd::splat(0.0)));
@@ -550,29 +734,19 @@ impl SphereGrid {
             found(t, id, cand, &|| (c, r, material));
         }
         let more = simd::and(lanes, simd::u_lt(simd::u_splat(0), more_count));
-        if simd::none(more) {
-            return;
-        }
-        let first = w[REC_MORE];
-        let end = first + more_count;
-        let mut slot = first;
-        loop {
-            let here = simd::and(more, simd::u_lt(slot, end));
-            if simd::none(here) {
-                return;
-            }
-            let slot_here = simd::select_u(here, slot, simd::u_splat(0));
-            let [x, y, z, r] = simd::load_rows4(&self.more_spheres, slot_here);
-            let c = Vec3x8::new(x, y, z);
-            let (t, valid) = sphere::sphere_t8(p.origin, p.dir, pre, c, r, formula);
-            let cand = simd::and(simd::and(here, valid), simd::gt(t, simd::splat(0.0)));
-            if simd::any(cand) {
-                let material = || simd::gather8_u(&self.more_materials, slot_here);
-                found(t, simd::gather8_u(&self.more_ids, slot_here), cand, &|| {
-                    (c, r, material())
-                });
-            }
-            slot += simd::u_splat(1);
+        if simd::any(more) {
+            self.test_more(
+                p,
+                pre,
+                formula,
+                more,
+                w[REC_MORE],
+                more_count,
+                |t, ids, cand, slot, c, r| {
+                    let material = || simd::gather8_u(&self.more_materials, slot);
+                    found(t, ids, cand, &|| (c, r, material()));
+                },
+            );
         }
     }
 

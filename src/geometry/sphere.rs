@@ -215,6 +215,21 @@ fn roots8(
     r: F8,
     formula: SphereFormula,
 ) -> (Vec3x8, F8, F8, F8, F8, Mask8) {
+    roots8_exits::<true>(o, d, pre, c, r, formula)
+}
+
+/// `roots8`, leaving early when no lane's line meets the sphere only when `EARLY_OUT` (a
+/// branch-free caller passes `false`: the values of the valid lanes are the same either way).
+#[inline(always)]
+#[allow(clippy::type_complexity)]
+fn roots8_exits<const EARLY_OUT: bool>(
+    o: Vec3x8,
+    d: Vec3x8,
+    pre: &SphereRay8,
+    c: Vec3x8,
+    r: F8,
+    formula: SphereFormula,
+) -> (Vec3x8, F8, F8, F8, F8, Mask8) {
     let zero = simd::splat(0.0);
     let f = o - c;
     let b = -f.dot(d);
@@ -244,7 +259,7 @@ fn roots8(
             // Embree-style: mask, then leave early when no lane's line meets the sphere.
             // (Dropping the early-out measured no different: million_spheres, 1 thread,
             // 109–121 ms per frame either way.)
-            if simd::none(valid) {
+            if EARLY_OUT && simd::none(valid) {
                 return (f, b, zero, zero, zero, valid);
             }
             let s = simd::sqrt(disc);
@@ -263,7 +278,7 @@ fn roots8(
             let cc = f.dot(f) - r * r;
             let disc = b * b - pre.a * cc;
             let valid = simd::ge(disc, zero);
-            if simd::none(valid) {
+            if EARLY_OUT && simd::none(valid) {
                 return (f, b, zero, zero, zero, valid);
             }
             let s = simd::sqrt(disc);
@@ -284,7 +299,21 @@ pub fn sphere_t8(
     r: F8,
     formula: SphereFormula,
 ) -> (F8, Mask8) {
-    let (_, _, _, tn, tf, valid) = roots8(o, d, pre, c, r, formula);
+    sphere_t8_exits::<true>(o, d, pre, c, r, formula)
+}
+
+/// `sphere_t8`, with `roots8`'s early exit only when `EARLY_OUT`: the grid walk's branch-free
+/// step passes `false` (see `SphereGrid::closest8`). The same values in every valid lane.
+#[inline(always)]
+pub fn sphere_t8_exits<const EARLY_OUT: bool>(
+    o: Vec3x8,
+    d: Vec3x8,
+    pre: &SphereRay8,
+    c: Vec3x8,
+    r: F8,
+    formula: SphereFormula,
+) -> (F8, Mask8) {
+    let (_, _, _, tn, tf, valid) = roots8_exits::<EARLY_OUT>(o, d, pre, c, r, formula);
     (simd::select(simd::gt(tn, simd::splat(0.0)), tn, tf), valid)
 }
 

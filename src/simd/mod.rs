@@ -632,6 +632,47 @@ pub fn load_rows8(rows: &[[u32; 8]], idx: U8) -> [U8; 8] {
 #[cfg(all(target_arch = "x86_64", target_feature = "avx2"))]
 const ROWS8_MAX: usize = 1 << 27;
 
+/// Words `4·HALF .. 4·HALF + 4` of the 32-byte rows `rows[idx[i]]`, transposed as in
+/// `load_rows8`: eight 128-bit loads and a 4×4 transpose in each half (8 shuffles and 4
+/// inserts, against the full transpose's 24 shuffles) where AVX2 is enabled. For a walk that
+/// needs only one half of a record on most steps (`grid::SphereGrid::closest8`).
+#[inline(always)]
+pub fn load_half_rows8<const HALF: usize>(rows: &[[u32; 8]], idx: U8) -> [U8; 4] {
+    const { assert!(HALF < 2) };
+    #[cfg(all(target_arch = "x86_64", target_feature = "avx2"))]
+    if rows.len() <= ROWS8_MAX {
+        use std::arch::x86_64::*;
+        let offsets =
+            ((clamped_rows(rows.len(), idx) << 5u32) + u_splat(16 * HALF as u32)).to_array();
+        // SAFETY: as in `load_rows8`; each half row is 16 readable bytes within its row.
+        return unsafe {
+            let row = |i: usize| {
+                _mm_loadu_ps(
+                    rows.as_ptr()
+                        .cast::<u8>()
+                        .add(offsets[i] as usize)
+                        .cast::<f32>(),
+                )
+            };
+            // Lane i's half row in the low 128 bits, lane i + 4's in the high 128 bits.
+            let pair =
+                |i: usize| _mm256_insertf128_ps::<1>(_mm256_castps128_ps256(row(i)), row(i + 4));
+            let (r0, r1, r2, r3) = (pair(0), pair(1), pair(2), pair(3));
+            let (t0, t1) = (_mm256_unpacklo_ps(r0, r1), _mm256_unpackhi_ps(r0, r1));
+            let (t2, t3) = (_mm256_unpacklo_ps(r2, r3), _mm256_unpackhi_ps(r2, r3));
+            let word = |v: __m256| U8::from(_mm256_castps_si256(v));
+            [
+                word(_mm256_shuffle_ps::<0x44>(t0, t2)),
+                word(_mm256_shuffle_ps::<0xEE>(t0, t2)),
+                word(_mm256_shuffle_ps::<0x44>(t1, t3)),
+                word(_mm256_shuffle_ps::<0xEE>(t1, t3)),
+            ]
+        };
+    }
+    let idx = clamped_rows(rows.len(), idx).to_array();
+    std::array::from_fn(|k| U8::new(std::array::from_fn(|i| rows[idx[i] as usize][4 * HALF + k])))
+}
+
 /// `load_rows8` for 16-byte rows of `f32`: vector `k` holds element `k` of every lane's row
 /// (eight 128-bit loads and a 4×4 transpose in each half where AVX2 is enabled).
 #[inline(always)]

@@ -1274,6 +1274,78 @@ fn equal_t_goes_to_the_lowest_sphere_id_in_every_walk() {
     assert!(ties > 100, "only {ties} rays met a set of equal spheres");
 }
 
+/// The tie rule on the sphere grid: a lattice of 8,000 spheres (enough for a grid) with every
+/// fifth sphere copied twice, under other materials. Equal spheres share their cells: the
+/// lowest id (ids are in BVH leaf order) is the cell's inline sphere and the others its
+/// further ones, tested after it at exactly the same `t`. The packet walk (through the grid)
+/// must return the lowest id, with its own record (material), as the scalar BVH walk does. (`closest8`'s step reads the ids only at a tie: a walk that let an equal `t`
+/// win, or compared against a stale id there, returns a copy.)
+#[test]
+fn equal_t_goes_to_the_lowest_sphere_id_on_the_grid() {
+    let mut scene = random_sphere_scene(8, 0x71e5, false);
+    scene.spheres = Spheres::default();
+    let n = 8000usize;
+    for i in 0..n {
+        let c = [
+            (i % 20) as f32 + 0.5,
+            ((i / 20) % 20) as f32 + 0.5,
+            (i / 400) as f32 + 0.5,
+        ];
+        scene.spheres.push(c, 0.3, 0);
+    }
+    for copy in 1..=2u32 {
+        for i in (0..n).step_by(5) {
+            let c = scene.spheres.center(i);
+            scene.spheres.push(c, 0.3, copy);
+        }
+    }
+    let a = accel(scene);
+    assert!(a.sphere_grid.is_some(), "the lattice gets a grid");
+    let s = &a.scene.spheres;
+    let mut rng = Rng::new(0x7105);
+    let mut qs = QueryStats::default();
+    let (mut ties, mut hits) = (0usize, 0usize);
+    for _ in 0..500 {
+        let rays: [Ray1<f32>; LANES] = std::array::from_fn(|_| {
+            let o = rng.point_in(Vec3A::new(-2.0, -2.0, 25.0), Vec3A::new(22.0, 22.0, 30.0));
+            let target = rng.point_in(Vec3A::splat(0.0), Vec3A::splat(20.0));
+            ray(o, (target - o).normalize(), f32::INFINITY)
+        });
+        let p = RayPacket8::from_rays(&rays, 0xff);
+        let (h8, rec) = a.closest8_with_record(&p, &mut qs);
+        let materials = simd::u_to_array(rec.material);
+        for (lane, r) in rays.iter().enumerate() {
+            let h1 = a.closest1(r, &mut qs);
+            let h = h8.lane(lane);
+            assert_eq!(
+                (h.prim, h.t.to_bits()),
+                (h1.prim, h1.t.to_bits()),
+                "closest8 differs from closest1 for {}",
+                describe_ray(r)
+            );
+            if !h1.is_hit() {
+                continue;
+            }
+            hits += 1;
+            let i = (h1.prim & prim_id::INDEX_MASK) as usize;
+            assert_eq!(
+                materials[lane], s.material[i],
+                "lane {lane}: the record's material"
+            );
+            let twins: Vec<usize> = (0..s.len())
+                .filter(|&j| s.center(j) == s.center(i))
+                .collect();
+            assert_eq!(
+                i, twins[0],
+                "closest1 took {i} of the equal spheres {twins:?}"
+            );
+            ties += usize::from(twins.len() > 1);
+        }
+    }
+    assert!(hits > 2000, "only {hits} hits");
+    assert!(ties > 300, "only {ties} rays met a set of equal spheres");
+}
+
 // ----- per-sphere colour, orthographic camera, samples per pixel --------------------------------
 
 /// The random 500-sphere scene (mirrors, planes, two lights) with `f` applied.

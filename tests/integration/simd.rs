@@ -949,8 +949,9 @@ fn compact_into_u_appends_selected_lanes_in_order() {
     }
 }
 
-/// `load_rows8`/`load_rows4` transpose the rows the lanes name, clamping past-the-end indices
-/// to the last row, exactly as a per-word `gather8_u`/`gather8` of the same rows does.
+/// `load_rows8`/`load_rows4`/`load_half_rows8` transpose the rows (or half rows) the lanes
+/// name, clamping past-the-end indices to the last row, exactly as a per-word
+/// `gather8_u`/`gather8` of the same rows does.
 #[test]
 fn load_rows_transposes_the_named_rows() {
     let mut rng = Rng::new(27);
@@ -970,8 +971,21 @@ fn load_rows_transposes_the_named_rows() {
             let clamp = |i: u32| (i as usize).min(len - 1);
             let got8 = load_rows8(&rows8, U8::from(idx));
             let got4 = load_rows4(&rows4, U8::from(idx));
+            let halves = [
+                load_half_rows8::<0>(&rows8, U8::from(idx)),
+                load_half_rows8::<1>(&rows8, U8::from(idx)),
+            ];
             for lane in 0..LANES {
                 let r = clamp(idx[lane]);
+                for (h, half) in halves.iter().enumerate() {
+                    for k in 0..4 {
+                        assert_eq!(
+                            half[k].to_array()[lane],
+                            rows8[r][4 * h + k],
+                            "half row {h} word {k} lane {lane}"
+                        );
+                    }
+                }
                 for k in 0..8 {
                     assert_eq!(
                         got8[k].to_array()[lane],
