@@ -477,6 +477,16 @@ impl SphereGrid {
     /// field 1M 0.959 (13 of 15), million_spheres 0.998 (8 of 15); the half rows and lazy ids
     /// against it, 0.982 (11 of 15) and 0.989 (10 of 15).
     ///
+    /// What limits a step, measured the same way (2026-12-21): six dependent multiplies by a
+    /// `black_box`ed 1.0 put on each step's `t` before the candidate test (each through memory:
+    /// about 60 cycles more on the step's longest chain, about 18 macro-ops more, ~8% of the
+    /// step's) cost 8.7% of the frame on the dense field 1M and 8.0% on million_spheres (1
+    /// thread, 7 pairs each, slower in every pair), about 17% of the walk's time. Were the step
+    /// bound by its chain's latency the cost would have been near 50%, were it bound by its
+    /// macro-ops near 8%: consecutive steps overlap (a step's kernel does not wait on the
+    /// previous one's, only its last few masks do), so mostly the work per step counts, as
+    /// Zen 3's 256-entry reorder buffer holds about one step of ~230 instructions.
+    ///
     /// Measured before and not kept: the hit's record (five vectors) selected unconditionally
     /// every step, with the candidate branches left in: dense field 1M, 1 thread, three rounds,
     /// primary class 68–71 → 87–90 ms, shadow 22–24 → 29–30 ms (the record's vectors stay live

@@ -636,6 +636,13 @@ const ROWS8_MAX: usize = 1 << 27;
 /// `load_rows8`: eight 128-bit loads and a 4×4 transpose in each half (8 shuffles and 4
 /// inserts, against the full transpose's 24 shuffles) where AVX2 is enabled. For a walk that
 /// needs only one half of a record on most steps (`grid::SphereGrid::closest8`).
+///
+/// Measured and not kept (2026-12-21): the eight offsets stored to the stack once and read back
+/// as scalars (one store and eight loads instead of an extract and seven `vpextrd`, two
+/// macro-ops each on Zen 3), with the two forms alternating frame by frame in one process,
+/// medians of the pair ratios: dense field 1M, 1 thread, 1.016 (faster in 4 of 15); 2 threads,
+/// 1.010 (6 of 15); million_spheres 0.986 (9 of 15). The store-to-load forwarding lengthens
+/// the path from the cell id to the record by about what the fewer macro-ops save.
 #[inline(always)]
 pub fn load_half_rows8<const HALF: usize>(rows: &[[u32; 8]], idx: U8) -> [U8; 4] {
     const { assert!(HALF < 2) };
