@@ -477,6 +477,15 @@ impl SphereGrid {
     /// field 1M 0.959 (13 of 15), million_spheres 0.998 (8 of 15); the half rows and lazy ids
     /// against it, 0.982 (11 of 15) and 0.989 (10 of 15).
     ///
+    /// Then the winners' ids read from the same rows as their records after the walk (one row
+    /// load, not a half row for the id and a row for the record): cross-binary, 2 threads,
+    /// frame medians of 7 in alternating rounds, against the build before this walk: dense field
+    /// 1M 125.2/119.8/121.0 → 123.0/116.6/120.3 ms; million_spheres 75.6/80.2/75.6/78.9 →
+    /// 77.3/78.9/80.1/80.8 ms, where the per-packet work after the walk weighs more (0.5 steps
+    /// per ray against 0.85). And `roots8`'s early exit kept in the step, in-process pairs:
+    /// million_spheres 1.001 (2 threads, 7 of 15 faster) and 0.988 (1 thread, 9 of 10), dense
+    /// field 1M 1.014 (2 threads, 5 of 15): not kept, the dense field being the harder case.
+    ///
     /// What limits a step, measured the same way (2026-12-21): six dependent multiplies by a
     /// `black_box`ed 1.0 put on each step's `t` before the candidate test (each through memory:
     /// about 60 cycles more on the step's longest chain, about 18 macro-ops more, ~8% of the
@@ -551,13 +560,14 @@ impl SphereGrid {
             let done = simd::le(hit.t, t_exit * simd::splat(1.0 - STOP_SLACK));
             simd::and_not(lanes, done)
         });
+        // The winners' ids and records, read once: a cell winner's whole row holds both.
         let won = simd::and(p.active, simd::u_lt(win, simd::u_splat(WIN_NONE)));
         if simd::any(won) {
-            hit.prim = self.winner_ids(win, hit.prim);
             let in_cell = simd::and(won, simd::u_lt(win, simd::u_splat(WIN_MORE)));
             if simd::any(in_cell) {
                 let w = simd::load_rows8(rows, win);
                 let c = Vec3x8::new(as_f(w[0]), as_f(w[1]), as_f(w[2]));
+                hit.prim = simd::select_u(in_cell, w[REC_ID], hit.prim);
                 rec.set(in_cell, c, record_radius(w[3]), w[REC_MATERIAL]);
             }
             let in_more = simd::and_not(won, in_cell);
@@ -565,6 +575,7 @@ impl SphereGrid {
                 let slot = simd::select_u(in_more, win ^ simd::u_splat(WIN_MORE), simd::u_splat(0));
                 let [x, y, z, r] = simd::load_rows4(&self.more_spheres, slot);
                 let material = simd::gather8_u(&self.more_materials, slot);
+                hit.prim = simd::select_u(in_more, simd::gather8_u(&self.more_ids, slot), hit.prim);
                 rec.set(in_more, Vec3x8::new(x, y, z), r, material);
             }
         }
