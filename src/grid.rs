@@ -465,7 +465,8 @@ impl SphereGrid {
     /// exit is off, and the hit's `t` and each lane's winner (its cell, or its overflow slot
     /// with `WIN_MORE` set) are selected every step. The winner's id and record are read once
     /// after the walk, and at an exact tie in `t` (rare) then and there. The cell's further
-    /// spheres, about 2% of cells on the dense field, stay behind a branch.
+    /// spheres (in at most one cell in forty on the dense field: 1.02 entries per sphere, one
+    /// sphere per lattice cell) stay behind a branch.
     ///
     /// Measured against the previous walk (a branch on each step's candidates, the hit's id and
     /// record updated there, full rows transposed), 2026-12-21, the two walks alternating frame
