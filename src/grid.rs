@@ -522,7 +522,7 @@ impl SphereGrid {
             let [x, y, z, r_more] = simd::load_half_rows8::<0>(rows, cell_ids);
             let c = Vec3x8::new(as_f(x), as_f(y), as_f(z));
             let r = record_radius(r_more);
-            let (t, valid) = sphere::sphere_t8_exits::<false>(p.origin, p.dir, pre, c, r, formula);
+            let (t, valid) = sphere::sphere_t8::<false>(p.origin, p.dir, pre, c, r, formula);
             let cand = simd::and(simd::and(lanes, valid), simd::gt(t, simd::splat(0.0)));
             let mut closer = simd::and(cand, simd::lt(t, hit.t));
             if simd::any(simd::and(cand, simd::eq(t, hit.t))) {
@@ -627,7 +627,7 @@ impl SphereGrid {
             let slot_here = simd::select_u(here, slot, simd::u_splat(0));
             let [x, y, z, r] = simd::load_rows4(&self.more_spheres, slot_here);
             let c = Vec3x8::new(x, y, z);
-            let (t, valid) = sphere::sphere_t8(p.origin, p.dir, pre, c, r, formula);
+            let (t, valid) = sphere::sphere_t8::<true>(p.origin, p.dir, pre, c, r, formula);
             let cand = simd::and(simd::and(here, valid), simd::gt(t, simd::splat(0.0)));
             if simd::any(cand) {
                 found(
@@ -749,7 +749,7 @@ impl SphereGrid {
         let c = Vec3x8::new(as_f(w[0]), as_f(w[1]), as_f(w[2]));
         let r = record_radius(w[3]);
         let (id, material, more_count) = (w[REC_ID], w[REC_MATERIAL], w[REC_MORE_COUNT]);
-        let (t, valid) = sphere::sphere_t8(p.origin, p.dir, pre, c, r, formula);
+        let (t, valid) = sphere::sphere_t8::<true>(p.origin, p.dir, pre, c, r, formula);
         let cand = simd::and(simd::and(lanes, valid), simd::gt(t, simd::splat(0.0)));
         // Only where some lane has a candidate (most tests miss).
         if simd::any(cand) {

@@ -200,29 +200,15 @@ pub fn sphere_t1<R: Real>(
 }
 
 /// The 8-wide `roots1`: the same operations in the same order. Lanes outside the returned mask
-/// missed the sphere's line (or were NaN) and their roots are meaningless; when no lane is valid
-/// the other values are not computed (zero).
+/// missed the sphere's line (or were NaN) and their roots are meaningless; when no lane is valid,
+/// the other values are not computed (zero) when `EARLY_OUT` is set; a branch-free caller
+/// passes `false` and gets the same values in the valid lanes.
 // `inline(always)`: as a plain `#[inline]` function LLVM kept it out of line in `closest8`, and
 // returning its eight vectors through memory cost 17% of the frame on million_spheres (profiled;
 // CPU time per frame 127 → 150 ms, 2 threads).
 #[inline(always)]
 #[allow(clippy::type_complexity)]
-fn roots8(
-    o: Vec3x8,
-    d: Vec3x8,
-    pre: &SphereRay8,
-    c: Vec3x8,
-    r: F8,
-    formula: SphereFormula,
-) -> (Vec3x8, F8, F8, F8, F8, Mask8) {
-    roots8_exits::<true>(o, d, pre, c, r, formula)
-}
-
-/// `roots8`, leaving early when no lane's line meets the sphere only when `EARLY_OUT` (a
-/// branch-free caller passes `false`: the values of the valid lanes are the same either way).
-#[inline(always)]
-#[allow(clippy::type_complexity)]
-fn roots8_exits<const EARLY_OUT: bool>(
+fn roots8<const EARLY_OUT: bool>(
     o: Vec3x8,
     d: Vec3x8,
     pre: &SphereRay8,
@@ -289,9 +275,10 @@ fn roots8_exits<const EARLY_OUT: bool>(
 }
 
 /// The 8-wide `sphere_t1`. Lanes outside the returned mask missed the sphere's line (or were
-/// NaN) and their `t` is meaningless.
+/// NaN) and their `t` is meaningless. `EARLY_OUT`: `roots8`'s early exit (every caller but the
+/// grid walk's branch-free step, see `SphereGrid::closest8`); the same values either way.
 #[inline(always)] // out of line it cost as much as `roots8` did (see there)
-pub fn sphere_t8(
+pub fn sphere_t8<const EARLY_OUT: bool>(
     o: Vec3x8,
     d: Vec3x8,
     pre: &SphereRay8,
@@ -299,21 +286,7 @@ pub fn sphere_t8(
     r: F8,
     formula: SphereFormula,
 ) -> (F8, Mask8) {
-    sphere_t8_exits::<true>(o, d, pre, c, r, formula)
-}
-
-/// `sphere_t8`, with `roots8`'s early exit only when `EARLY_OUT`: the grid walk's branch-free
-/// step passes `false` (see `SphereGrid::closest8`). The same values in every valid lane.
-#[inline(always)]
-pub fn sphere_t8_exits<const EARLY_OUT: bool>(
-    o: Vec3x8,
-    d: Vec3x8,
-    pre: &SphereRay8,
-    c: Vec3x8,
-    r: F8,
-    formula: SphereFormula,
-) -> (F8, Mask8) {
-    let (_, _, _, tn, tf, valid) = roots8_exits::<EARLY_OUT>(o, d, pre, c, r, formula);
+    let (_, _, _, tn, tf, valid) = roots8::<EARLY_OUT>(o, d, pre, c, r, formula);
     (simd::select(simd::gt(tn, simd::splat(0.0)), tn, tf), valid)
 }
 
@@ -402,7 +375,7 @@ pub fn intersect8_pre_checked<const CHECKED: bool>(
     hit: &mut Hit8,
 ) {
     let (c, r) = center8(s, i);
-    let (t, valid) = sphere_t8(p.origin, p.dir, pre, c, r, formula);
+    let (t, valid) = sphere_t8::<true>(p.origin, p.dir, pre, c, r, formula);
     let id = prim_id::SPHERE | i as u32;
     let mut closer = simd::and(
         simd::and(p.active, valid),
@@ -476,7 +449,7 @@ pub fn intersect1x8(
 ) {
     for start in (first..first + count).step_by(simd::LANES) {
         let (c, r, lanes) = gather8(s, start, first + count - start);
-        let (t, valid) = sphere_t8(ray.origin, ray.dir, &ray.pre, c, r, formula);
+        let (t, valid) = sphere_t8::<true>(ray.origin, ray.dir, &ray.pre, c, r, formula);
         let cand = simd::and(
             valid,
             simd::and(
@@ -511,7 +484,7 @@ pub fn occluded1x8(
 ) -> bool {
     (first..first + count).step_by(simd::LANES).any(|start| {
         let (c, r, lanes) = gather8(s, start, first + count - start);
-        let (t, valid) = sphere_t8(ray.origin, ray.dir, &ray.pre, c, r, formula);
+        let (t, valid) = sphere_t8::<true>(ray.origin, ray.dir, &ray.pre, c, r, formula);
         let blocked = simd::and(
             valid,
             simd::and(
@@ -561,7 +534,7 @@ pub fn occluded8_pre(
     formula: SphereFormula,
 ) -> Mask8 {
     let (c, r) = center8(s, i);
-    let (t, valid) = sphere_t8(p.origin, p.dir, pre, c, r, formula);
+    let (t, valid) = sphere_t8::<true>(p.origin, p.dir, pre, c, r, formula);
     let blocked = simd::and(
         simd::and(p.active, valid),
         simd::and(simd::gt(t, simd::splat(0.0)), simd::lt(t, p.tmax)),
@@ -649,7 +622,7 @@ pub fn surface8(
     let zero = simd::splat(0.0);
     let pre = SphereRay8::new(p.dir);
     let (o, d) = (p.origin, p.dir);
-    let (f, b, sq, tn, _, valid) = roots8(o, d, &pre, c, r, formula);
+    let (f, b, sq, tn, _, valid) = roots8::<true>(o, d, &pre, c, r, formula);
     let entering = simd::gt(tn, zero);
     let l = f + d * (b * pre.inv_a);
     let k = simd::select(entering, -sq, sq);
