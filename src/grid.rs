@@ -156,13 +156,16 @@ const STOP_SLACK: f32 = crate::geometry::aabb::CULL_SLACK;
 #[repr(C, align(32))]
 pub struct CellRecord([u32; 8]);
 
-/// `closest8`'s winner vector: no sphere of the walk won the lane; a winner from the overflow
-/// arrays (its slot with this bit set; a cell id is below 2²³).
+/// In `closest8`'s winner vector (one word per lane: the winning sphere's cell, or its overflow
+/// slot): no sphere of the walk won the lane.
 const WIN_NONE: u32 = u32::MAX;
+/// In `closest8`'s winner vector: set on a winner from the overflow arrays, beside its slot (a
+/// cell id is below 2²³, a slot below 2³¹: `SphereGrid::build` declines more).
 const WIN_MORE: u32 = 1 << 31;
 
-/// The sign bit of a cell record's radius word: set when the cell has further spheres (a radius
-/// is never negative, and the kernels read it through `abs`).
+/// The sign bit of a cell record's radius word: set when the cell has further spheres. A grid
+/// has no negative radius (`SphereGrid::build` declines one), and every reader of the word
+/// clears the bit (`record_radius`).
 const RADIUS_MORE: u32 = 1 << 31;
 
 /// The radii of a record's word 3 (`RADIUS_MORE` cleared).
