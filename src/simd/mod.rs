@@ -653,31 +653,44 @@ pub fn load_half_rows8<const HALF: usize>(rows: &[[u32; 8]], idx: U8) -> [U8; 4]
             ((clamped_rows(rows.len(), idx) << 5u32) + u_splat(16 * HALF as u32)).to_array();
         // SAFETY: as in `load_rows8`; each half row is 16 readable bytes within its row.
         return unsafe {
-            let row = |i: usize| {
+            transpose_rows4(|i| {
                 _mm_loadu_ps(
                     rows.as_ptr()
                         .cast::<u8>()
                         .add(offsets[i] as usize)
                         .cast::<f32>(),
                 )
-            };
-            // Lane i's half row in the low 128 bits, lane i + 4's in the high 128 bits.
-            let pair =
-                |i: usize| _mm256_insertf128_ps::<1>(_mm256_castps128_ps256(row(i)), row(i + 4));
-            let (r0, r1, r2, r3) = (pair(0), pair(1), pair(2), pair(3));
-            let (t0, t1) = (_mm256_unpacklo_ps(r0, r1), _mm256_unpackhi_ps(r0, r1));
-            let (t2, t3) = (_mm256_unpacklo_ps(r2, r3), _mm256_unpackhi_ps(r2, r3));
-            let word = |v: __m256| U8::from(_mm256_castps_si256(v));
-            [
-                word(_mm256_shuffle_ps::<0x44>(t0, t2)),
-                word(_mm256_shuffle_ps::<0xEE>(t0, t2)),
-                word(_mm256_shuffle_ps::<0x44>(t1, t3)),
-                word(_mm256_shuffle_ps::<0xEE>(t1, t3)),
-            ]
+            })
+            .map(|v| U8::from(_mm256_castps_si256(v)))
         };
     }
     let idx = clamped_rows(rows.len(), idx).to_array();
     std::array::from_fn(|k| U8::new(std::array::from_fn(|i| rows[idx[i] as usize][4 * HALF + k])))
+}
+
+/// Eight lanes' 16-byte rows, `row(i)` for lane `i`, transposed: vector `k` holds element `k`
+/// of every lane's row. Lane i's row goes to the low 128 bits and lane i + 4's to the high
+/// ones, then a 4×4 transpose in each half (the one piece behind `load_rows4` and
+/// `load_half_rows8`).
+#[cfg(all(target_arch = "x86_64", target_feature = "avx2"))]
+#[inline(always)]
+fn transpose_rows4(
+    row: impl Fn(usize) -> std::arch::x86_64::__m128,
+) -> [std::arch::x86_64::__m256; 4] {
+    use std::arch::x86_64::*;
+    // SAFETY: register-only shuffles; AVX2 is enabled for this build.
+    unsafe {
+        let pair = |i: usize| _mm256_insertf128_ps::<1>(_mm256_castps128_ps256(row(i)), row(i + 4));
+        let (r0, r1, r2, r3) = (pair(0), pair(1), pair(2), pair(3));
+        let (t0, t1) = (_mm256_unpacklo_ps(r0, r1), _mm256_unpackhi_ps(r0, r1));
+        let (t2, t3) = (_mm256_unpacklo_ps(r2, r3), _mm256_unpackhi_ps(r2, r3));
+        [
+            _mm256_shuffle_ps::<0x44>(t0, t2),
+            _mm256_shuffle_ps::<0xEE>(t0, t2),
+            _mm256_shuffle_ps::<0x44>(t1, t3),
+            _mm256_shuffle_ps::<0xEE>(t1, t3),
+        ]
+    }
 }
 
 /// `load_rows8` for 16-byte rows of `f32`: vector `k` holds element `k` of every lane's row
@@ -690,19 +703,8 @@ pub fn load_rows4(rows: &[[f32; 4]], idx: U8) -> [F8; 4] {
         use std::arch::x86_64::*;
         // SAFETY: as in `load_rows8`; each row is 16 readable bytes.
         unsafe {
-            let row = |i: usize| _mm_loadu_ps(rows.as_ptr().add(idx[i] as usize).cast::<f32>());
-            // Lane i's row in the low half, lane i + 4's in the high half.
-            let pair =
-                |i: usize| _mm256_insertf128_ps::<1>(_mm256_castps128_ps256(row(i)), row(i + 4));
-            let (r0, r1, r2, r3) = (pair(0), pair(1), pair(2), pair(3));
-            let (t0, t1) = (_mm256_unpacklo_ps(r0, r1), _mm256_unpackhi_ps(r0, r1));
-            let (t2, t3) = (_mm256_unpacklo_ps(r2, r3), _mm256_unpackhi_ps(r2, r3));
-            [
-                F8::from(_mm256_shuffle_ps::<0x44>(t0, t2)),
-                F8::from(_mm256_shuffle_ps::<0xEE>(t0, t2)),
-                F8::from(_mm256_shuffle_ps::<0x44>(t1, t3)),
-                F8::from(_mm256_shuffle_ps::<0xEE>(t1, t3)),
-            ]
+            transpose_rows4(|i| _mm_loadu_ps(rows.as_ptr().add(idx[i] as usize).cast::<f32>()))
+                .map(F8::from)
         }
     }
     #[cfg(not(all(target_arch = "x86_64", target_feature = "avx2")))]
