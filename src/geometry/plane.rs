@@ -76,3 +76,17 @@ pub fn occluded8(p: &RayPacket8, pl: &Planes, i: usize) -> Mask8 {
 pub fn normal1<R: Real>(pl: &Planes, i: usize) -> R::V {
     plane1::<R>(pl, i).0
 }
+
+/// A plane's normal `n` flipped, where it points along the ray's `dir`, to face the ray: the
+/// normal a plane is shaded with.
+#[inline]
+pub fn facing1<R: Real>(n: R::V, dir: R::V) -> R::V {
+    if R::dot(n, dir) > R::ZERO { -n } else { n }
+}
+
+/// The 8-wide `facing1::<f32>`, lane for lane identical.
+#[inline]
+pub fn facing8(n: Vec3x8, dir: Vec3x8) -> Vec3x8 {
+    let away = simd::gt(n.dot(dir), simd::splat(0.0));
+    Vec3x8::select(away, -n, n)
+}

@@ -104,8 +104,11 @@ impl Ctx<'_> {
         let scene = &self.accel.scene;
         let (s, pl) = (&scene.spheres, &scene.planes);
         let rec_bits = simd::mask_bits(rec.lanes) & hit_bits;
-        if rec_bits == hit_bits && !s.has_colors() {
-            return self.surface_of_records(p, hit, hit_bits, rec);
+        let kind = hit.prim & simd::u_splat(!prim_id::INDEX_MASK);
+        let plane_bits =
+            hit_bits & simd::mask_bits(simd::u_eq(kind, simd::u_splat(prim_id::PLANE)));
+        if rec_bits | plane_bits == hit_bits && !s.has_colors() {
+            return self.surface_of_records(p, hit, hit_bits, plane_bits, prim, rec);
         }
         let rec_c = [rec.center.x, rec.center.y, rec.center.z].map(simd::to_array);
         let rec_r = simd::to_array(rec.radius);
@@ -165,9 +168,7 @@ impl Ctx<'_> {
                 Some(i) => s.tint(i, m.color),
                 None => m.color,
             };
-            if m.kind == MaterialKind::Mirror {
-                mirror_bits |= 1 << lane;
-            }
+            mirror_bits |= ((m.kind == MaterialKind::Mirror) as u32) << lane;
         });
         let ray_point = p.origin + p.dir * hit.t;
         let (mut point, mut normal) = (ray_point, ray_point);
@@ -184,10 +185,7 @@ impl Ctx<'_> {
             normal = Vec3x8::select(m, sn, normal);
         }
         if plane_bits != 0 {
-            // A plane's normal is flipped to face the ray, as in the reference.
-            let n = Vec3x8::from_lanes(plane_n);
-            let away = simd::gt(n.dot(p.dir), simd::splat(0.0));
-            let n = Vec3x8::select(away, -n, n);
+            let n = crate::geometry::plane::facing8(Vec3x8::from_lanes(plane_n), p.dir);
             normal = Vec3x8::select(simd::mask_from_bits(plane_bits), n, normal);
         }
         let mut geo = normal;
@@ -213,45 +211,73 @@ impl Ctx<'_> {
         }
     }
 
-    /// `surface` where every hit lane is a sphere with a record from the grid walk and no
-    /// sphere has its own colour (the dense field's packets, nearly all of them): the centres,
-    /// radii and error scales formed 8-wide from the record, only the material looked up per
-    /// lane. The same values as the per-lane path, bit for bit (`offset::sphere_scale` is a
-    /// chain of exact `max`es, formed here in the same order). Measured against the per-lane
-    /// path, dense field 1M, 2 threads, six alternating rounds (each the fastest of 3 frames):
-    /// frame median 122.9 → 116.3 ms.
+    /// `surface` where every hit lane is a sphere with a record from the grid walk or a plane
+    /// (`plane_bits`), and no sphere has its own colour (the dense field's packets, nearly all
+    /// of them, and million_spheres', whose ground is a plane): the centres, radii and error
+    /// scales formed 8-wide from the record, only the material (and a plane's normal and `|D|`)
+    /// looked up per lane. The same values as the per-lane path, bit for bit
+    /// (`offset::sphere_scale` is a chain of exact `max`es, formed here in the same order; a
+    /// plane lane takes the ray's point and the facing normal, as there). Measured against the
+    /// per-lane path, dense field 1M, 2 threads, six alternating rounds (each the fastest of 3
+    /// frames): frame median 122.9 → 116.3 ms.
+    ///
+    /// Then (2026-12-21) the plane lanes taken here too, and in `shade8` the hit lanes found by
+    /// one vector compare and the mirror lanes marked without a branch (the lane loops had a
+    /// data-dependent branch per lane: half the field's spheres are mirrors). In-process pair
+    /// ratios (the variants alternating frame by frame; medians, new / old): the plane lanes
+    /// alone, million_spheres 0.992 (1 thread, 15 pairs, faster in 9) and 0.994 (2 threads, 9
+    /// of 15); all three, million_spheres 0.965 (1 thread, 14 of 15) and 0.971 (2 threads, 11
+    /// of 15), dense field 1M 0.981 (2 threads, 12 of 15). Images byte-identical (the shipped
+    /// scenes, `cmp`).
     #[inline]
     fn surface_of_records(
         &self,
         p: &RayPacket8,
         hit: &Hit8,
         hit_bits: u32,
+        plane_bits: u32,
+        prim: &[u32; LANES],
         rec: &SphereRecord8,
     ) -> Surface {
-        let materials = &self.accel.scene.materials;
-        let hits = simd::mask_from_bits(hit_bits);
+        let scene = &self.accel.scene;
+        let (materials, pl) = (&scene.materials, &scene.planes);
+        let spheres = simd::mask_from_bits(hit_bits & !plane_bits);
         let c = rec.center;
-        // Lanes without a hit hold no record: r = 1 keeps their (unused) values finite.
-        let r = simd::select(hits, rec.radius, simd::splat(1.0));
-        let material = simd::u_to_array(rec.material);
+        // Lanes without a sphere hold no record: r = 1 keeps their (unused) values finite.
+        let r = simd::select(spheres, rec.radius, simd::splat(1.0));
+        let mut material = simd::u_to_array(rec.material);
+        let mut plane_n = [[0.0f32; 3]; LANES];
+        let mut plane_scale = [0.0f32; LANES];
+        simd::for_each_lane(plane_bits, |lane| {
+            let i = (prim[lane] & prim_id::INDEX_MASK) as usize;
+            material[lane] = pl.material[i];
+            plane_n[lane] = [pl.nx[i], pl.ny[i], pl.nz[i]];
+            plane_scale[lane] = pl.d[i].abs();
+        });
         let mut color = [[0.0f32; 3]; LANES];
         let mut mirror_bits = 0u32;
         simd::for_each_lane(hit_bits, |lane| {
             let m = &materials[material[lane] as usize];
             color[lane] = m.color;
-            if m.kind == MaterialKind::Mirror {
-                mirror_bits |= 1 << lane;
-            }
+            // Without a branch: half the field's spheres are mirrors, in no pattern.
+            mirror_bits |= ((m.kind == MaterialKind::Mirror) as u32) << lane;
         });
-        let (point, normal) =
+        let (mut point, mut normal) =
             crate::geometry::sphere::surface8(p, c, r, hit.t, self.accel.kernels.sphere_formula);
         let sphere_scale = simd::max(simd::max(simd::max(c.x.abs(), c.y.abs()), c.z.abs()), r);
-        let sphere_scale = simd::select(hits, sphere_scale, simd::splat(0.0));
+        let mut scale = simd::select(spheres, sphere_scale, simd::splat(0.0));
+        if plane_bits != 0 {
+            let on_plane = simd::mask_from_bits(plane_bits);
+            let n = crate::geometry::plane::facing8(Vec3x8::from_lanes(plane_n), p.dir);
+            normal = Vec3x8::select(on_plane, n, normal);
+            point = Vec3x8::select(on_plane, p.origin + p.dir * hit.t, point);
+            scale = simd::select(on_plane, simd::from_array(plane_scale), scale);
+        }
         Surface {
             point,
             normal,
             geo: normal,
-            scale: offset::point_scale8(p.origin, p.dir, hit.t, sphere_scale),
+            scale: offset::point_scale8(p.origin, p.dir, hit.t, scale),
             color: Vec3x8::from_lanes(color),
             mirror: simd::mask_from_bits(mirror_bits),
         }
@@ -279,12 +305,10 @@ impl Ctx<'_> {
         let zero = simd::splat(0.0);
         let prim = simd::u_to_array(hit.prim);
         let active_bits = simd::mask_bits(p.active);
-        let mut hit_bits = 0u32;
-        simd::for_each_lane(active_bits, |lane| {
-            if prim[lane] != prim_id::MISS {
-                hit_bits |= 1 << lane;
-            }
-        });
+        // One vector compare (a loop over the lanes with a branch on each measured slower; see
+        // `surface_of_records`).
+        let hit_bits =
+            active_bits & !simd::mask_bits(simd::u_eq(hit.prim, simd::u_splat(prim_id::MISS)));
         let miss_bits = active_bits & !hit_bits;
         if miss_bits != 0 {
             let bg = Vec3x8::splat(settings.background).mul_v(*weight);

@@ -98,8 +98,7 @@ pub fn trace1_logged<R: Real>(
                 (p, n, g, scene.triangles.material(index))
             }
             _ => {
-                let n = plane::normal1::<R>(&scene.planes, index);
-                let n = if R::dot(n, ray.dir) > R::ZERO { -n } else { n };
+                let n = plane::facing1::<R>(plane::normal1::<R>(&scene.planes, index), ray.dir);
                 let p = ray.origin + ray.dir * hit.t;
                 (p, n, n, scene.planes.material[index])
             }

@@ -445,6 +445,44 @@ fn plane_kernels_match_scalar() {
     assert!(hits > PACKETS, "only {hits} plane hits");
 }
 
+/// The facing plane normal (what both renderers shade a plane with) is the same lane for lane,
+/// bit for bit, including rays parallel to the plane (`N·d = 0`: not flipped) and rays from
+/// either side; and it does face the ray wherever `N·d ≠ 0`.
+#[test]
+fn plane_facing_normal_matches_scalar() {
+    let mut rng = Rng::new(11);
+    let s = test_spheres(&mut rng);
+    let pl = test_planes(&mut rng);
+    let (mut flipped, mut kept) = (0usize, 0usize);
+    for _ in 0..PACKETS {
+        let rays: [Ray1<f32>; LANES] = std::array::from_fn(|_| plane_ray(&mut rng, &s, &pl));
+        let p = RayPacket8::from_rays(&rays, 0xFF);
+        for i in 0..pl.len() {
+            let n = Vec3A::new(pl.nx[i], pl.ny[i], pl.nz[i]);
+            let n8 = plane::facing8(Vec3x8::splat(n.to_array()), p.dir);
+            let lanes = [n8.x, n8.y, n8.z].map(simd::to_array);
+            for (lane, r) in rays.iter().enumerate() {
+                let n1 = plane::facing1::<f32>(n, r.dir);
+                let got = [lanes[0][lane], lanes[1][lane], lanes[2][lane]];
+                assert_eq!(
+                    got.map(f32::to_bits),
+                    n1.to_array().map(f32::to_bits),
+                    "plane {i}, lane {lane}, ray {r:?}"
+                );
+                assert!(
+                    n1.dot(r.dir) <= 0.0,
+                    "plane {i}: {n1:?} does not face {r:?}"
+                );
+                if n1 == -n { flipped += 1 } else { kept += 1 }
+            }
+        }
+    }
+    assert!(
+        flipped > PACKETS && kept > PACKETS,
+        "flipped {flipped}, kept {kept}"
+    );
+}
+
 /// A box of a random kind: ordinary, flat in one axis, a sphere's box, or a point.
 fn rand_box(rng: &mut Rng) -> Aabb {
     let a = rng.vec(-10.0, 10.0);
