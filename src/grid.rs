@@ -682,6 +682,16 @@ impl SphereGrid {
     }
 
     /// The active lanes that a sphere blocks in `(0, tmax)`, and the cells visited.
+    ///
+    /// Measured and not kept (2026-12-21): this walk in `closest8`'s branch-free form (half
+    /// rows, no branch on a step's candidates; a lane stopped at its first candidate in
+    /// `(0, tmax)` and the box check made once after the walk on that sphere, a lane that fails
+    /// it walked again checking every candidate). Images byte-identical; in-process pair ratios
+    /// (the two walks alternating frame by frame), new / old, 15 pairs each: dense field 1M
+    /// 1.003 (1 thread) and 0.999 (2 threads), million_spheres 1.003 (1 thread); with `roots8`'s
+    /// early exit kept, 1.001, 0.998 and 1.002. A shadow ray takes 0.46 steps on the dense
+    /// field (0.22 on million_spheres), and the per-packet work the form adds ate what its
+    /// steps saved.
     #[inline]
     pub fn occluded8(
         &self,
@@ -795,6 +805,14 @@ impl SphereGrid {
     /// field (32 MB of records), the 100,000 (3.2 MB) and the 10,000 (0.3 MB, in L2), the
     /// primary class took the same 86–88 ms (1 thread, one run), though its steps per ray grow
     /// 0.51 → 0.68; the eight-lane gathers themselves were the cost (see `test_cells`).
+    ///
+    /// And later again (2026-12-21, in-process pair ratios, 15 pairs each, new / old): the
+    /// step's sphere read from a dense copy of the records' first halves (16 bytes a cell, 16 MB
+    /// on the dense field 1M, instead of half of each 32-byte row, 32 MB) was no faster. With
+    /// the copy on huge pages and its offsets formed in the vector as `load_half_rows8` forms
+    /// them: dense field 1M 1.003 (2 threads) and 1.024 (1 thread), million_spheres 1.043 (2
+    /// threads); with 4 KB pages, 1.045, 1.050 and 1.032. The footprint of the records is not
+    /// what a step waits on.
     ///
     /// Also measured and not kept, with the records already loaded as rows: a leaner DDA (one
     /// fused multiply-add per axis from a precomputed `cell/d` and `(min + ahead − o)/d`, the

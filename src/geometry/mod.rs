@@ -4,6 +4,13 @@
 //! Neither form uses fused multiply-add: `wide` fuses only when the FMA target feature is on, so
 //! FMA in one form would make the default-target build disagree with the native one. (DESIGN.md
 //! measured explicit FMA at 3–12% in a ray–sphere kernel; we keep bit-identical t instead.)
+//! Measured here (2026-12-21) before any such change: fused multiply-adds in the grid walk's
+//! step alone (`sphere_t8`'s dot products and its `l = f + d·(b/a)`, and the DDA's boundary
+//! distances; 12 FMAs a step, the scalar reference left as it was, so for timing only), the two
+//! forms alternating frame by frame in one process, medians of the pair ratios, new / old:
+//! dense field 1M 0.998 (1 thread, 15 pairs), 0.982 and 0.999 (2 threads, 15 and 20 pairs),
+//! million_spheres 0.997 (1 thread). At most 2%, not worth an exact software FMA for the
+//! default-target build's scalar and 8-wide forms.
 
 pub mod aabb;
 pub mod offset;
