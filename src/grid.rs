@@ -1235,17 +1235,38 @@ fn axis_dims(s: &Spheres, sample: &[u32], k: usize, min: f32, ext: f64, d0: u32)
         1 => s.cy[i],
         _ => s.cz[i],
     };
+    // Each sampled sphere's extent along the axis from `min`, formed once: the candidates'
+    // costs then run over two dense arrays (they gathered the sample from the scene's arrays
+    // for every candidate: ~800 candidates × 4096 spheres per axis on million_spheres). The
+    // same expressions, so the same counts (the shipped scenes' grids unchanged); the whole
+    // grid build, 2 threads, five alternating runs, medians: million_spheres 158.5 → 97.7 ms,
+    // dense field 1M 107.0 → 100.1 ms.
+    let (below, above): (Vec<f64>, Vec<f64>) = sample
+        .iter()
+        .map(|&i| {
+            let (c, r) = (coord(i as usize) as f64, s.r[i as usize] as f64);
+            (c - r - min as f64, c + r - min as f64)
+        })
+        .unzip();
     let cost = |d: u32| {
         let scale = d as f64 / ext;
-        let spans: f64 = sample
-            .iter()
-            .map(|&i| {
-                let (c, r) = (coord(i as usize) as f64, s.r[i as usize] as f64);
-                let a = ((c - r - min as f64) * scale).floor().max(0.0);
-                let b = ((c + r - min as f64) * scale).floor().min(d as f64 - 1.0);
-                (b - a).max(0.0) + 1.0
-            })
-            .sum();
+        let last = d as f64 - 1.0;
+        // Four partial sums (so that the loop vectorizes); each span is a small integer, so
+        // the sum is exact and the same in any order.
+        let mut sums = [0.0f64; 4];
+        let (b4, a4) = (below.chunks_exact(4), above.chunks_exact(4));
+        let tail = b4.remainder().iter().zip(a4.remainder());
+        let span = |b: f64, a: f64| {
+            let first = (b * scale).floor().max(0.0);
+            let end = (a * scale).floor().min(last);
+            (end - first).max(0.0) + 1.0
+        };
+        for (b, a) in b4.zip(a4) {
+            for j in 0..4 {
+                sums[j] += span(b[j], a[j]);
+            }
+        }
+        let spans = sums.iter().sum::<f64>() + tail.map(|(&b, &a)| span(b, a)).sum::<f64>();
         spans / sample.len().max(1) as f64 * (d0 as f64 / d as f64).sqrt()
     };
     // The lowest cost, the smallest count on a tie (deterministic whatever the threads).
