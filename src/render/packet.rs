@@ -395,6 +395,10 @@ impl Ctx<'_> {
         if let Some(t) = timer {
             stats.shadow_nanos[depth] += t.elapsed().as_nanos() as u64;
         }
+        // Measured and not kept (2026-12-21): these products formed eight records at a time
+        // (the queue's vectors loaded as packets, the lanes stored one by one): in-process pair
+        // ratios, new / old, 15 pairs each, million_spheres 1.010 (1 thread) and 1.007 (2
+        // threads), dense field 1M 1.013 (2 threads).
         for (i, &p) in q.pixel.iter().enumerate() {
             band[p as usize] =
                 std::array::from_fn(|k| q.weight[k][i] * (q.color[k][i] * q.sum[k][i]));

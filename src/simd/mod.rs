@@ -506,8 +506,17 @@ fn left_pack<T: wide::bytemuck::Pod>(v: U8, bits: u32, out: &mut Vec<T>) -> usiz
 /// Loads lanes `start..start + LANES` of `src` (padding past the end with `fill`) and returns the
 /// packet with the mask of lanes that hold real entries: the full packets and the masked tail of a
 /// compacted queue.
+///
+/// A full packet is one 8-lane load. (It was the tail's copy into a padded array for every
+/// packet, a `memmove` call of a run-time length per component: in-process pair ratios, new /
+/// old, 15 pairs each, 2026-12-21: million_spheres 0.962 (1 thread, faster in 15) and 0.955 (2
+/// threads, 14), dense field 1M 0.972 (2 threads, 13).)
 #[inline]
 pub fn load_packet(src: &[f32], start: usize, fill: f32) -> (F8, Mask8) {
+    if let Some(lanes) = start.checked_add(LANES).and_then(|end| src.get(start..end)) {
+        let a: [f32; LANES] = lanes.try_into().expect("eight lanes");
+        return (F8::new(a), mask_all());
+    }
     let n = src.len().saturating_sub(start).min(LANES);
     let mut a = [fill; LANES];
     a[..n].copy_from_slice(&src[start.min(src.len())..][..n]);
