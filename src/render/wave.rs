@@ -101,9 +101,20 @@ impl WaveQueue {
         let (origin, active) = load3(&self.origin, start, 0.0);
         let (dir, _) = load3(&self.dir, start, 1.0);
         let (weight, _) = load3(&self.weight, start, 0.0);
-        let mut pixel = [0u32; LANES];
-        let n = (self.len() - start).min(LANES);
-        pixel[..n].copy_from_slice(&self.pixel[start..start + n]);
+        // A full packet's pixels as one 8-lane copy; the tail's by its length. (Each packet's
+        // copy by a run-time length was a `memmove` call; with the zero sums below appended as
+        // the records are, instead of `Vec::resize`: in-process pair ratios, new / old, 15
+        // pairs each, million_spheres 0.988 (1 thread) and 0.981 (2 threads), dense field 1M
+        // 0.987 (2 threads), 2026-12-21.)
+        let pixel = match self.pixel.get(start..start + LANES) {
+            Some(full) => full.try_into().expect("eight lanes"),
+            None => {
+                let mut pixel = [0u32; LANES];
+                let n = self.len() - start;
+                pixel[..n].copy_from_slice(&self.pixel[start..]);
+                pixel
+            }
+        };
         let packet = RayPacket8 {
             origin,
             dir,
@@ -188,8 +199,11 @@ impl ShadowQueue {
         compact3(weight, bits, &mut self.weight);
         compact3(color, bits, &mut self.color);
         simd::compact_into_u(simd::U8::from(*pixel), bits, &mut self.pixel);
-        let records = self.pixel.len();
-        self.sum.iter_mut().for_each(|s| s.resize(records, 0.0));
+        // The new records' sums start at zero, appended as the lanes are.
+        let zero = simd::splat(0.0);
+        self.sum
+            .iter_mut()
+            .for_each(|s| _ = simd::compact_into(zero, bits, s));
         first as u32
     }
 
