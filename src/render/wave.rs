@@ -101,20 +101,11 @@ impl WaveQueue {
         let (origin, active) = load3(&self.origin, start, 0.0);
         let (dir, _) = load3(&self.dir, start, 1.0);
         let (weight, _) = load3(&self.weight, start, 0.0);
-        // A full packet's pixels as one 8-lane copy; the tail's by its length. (Each packet's
-        // copy by a run-time length was a `memmove` call; with the zero sums below appended as
-        // the records are, instead of `Vec::resize`: in-process pair ratios, new / old, 15
-        // pairs each, million_spheres 0.988 (1 thread) and 0.981 (2 threads), dense field 1M
-        // 0.987 (2 threads), 2026-12-21.)
-        let pixel = match self.pixel.get(start..start + LANES) {
-            Some(full) => full.try_into().expect("eight lanes"),
-            None => {
-                let mut pixel = [0u32; LANES];
-                let n = self.len() - start;
-                pixel[..n].copy_from_slice(&self.pixel[start..]);
-                pixel
-            }
-        };
+        // One 8-element copy for a full packet (each packet's copy by a run-time length was a
+        // `memmove` call; with `ShadowQueue::push_records` appending the zero sums, instead of
+        // `Vec::resize`: in-process pair ratios, new / old, 15 pairs each, million_spheres 0.988
+        // (1 thread) and 0.981 (2 threads), dense field 1M 0.987 (2 threads), 2026-12-21).
+        let (pixel, _) = simd::load_lanes(&self.pixel, start, 0);
         let packet = RayPacket8 {
             origin,
             dir,

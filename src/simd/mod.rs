@@ -513,14 +513,22 @@ fn left_pack<T: wide::bytemuck::Pod>(v: U8, bits: u32, out: &mut Vec<T>) -> usiz
 /// threads, 14), dense field 1M 0.972 (2 threads, 13).)
 #[inline]
 pub fn load_packet(src: &[f32], start: usize, fill: f32) -> (F8, Mask8) {
+    let (a, n) = load_lanes(src, start, fill);
+    (F8::new(a), mask_from_bits((1u32 << n) - 1))
+}
+
+/// Elements `start..start + LANES` of `src` as an array (padded past the end with `fill`) and
+/// how many of them exist: one 8-element copy for a full packet, a copy by the tail's length
+/// otherwise. `load_packet` for any element type (the queues' pixel indices, too).
+#[inline]
+pub fn load_lanes<T: Copy>(src: &[T], start: usize, fill: T) -> ([T; LANES], usize) {
     if let Some(lanes) = start.checked_add(LANES).and_then(|end| src.get(start..end)) {
-        let a: [f32; LANES] = lanes.try_into().expect("eight lanes");
-        return (F8::new(a), mask_all());
+        return (lanes.try_into().expect("eight lanes"), LANES);
     }
     let n = src.len().saturating_sub(start).min(LANES);
     let mut a = [fill; LANES];
     a[..n].copy_from_slice(&src[start.min(src.len())..][..n]);
-    (F8::new(a), mask_from_bits((1u32 << n) - 1))
+    (a, n)
 }
 
 /// `F8` lanes holding non-negative integers (< 2²⁴, so exact) as `u32` lanes. Any other lane
