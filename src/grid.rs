@@ -801,6 +801,23 @@ impl SphereGrid {
     /// lane, whether the lanes are busy or not; a stream's lanes drift apart and share fewer
     /// lines, and the refill costs a gather per ray term. Not kept.
     ///
+    /// Tried again on the Intel Xeon (Sapphire Rapids class, AVX-512), 2026-12-23, with a
+    /// cheaper refill: a tile's primary packets, or a wave's reflection packets, queued term by
+    /// term (15 terms a ray: origin, direction, reciprocal, cell index, `a`, `1/a`, `t`; and the
+    /// id and slot) by left-packing stores, each free lane given the next ray by one load, one
+    /// permute (a rank table of the free lanes) and one blend per term, the hits written back by
+    /// slot and finished as `closest8` finishes them. The same images, bit for bit. On an
+    /// in-lane measure, the packet walk's lanes were 48.6% busy on the dense field 1M, 57.1% on
+    /// the 100k field and 74.3% on million_spheres (lane-steps over 8 × steps, one frame). In
+    /// the same in-process pairs as above (1 thread, medians of the pair ratios, stream / packet):
+    /// refilled as soon as a lane is free, steps per ray primary 0.68 → 0.38 and bounce 1 1.07 →
+    /// 0.50, but dense field 1M 1.122, million_spheres 1.237, 100k 1.232 (slower in every pair);
+    /// refilled without a branch on the step's own results (a lane freed at one step takes its
+    /// ray at the step after the next, the finished lanes logged by left-packing stores, so that
+    /// no step waits on the last one's sphere test), primary 0.47 cells per ray, 1.210 and
+    /// 1.316. The step's extra work (17 permuted loads and blends, three packing stores, the
+    /// lane state through the stack) costs more than the idle lanes' steps it saves.
+    ///
     /// Measured later: the wait is not the records' memory level. With the 1,000,000-sphere
     /// field (32 MB of records), the 100,000 (3.2 MB) and the 10,000 (0.3 MB, in L2), the
     /// primary class took the same 86–88 ms (1 thread, one run), though its steps per ray grow

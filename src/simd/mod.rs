@@ -659,7 +659,13 @@ const ROWS8_MAX: usize = 1 << 27;
 /// macro-ops each on Zen 3), with the two forms alternating frame by frame in one process,
 /// medians of the pair ratios: dense field 1M, 1 thread, 1.016 (faster in 4 of 15); 2 threads,
 /// 1.010 (6 of 15); million_spheres 0.986 (9 of 15). The store-to-load forwarding lengthens
-/// the path from the cell id to the record by about what the fewer macro-ops save.
+/// the path from the cell id to the record by about what the fewer macro-ops save. Again on
+/// the Intel Xeon (Sapphire Rapids class, AVX-512; 2026-12-23, 1 thread, 10 pairs each):
+/// dense field 1M 1.019, million_spheres 1.015 (slower in every pair).
+///
+/// Also measured and not kept there (same day and form): four `vpgatherdd` (one per word of
+/// the half row) instead of the loads and the transpose: dense field 1M 1.220, million_spheres
+/// 1.218 (slower in every pair).
 #[inline(always)]
 pub fn load_half_rows8<const HALF: usize>(rows: &[[u32; 8]], idx: U8) -> [U8; 4] {
     const { assert!(HALF < 2) };
