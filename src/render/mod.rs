@@ -62,6 +62,11 @@ impl Mode {
 }
 
 /// Renders one frame in `mode` on the current rayon pool.
+///
+/// Measured and not kept (2026-12-23, Intel Xeon, 2 threads, three alternating rounds, frame
+/// medians of 7): one framebuffer reused from frame to frame in the benches (reset by a
+/// `memset`, no fresh pages for the kernel to fault in and zero): dense field 1M
+/// 67.6/67.9/67.6 → 68.3/67.9/67.9 ms, million_spheres 42.2/43.0/42.4 → 42.1/42.4/42.4 ms.
 pub fn render(accel: &Accel, mode: Mode, progress: &(dyn Fn() + Sync)) -> (Framebuffer, Stats) {
     match mode {
         Mode::Reference => reference::render::<f32>(accel, progress),
