@@ -246,6 +246,10 @@ impl ShadowQueue {
 
 /// Entries `start..start + 8` of three component arrays as a `Vec3x8` (past the end: `fill`),
 /// and the mask of the entries that exist.
+///
+/// (Forced inline, where LLVM keeps it out of line: no faster. 2026-12-23, Intel Xeon, 2
+/// threads, four alternating rounds, frame medians of 7: dense field 1M 68.2/68.2/67.6/71.8 →
+/// 68.8/69.1/68.5/71.5 ms, million_spheres 42.5/42.5 → 42.5/42.4 ms in its quiet rounds.)
 #[inline]
 fn load3(c: &[Vec<f32>; 3], start: usize, fill: f32) -> (Vec3x8, crate::simd::Mask8) {
     let (x, m) = simd::load_packet(&c[0], start, fill);
