@@ -956,6 +956,11 @@ impl SphereGrid {
         (dda, enters)
     }
 
+    /// (Measured and not kept, 2026-12-23, Intel Xeon, in-process pairs, 1 thread, 15 each: the
+    /// walk's state held as `index + ahead` per axis, with the cell id less one per-lane offset
+    /// and the exit index moved by `ahead`, which drops three adds and two live vectors a step
+    /// and gives the same values: dense field 1M 1.004, million_spheres 1.007.)
+    ///
     /// The lanes' current cells: each axis's exit distance, the nearest of them, the cell ids.
     #[inline(always)]
     fn dda_cell(&self, dda: &Dda) -> ([F8; 3], F8, simd::U8) {
