@@ -574,7 +574,9 @@ pub fn render(accel: &Accel, progress: &(dyn Fn() + Sync)) -> (Framebuffer, Stat
 /// (3,600 instead of 45, for a finer balance at the frame's end, where the benches saw the two
 /// threads 2.8% idle on the dense field 1M and 4.4% on million_spheres), traced into a
 /// tile-major buffer copied row by row into the frame: dense field 1M 1.010, million_spheres
-/// 1.054 (slower in 14 and 15 of 15; another job was loading the machine by then).
+/// 1.054 (slower in 14 and 15 of 15; another job was loading the machine by then); again
+/// once it was quieter (dense field 1M 72 ms a frame): 1.008 and 1.090 (slower in 15 and 14).
+/// The copy and the per-tile task cost more than the end-of-frame idle they recover.
 pub fn render_with(
     accel: &Accel,
     progress: &(dyn Fn() + Sync),
