@@ -883,6 +883,12 @@ impl SphereGrid {
     /// compaction stores, the reloads and the per-leg restarts (the sphere box check, the
     /// cold recheck of done lanes) cost more than the idle lanes' steps they saved: a step's
     /// cost barely falls with fewer busy lanes, as the stream experiment above also showed.
+    ///
+    /// And (2026-12-23, Intel Xeon, in-process pairs, 1 thread, 10 each): the loop's exit tested
+    /// on the lanes a step started with instead of those it leaves, so that the exit branch
+    /// does not wait on the step's own sphere test (at the price of one step with no lane per
+    /// walk): dense field 1M 1.059, million_spheres 1.062. A step with no busy lane costs about
+    /// 35 ns (~90 cycles): a step is bound by its work, not by the mispredicted exit.
     #[inline(always)]
     fn walk(&self, p: &RayPacket8, tmax: F8, mut visit: impl FnMut(Mask8, F8, simd::U8) -> Mask8) {
         let (mut dda, enters) = self.dda_start(p.origin, p.dir, tmax);
