@@ -70,7 +70,18 @@ use rayon::prelude::*;
 /// 100k) and million_spheres; see `Accel::new` for the figures.
 #[derive(Clone, Copy, Debug)]
 pub struct GridRule {
-    /// Fewer spheres than this: the BVH alone (a small scene's BVH is cheap to walk).
+    /// Fewer spheres than this: the BVH alone.
+    ///
+    /// 4096 until 2026-12-23, on the guess that a small scene's BVH is cheap to walk. Measured
+    /// then (AMD EPYC, 2 threads, frame medians of 7, alternating rounds, BVH → grid): SCENE.md's
+    /// field at small N, where the ground sphere's huge box overlaps every node of the BVH but
+    /// sits in the grid's `rest`: 64 spheres 46.9/31.4/31.8 → 24.3/24.9/24.7 ms, 100
+    /// 32.9/31.3/31.4 → 28.5/24.4/29.3, 250 47.0/38.7/36.7 → 33.2/26.5/26.8, 1000 53.2/59.7 →
+    /// 37.2/37.5, 4000 70.9/71.1 → 39.1/38.7; `hundred_spheres` 6.01/5.86/6.01 → 5.58/5.64/5.64;
+    /// million_spheres' field (on a plane) at 64 to 4000 spheres within ±5% either way (13.7–15.6
+    /// ms). Below 64 the two scenes measured split: `whitted` (7 spheres) 7.9–8.0 → 7.3–7.6 ms,
+    /// `examples/particles` (10 spheres, 3.6 cell entries each) 5.2–5.3 → 5.5–5.7 ms; so the BVH
+    /// keeps them.
     pub min_spheres: usize,
     /// A sphere with a radius above this multiple of the median radius goes to `rest`.
     pub large_radius: f32,
@@ -94,7 +105,7 @@ pub struct GridRule {
 impl Default for GridRule {
     fn default() -> Self {
         GridRule {
-            min_spheres: 4096,
+            min_spheres: 64,
             large_radius: 8.0,
             max_rest: 8,
             max_entries_per_sphere: 8.0,

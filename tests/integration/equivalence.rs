@@ -1125,7 +1125,8 @@ fn far_and_near_origins_match_the_scalar_walk_on_the_grid_scene() {
 
 /// The grid rule: SCENE.md's field gets a grid on its own lattice (one cell per generator cell:
 /// 142 × 5 × 142 at N = 100,000, one entry per sphere but those touching a cell face), with the
-/// ground sphere beside it; a small scene and a scene of widely varied sizes get none; and on
+/// ground sphere beside it; so does the 100-sphere field; a scene of fewer spheres than
+/// `GridRule::min_spheres` and a scene of widely varied sizes get none; and on
 /// the dense field the packet walks really go through the grid.
 #[test]
 fn the_grid_is_built_where_it_suits_and_walked_there() {
@@ -1144,7 +1145,21 @@ fn the_grid_is_built_where_it_suits_and_walked_there() {
         "the packet render walked no grid cells: {:?}",
         stats.queries
     );
-    assert!(shipped("hundred_spheres.toml").sphere_grid.is_none());
+    // At and above `GridRule::min_spheres` (64) a small field gets one too; below it, none.
+    let hundred = shipped("hundred_spheres.toml");
+    let g = hundred
+        .sphere_grid
+        .as_ref()
+        .expect("hundred_spheres: a grid");
+    assert_eq!(
+        g.dims,
+        [10, 1, 10],
+        "one cell per sphere of the 10 x 10 field"
+    );
+    assert!(
+        shipped("whitted.toml").sphere_grid.is_none(),
+        "7 spheres: a grid"
+    );
     // Radii spread over four decades: too many large spheres for the `rest` list.
     let mut varied = random_sphere_scene(6000, 0x7a_12ed, false);
     let old = std::mem::take(&mut varied.spheres);
