@@ -70,6 +70,9 @@ pub struct Accel {
     /// sphere BVH when the scene suits one (`GridRule`); `None` otherwise. The BVH stays: the
     /// reference and the single-ray queries use it, and packets the grid declines.
     pub sphere_grid: Option<SphereGrid>,
+    /// Why there is no sphere grid, where the scene has a sphere BVH but no grid (the
+    /// `GridRule` test it failed, or `--no-grid`), for `info` and `bench`.
+    pub grid_declined: Option<String>,
     /// One BVH per primitive kind: triangles have their own, over the faces in leaf order. One
     /// shared BVH over spheres and triangles was not tried or measured.
     pub triangle_bvh: Option<Bvh>,
@@ -209,11 +212,15 @@ impl Accel {
         let kernels = scene.settings.kernels();
         let build_time = start.elapsed();
         let start = Instant::now();
-        let sphere_grid = match (&sphere_bvh, search) {
+        let (sphere_grid, grid_declined) = match (&sphere_bvh, search) {
             (Some(_), SphereSearch::Bvh) if USE_GRID => {
-                SphereGrid::build(&scene.spheres, &GridRule::default())
+                match SphereGrid::build(&scene.spheres, &GridRule::default()) {
+                    Ok(grid) => (Some(grid), None),
+                    Err(why) => (None, Some(why)),
+                }
             }
-            _ => None,
+            (Some(_), SphereSearch::BvhOnly) => (None, Some("--no-grid".into())),
+            _ => (None, None),
         };
         let grid_build_time = start.elapsed();
         Accel {
@@ -221,6 +228,7 @@ impl Accel {
             sphere_bvh,
             sphere_wide: None,
             sphere_grid,
+            grid_declined,
             triangle_bvh,
             kernels,
             build_time,

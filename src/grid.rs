@@ -90,6 +90,25 @@ pub struct GridRule {
     /// More cell entries per gridded sphere than this: no grid (the spheres span several cells:
     /// too clustered or too varied in size for a uniform grid).
     pub max_entries_per_sphere: f32,
+    /// A grid's efficiency below this: no grid. The efficiency is the fraction of its cells
+    /// that hold a sphere over the entries such a cell holds on average (`SphereGrid::
+    /// efficiency`): 1 for one sphere in every cell (SCENE.md's field), low where a walk would
+    /// step through empty cells (clusters, shells, lines of spheres in a large box) or test
+    /// many spheres per cell (overlapping spheres, dense clumps).
+    ///
+    /// Measured 2026-12-23 (AMD EPYC, 2 threads, frame medians of 7, three alternating rounds,
+    /// grid against `--no-grid`), on scenes written for the test by someone else than the
+    /// rule's author: six Gaussian clumps of 20,000 spheres far apart, efficiency 0.0001 (1.1%
+    /// of the cells occupied, 80 entries each): 22.7 against 6.1 ms; a helix of 50,000
+    /// overlapping spheres, 0.004: 101.0 against 33.9 ms; a coil of 50,000 spheres that do not
+    /// overlap, 0.11: 37.7 against 35.4 ms (36.9 against 25.6 over six rounds); a hollow
+    /// shell of 300 spheres, 0.18: 33.5 against 26.1 ms; a random cloud of 200,000 overlapping
+    /// spheres in a cube, 0.31: 39.2 against 39.3 ms; a camera inside a box of 250,000
+    /// spheres, 0.34: 87.3 against 121.7 ms. SCENE.md's field is at 0.97–0.98 (1M, 100k, 1000
+    /// spheres) and 0.53 at 64 spheres (where the grid measured 1.3× faster: its ground sphere
+    /// is tested beside the grid), million_spheres 0.96, sphere_cube 1.00, hundred_spheres
+    /// 0.79. So the bound lies between the slowest grid (0.18) and the tie (0.31).
+    pub min_efficiency: f32,
     /// Grid cells per gridded sphere: the starting point of `axis_dims`' search, which finds the
     /// dense field's lattice (one sphere per cell) from 0.5.
     ///
@@ -109,6 +128,7 @@ impl Default for GridRule {
             large_radius: 8.0,
             max_rest: 8,
             max_entries_per_sphere: 8.0,
+            min_efficiency: 0.25,
             cells_per_sphere: 0.5,
         }
     }
@@ -207,6 +227,8 @@ pub struct SphereGrid {
     pub more_materials: Vec<u32>,
     /// Cell entries in all (a sphere that overlaps several cells is entered in each).
     pub entries: usize,
+    /// Cells that hold at least one entry.
+    pub occupied: usize,
     /// Spheres tested by brute force beside the grid (too large for it).
     pub rest: Vec<u32>,
     /// Rays whose origin has a coordinate beyond this magnitude take the BVH.
@@ -214,11 +236,12 @@ pub struct SphereGrid {
 }
 
 impl SphereGrid {
-    /// The grid over `s`, or `None` when `rule` says the scene does not suit one.
-    pub fn build(s: &Spheres, rule: &GridRule) -> Option<SphereGrid> {
+    /// The grid over `s`, or why not: `rule` says the scene does not suit one, or the grid's
+    /// numbers would not hold (see the module doc).
+    pub fn build(s: &Spheres, rule: &GridRule) -> Result<SphereGrid, String> {
         let n = s.len();
         if n < rule.min_spheres {
-            return None;
+            return Err(format!("{n} spheres, fewer than {}", rule.min_spheres));
         }
         // The median radius of an evenly strided sample (the rule needs only its scale).
         let mut radii: Vec<f32> = s.r.iter().step_by((n / 4096).max(1)).copied().collect();
@@ -230,7 +253,7 @@ impl SphereGrid {
             // A record's radius carries `RADIUS_MORE` in its sign bit: no negative radius (the
             // scene checks refuse them; a sphere built in code might not be).
             if s.r[i].is_sign_negative() {
-                return None;
+                return Err(format!("sphere {i} has a negative radius"));
             }
             if s.r[i] > large {
                 rest.push(i as u32);
@@ -238,8 +261,19 @@ impl SphereGrid {
                 small.push(i as u32);
             }
         }
-        if rest.len() > rule.max_rest || small.is_empty() {
-            return None;
+        if small.is_empty() {
+            return Err(format!(
+                "no sphere within {}x the median radius {median:e}",
+                rule.large_radius
+            ));
+        }
+        if rest.len() > rule.max_rest {
+            return Err(format!(
+                "{} spheres larger than {}x the median radius, more than {}",
+                rest.len(),
+                rule.large_radius,
+                rule.max_rest
+            ));
         }
         let mut bounds = small
             .par_iter()
@@ -266,7 +300,7 @@ impl SphereGrid {
             dims[k] = axis_dims(s, &sample, k, bounds.min[k], ext[k], d0);
         }
         if dims.iter().map(|&d| d as f64).product::<f64>() > MAX_CELLS {
-            return None;
+            return Err(format!("more than {MAX_CELLS} cells"));
         }
         let cell_min = (0..3)
             .map(|k| ext[k] as f32 / dims[k] as f32)
@@ -277,7 +311,9 @@ impl SphereGrid {
         // Cells below 2⁻¹² of the coordinates' magnitude (a tiny cluster far from the origin, or
         // spheres of radius 0) would be dominated by the DDA's rounding: no grid.
         if !(cell_min >= reach0 * MIN_CELL_OF_REACH && cell_min >= f32::MIN_POSITIVE * 1024.0) {
-            return None;
+            return Err(format!(
+                "cells of {cell_min:e} at coordinates of {reach0:e}: below the DDA's rounding"
+            ));
         }
         // Large enough that rays from within 4× the grid's reach pass `accepts` (see
         // `safe_radius` below).
@@ -293,12 +329,14 @@ impl SphereGrid {
             std::array::from_fn(|k| (bounds.max[k] - bounds.min[k]) / dims[k] as f32);
         let inv_cell: [f32; 3] = std::array::from_fn(|k| 1.0 / cell[k]);
         if !inv_cell.iter().all(|v| v.is_finite()) {
-            return None;
+            return Err("a cell side without a finite reciprocal".into());
         }
         let safe_radius = margin / (SAFE_RADIUS_EPS * f32::EPSILON);
         let reach = reach + margin;
         if !(reach < safe_radius) {
-            return None;
+            return Err(format!(
+                "its box reaches {reach:e}, beyond its safe radius {safe_radius:e}"
+            ));
         }
         // The cells sphere `i`'s widened box overlaps, per axis (inclusive).
         let span = |i: usize| {
@@ -318,7 +356,36 @@ impl SphereGrid {
             small.par_iter().map(|&i| span(i as usize)).collect();
         let cells = (dims[0] * dims[1] * dims[2]) as usize;
         let (start, items, more_start, entries) =
-            sort_by_cell(&small, &spans, dims, rule.max_entries_per_sphere)?;
+            sort_by_cell(&small, &spans, dims, rule.max_entries_per_sphere).ok_or_else(|| {
+                format!(
+                    "more than {} cell entries per sphere",
+                    rule.max_entries_per_sphere
+                )
+            })?;
+        let occupied = (0..cells.div_ceil(SORT_BLOCK))
+            .into_par_iter()
+            .map(|b| {
+                (b * SORT_BLOCK..((b + 1) * SORT_BLOCK).min(cells))
+                    .filter(|&c| start[c + 1] > start[c])
+                    .count()
+            })
+            .sum::<usize>();
+        let efficiency = grid_efficiency(cells, occupied, entries);
+        if efficiency < rule.min_efficiency as f64 {
+            // Two decimals, or two digits where that would round to zero.
+            let shown = if efficiency >= 0.01 {
+                format!("{efficiency:.2}")
+            } else {
+                format!("{efficiency:.1e}")
+            };
+            return Err(format!(
+                "efficiency {shown}, below {}: {:.1}% of its {cells} cells hold a sphere, {:.2} \
+                 entries each",
+                rule.min_efficiency,
+                100.0 * occupied as f64 / cells as f64,
+                entries as f64 / occupied.max(1) as f64
+            ));
+        }
         let record = |c: usize| {
             let (a, b) = (start[c] as usize, start[c + 1] as usize);
             let mut w = [0u32; 8];
@@ -355,7 +422,10 @@ impl SphereGrid {
             .collect();
         // Overflow slots must stay clear of `WIN_MORE`.
         if further.len() >= WIN_MORE as usize {
-            return None;
+            return Err(format!(
+                "{} overflow entries, too many to index",
+                further.len()
+            ));
         }
         let more_spheres = further
             .par_iter()
@@ -369,7 +439,7 @@ impl SphereGrid {
             .par_iter()
             .map(|&i| s.material[i as usize])
             .collect();
-        Some(SphereGrid {
+        Ok(SphereGrid {
             bounds,
             dims,
             cell,
@@ -379,9 +449,16 @@ impl SphereGrid {
             more_ids,
             more_materials,
             entries,
+            occupied,
             rest,
             safe_radius,
         })
+    }
+
+    /// The fraction of cells that hold a sphere over the entries an occupied cell holds on
+    /// average (what `GridRule::min_efficiency` bounds).
+    pub fn efficiency(&self) -> f64 {
+        grid_efficiency(self.cells.len(), self.occupied, self.entries)
     }
 
     pub fn bytes(&self) -> usize {
@@ -1256,6 +1333,15 @@ struct Dda {
     outside: [F8; 3],
     origin: [F8; 3],
     inv: [F8; 3],
+}
+
+/// `GridRule::min_efficiency`'s measure: occupied fraction of `cells` over entries per occupied
+/// cell (0 for a grid without entries).
+fn grid_efficiency(cells: usize, occupied: usize, entries: usize) -> f64 {
+    if entries == 0 {
+        return 0.0;
+    }
+    (occupied as f64 / cells as f64) / (entries as f64 / occupied as f64)
 }
 
 /// The cell count along axis `k` (extent `ext` from `min`) near `d0`: the one in `[0.6·d0,

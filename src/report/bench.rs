@@ -113,6 +113,9 @@ pub struct BenchReport {
     pub grid_entries_per_sphere: Option<f64>,
     pub grid_rest: Option<usize>,
     pub grid_build_ms: Option<f64>,
+    /// The grid's `SphereGrid::efficiency`, or why there is none.
+    pub grid_efficiency: Option<f64>,
+    pub grid_declined: Option<String>,
     pub memory_bytes: usize,
     pub bytes_per_sphere: f64,
 }
@@ -233,6 +236,8 @@ fn report(name: &str, scene: Scene, a: &BenchArgs) -> BenchReport {
             .sphere_grid
             .as_ref()
             .map(|_| ms(accel.grid_build_time)),
+        grid_efficiency: accel.sphere_grid.as_ref().map(|g| g.efficiency()),
+        grid_declined: accel.grid_declined.clone(),
         memory_bytes: accel.bytes(),
         bytes_per_sphere: accel.bytes() as f64 / spheres.max(1) as f64,
     }
@@ -255,14 +260,18 @@ fn print_report(r: &BenchReport) {
     match (
         r.grid_dims,
         r.grid_entries_per_sphere,
+        r.grid_efficiency,
         r.grid_rest,
         r.grid_build_ms,
     ) {
-        (Some(d), Some(e), Some(rest), Some(ms)) => println!(
-            "sphere grid: {}x{}x{} cells, {e:.2} entries per sphere, {rest} spheres beside it, built in {ms:.1} ms (the packet queries walk it)",
+        (Some(d), Some(e), Some(eff), Some(rest), Some(ms)) => println!(
+            "sphere grid: {}x{}x{} cells, {e:.2} entries per sphere, efficiency {eff:.2}, {rest} spheres beside it, built in {ms:.1} ms (the packet queries walk it)",
             d[0], d[1], d[2]
         ),
-        _ => println!("sphere grid: none (the packet queries walk the BVH)"),
+        _ => println!(
+            "sphere grid: none (the packet queries walk the BVH){}",
+            crate::report::info::declined_note(r.grid_declined.as_deref())
+        ),
     }
     println!(
         "frame: median {:.2} ms, min {:.2} ms, max {:.2} ms over {} frames ({:.1} fps)",

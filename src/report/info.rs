@@ -133,15 +133,20 @@ pub fn run(a: &InfoArgs) -> Result<()> {
     }
     match &accel.sphere_grid {
         Some(g) => println!(
-            "sphere grid: {}x{}x{} cells, {} entries, {} spheres beside it, {} bytes (the packet queries walk it)",
+            "sphere grid: {}x{}x{} cells, {} entries, {:.1}% of the cells occupied, efficiency {:.2}, {} spheres beside it, {} bytes (the packet queries walk it)",
             g.dims[0],
             g.dims[1],
             g.dims[2],
             g.entries,
+            100.0 * g.occupied as f64 / g.cells.len() as f64,
+            g.efficiency(),
             g.rest.len(),
             g.bytes()
         ),
-        None => println!("sphere grid: none (the packet queries walk the BVH)"),
+        None => println!(
+            "sphere grid: none (the packet queries walk the BVH){}",
+            declined_note(accel.grid_declined.as_deref())
+        ),
     }
     if let Some(b) = &accel.triangle_bvh {
         // Its bytes are in the total above (and so in the per-sphere figure of a mixed scene).
@@ -159,4 +164,10 @@ pub fn run(a: &InfoArgs) -> Result<()> {
         ms(accel.grid_build_time)
     );
     Ok(())
+}
+
+/// `: why` after "sphere grid: none", when the grid was declined (nothing when the scene has no
+/// sphere BVH to grid).
+pub fn declined_note(why: Option<&str>) -> String {
+    why.map_or(String::new(), |w| format!(": {w}"))
 }

@@ -708,7 +708,8 @@ fn bench_builds_0_is_refused() {
     );
 }
 
-/// `info` names the sphere grid the packet queries walk, and `--no-grid` builds none.
+/// `info` names the sphere grid the packet queries walk, and `--no-grid` builds none; where
+/// there is no grid it says why.
 #[test]
 fn info_names_the_sphere_grid_and_no_grid_builds_none() {
     let scene = shipped("dense_field_100k.toml");
@@ -722,7 +723,18 @@ fn info_names_the_sphere_grid_and_no_grid_builds_none() {
     let o = wavetrace(&["info", &scene, "--no-grid"]);
     assert!(o.status.success(), "{}", stderr(&o));
     assert!(
-        stdout(&o).contains("sphere grid: none") && stdout(&o).contains("grid build 0.0 ms"),
+        stdout(&o).contains("sphere grid: none (the packet queries walk the BVH): --no-grid")
+            && stdout(&o).contains("grid build 0.0 ms"),
+        "{}",
+        stdout(&o)
+    );
+    // A declined grid names the rule it failed.
+    let o = wavetrace(&["info", &shipped("whitted.toml")]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(
+        stdout(&o).contains(
+            "sphere grid: none (the packet queries walk the BVH): 7 spheres, fewer than 64"
+        ),
         "{}",
         stdout(&o)
     );

@@ -1126,7 +1126,8 @@ fn far_and_near_origins_match_the_scalar_walk_on_the_grid_scene() {
 /// The grid rule: SCENE.md's field gets a grid on its own lattice (one cell per generator cell:
 /// 142 × 5 × 142 at N = 100,000, one entry per sphere but those touching a cell face), with the
 /// ground sphere beside it; so does the 100-sphere field; a scene of fewer spheres than
-/// `GridRule::min_spheres` and a scene of widely varied sizes get none; and on
+/// `GridRule::min_spheres`, a scene of widely varied sizes and one of tight clumps far apart get
+/// none; and on
 /// the dense field the packet walks really go through the grid.
 #[test]
 fn the_grid_is_built_where_it_suits_and_walked_there() {
@@ -1169,6 +1170,25 @@ fn the_grid_is_built_where_it_suits_and_walked_there() {
         varied.spheres.push(old.center(i), r, old.material[i]);
     }
     assert!(accel(varied).sphere_grid.is_none(), "varied radii: a grid");
+    // Clusters: four clumps of 1500 small spheres each, 1 unit across and 100 apart. Their grid
+    // would hold a sphere in few of its cells and many spheres in each of those (the walk would
+    // cross empty cells and then test a crowd): `GridRule::min_efficiency` declines it, and
+    // says so.
+    let mut clumps = random_sphere_scene(6000, 0xc1_0b5, false);
+    let old = std::mem::take(&mut clumps.spheres);
+    for i in 0..old.len() {
+        let [x, y, z] = old.center(i);
+        let k = (i % 4) as f32;
+        let c = [0.05 * x + 100.0 * k, 0.05 * y, 0.05 * z + 50.0 * (k % 2.0)];
+        clumps.spheres.push(c, 0.02, old.material[i]);
+    }
+    let clumps = accel(clumps);
+    assert!(clumps.sphere_grid.is_none(), "clumps: a grid");
+    let why = clumps.grid_declined.as_deref().unwrap_or("");
+    assert!(
+        why.starts_with("efficiency "),
+        "clumps declined for: {why:?}"
+    );
     // A tiny cluster far from the origin: cells of 1e-3 at coordinates of 1e5 would be below the
     // DDA's rounding, so no grid (the BVH answers).
     let mut far = random_sphere_scene(6000, 0xfa_12, false);
