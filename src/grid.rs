@@ -66,8 +66,8 @@ use crate::scene::{SphereFormula, Spheres, prim_id};
 use crate::simd::{self, F8, Mask8, Vec3x8};
 use rayon::prelude::*;
 
-/// When a grid is built instead of relying on the BVH alone. Measured on the dense field (1M and
-/// 100k) and million_spheres; see `Accel::new` for the figures.
+/// When a grid is built instead of relying on the BVH alone: each bound's measurements are at its
+/// field (and in the README, "The rule").
 #[derive(Clone, Copy, Debug)]
 pub struct GridRule {
     /// Fewer spheres than this: the BVH alone.
@@ -78,8 +78,10 @@ pub struct GridRule {
     /// sits in the grid's `rest`: 64 spheres 46.9/31.4/31.8 → 24.3/24.9/24.7 ms, 100
     /// 32.9/31.3/31.4 → 28.5/24.4/29.3, 250 47.0/38.7/36.7 → 33.2/26.5/26.8, 1000 53.2/59.7 →
     /// 37.2/37.5, 4000 70.9/71.1 → 39.1/38.7; `hundred_spheres` 6.01/5.86/6.01 → 5.58/5.64/5.64;
-    /// million_spheres' field (on a plane) at 64 to 4000 spheres within ±5% either way (13.7–15.6
-    /// ms). Below 64 the two scenes measured split: `whitted` (7 spheres) 7.9–8.0 → 7.3–7.6 ms,
+    /// million_spheres' field (on a plane) with only its count changed, so that the smaller
+    /// field sits far from the camera, at 64 to 4000 spheres within ±5% either way (13.7–15.6
+    /// ms); resized as `bench --scaling` resizes it (its near edge kept before the camera), at
+    /// 1000 spheres, three pairs: 52.2/44.9/38.1 → 38.6/30.9/26.3 ms. Below 64 the two scenes measured split: `whitted` (7 spheres) 7.9–8.0 → 7.3–7.6 ms,
     /// `examples/particles` (10 spheres, 3.6 cell entries each) 5.2–5.3 → 5.5–5.7 ms; so the BVH
     /// keeps them.
     pub min_spheres: usize,
@@ -261,6 +263,8 @@ impl SphereGrid {
                 small.push(i as u32);
             }
         }
+        // Not with `large_radius` ≥ 1 (the median is one of the radii, not above `large`); a
+        // rule with a smaller one can send every sphere to `rest`.
         if small.is_empty() {
             return Err(format!(
                 "no sphere within {}x the median radius {median:e}",
@@ -372,9 +376,10 @@ impl SphereGrid {
             .sum::<usize>();
         let efficiency = grid_efficiency(cells, occupied, entries);
         if efficiency < rule.min_efficiency as f64 {
-            // Two decimals, or two digits where that would round to zero.
-            let shown = if efficiency >= 0.01 {
-                format!("{efficiency:.2}")
+            // Three decimals (so that a value just below the bound does not print as it), or two
+            // digits where that would round to zero.
+            let shown = if efficiency >= 0.001 {
+                format!("{efficiency:.3}")
             } else {
                 format!("{efficiency:.1e}")
             };

@@ -113,8 +113,9 @@ pub struct BenchReport {
     pub grid_entries_per_sphere: Option<f64>,
     pub grid_rest: Option<usize>,
     pub grid_build_ms: Option<f64>,
-    /// The grid's `SphereGrid::efficiency`, or why there is none.
+    /// The grid's `SphereGrid::efficiency`.
     pub grid_efficiency: Option<f64>,
+    /// Why there is no grid (`Accel::grid_declined`).
     pub grid_declined: Option<String>,
     pub memory_bytes: usize,
     pub bytes_per_sphere: f64,

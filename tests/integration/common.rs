@@ -43,6 +43,15 @@ pub fn accel(scene: Scene) -> Accel {
     a
 }
 
+/// `accel` without a sphere grid (`--no-grid`), so that the packet queries walk the sphere BVH
+/// whatever `GridRule` says of the scene.
+pub fn bvh_only(scene: Scene) -> Accel {
+    let mut a = Accel::new(scene, SphereSearch::BvhOnly, BuildParams::default());
+    a.build_wide();
+    assert!(a.sphere_grid.is_none(), "--no-grid built a grid");
+    a
+}
+
 pub fn brute(scene: Scene) -> Accel {
     Accel::new(scene, SphereSearch::BruteForce, BuildParams::default())
 }

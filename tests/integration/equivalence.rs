@@ -20,7 +20,7 @@ use wavetrace::scene::{
 };
 use wavetrace::simd::{self, LANES};
 
-use crate::common::{Rng, accel, brute, scenes_dir, shipped_scene_paths};
+use crate::common::{Rng, accel, brute, bvh_only, scenes_dir, shipped_scene_paths};
 
 // ----- shared fixtures (also used by `bvh`) ------------------------------------------------------
 
@@ -498,20 +498,32 @@ fn check_all_ray_sets(label: &str, accel: &Accel, seed: u64, n: usize) {
     }
 }
 
+/// hundred_spheres' packets walk the grid (it has 100 spheres, above `GridRule::min_spheres`);
+/// the same scene with `--no-grid` keeps the packet BVH walk under test too.
 #[test]
 fn packet_queries_match_scalar_on_adversarial_rays_hundred_spheres() {
-    check_all_ray_sets(
-        "hundred_spheres",
-        shipped("hundred_spheres.toml"),
-        0x100,
-        2048,
-    );
+    let grid = shipped("hundred_spheres.toml");
+    assert!(grid.sphere_grid.is_some(), "hundred_spheres: no grid");
+    check_all_ray_sets("hundred_spheres (grid)", grid, 0x100, 2048);
+    let bvh = bvh_only(grid.scene.clone());
+    check_all_ray_sets("hundred_spheres (BVH, --no-grid)", &bvh, 0x101, 2048);
 }
 
 #[test]
 fn packet_queries_match_scalar_on_adversarial_rays_random_spheres() {
     let scene = random_scene_500();
-    check_all_ray_sets("random 500 (BVH)", &accel(scene.clone()), 0x500, 2048);
+    let default = accel(scene.clone());
+    let label = match default.sphere_grid {
+        Some(_) => "random 500 (grid)",
+        None => "random 500 (BVH, the grid declined)",
+    };
+    check_all_ray_sets(label, &default, 0x500, 2048);
+    check_all_ray_sets(
+        "random 500 (BVH, --no-grid)",
+        &bvh_only(scene.clone()),
+        0x502,
+        2048,
+    );
     check_all_ray_sets("random 500 (brute force)", &brute(scene), 0x501, 1024);
 }
 
@@ -526,8 +538,10 @@ fn packet_with(rays: &[Ray1<f32>; LANES], bits: u32, fill: Ray1<f32>) -> RayPack
 #[test]
 fn inactive_lanes_are_untouched() {
     let random = accel(random_scene_500());
-    let cases: [(&str, &Accel); 3] = [
-        ("hundred_spheres", shipped("hundred_spheres.toml")),
+    let hundred_bvh = bvh_only(shipped("hundred_spheres.toml").scene.clone());
+    let cases: [(&str, &Accel); 4] = [
+        ("hundred_spheres (grid)", shipped("hundred_spheres.toml")),
+        ("hundred_spheres (BVH, --no-grid)", &hundred_bvh),
         ("whitted", shipped("whitted.toml")),
         ("random 500", &random),
     ];
@@ -1169,7 +1183,13 @@ fn the_grid_is_built_where_it_suits_and_walked_there() {
         let r = 0.01 * 10f32.powf(4.0 * rng.unit());
         varied.spheres.push(old.center(i), r, old.material[i]);
     }
-    assert!(accel(varied).sphere_grid.is_none(), "varied radii: a grid");
+    let varied = accel(varied);
+    assert!(varied.sphere_grid.is_none(), "varied radii: a grid");
+    let why = varied.grid_declined.as_deref().unwrap_or("");
+    assert!(
+        why.contains("larger than 8x the median"),
+        "varied declined for: {why:?}"
+    );
     // Clusters: four clumps of 1500 small spheres each, 1 unit across and 100 apart. Their grid
     // would hold a sphere in few of its cells and many spheres in each of those (the walk would
     // cross empty cells and then test a crowd): `GridRule::min_efficiency` declines it, and
@@ -1198,7 +1218,32 @@ fn the_grid_is_built_where_it_suits_and_walked_there() {
         far.spheres
             .push([1e5 + 1e-3 * x, 1e-3 * y, 1e-3 * z], 1e-4, old.material[i]);
     }
-    assert!(accel(far).sphere_grid.is_none(), "tiny far cluster: a grid");
+    let far = accel(far);
+    assert!(far.sphere_grid.is_none(), "tiny far cluster: a grid");
+    let why = far.grid_declined.as_deref().unwrap_or("");
+    assert!(
+        why.contains("below the DDA's rounding"),
+        "far declined for: {why:?}"
+    );
+    // The shipped hollow shell: its grid would cross the empty inside.
+    let why = shipped("sphere_shell.toml").grid_declined.as_deref();
+    assert!(
+        why.is_some_and(|w| w.starts_with("efficiency ")),
+        "sphere_shell declined for: {why:?}"
+    );
+    // `GridRule::min_spheres`' edge: a lattice of 64 spheres gets a grid, one of 63 none.
+    let lattice = |n: usize| {
+        let mut l = random_sphere_scene(0, 0x64, false);
+        for i in 0..n {
+            let (x, z) = ((i % 8) as f32, (i / 8) as f32);
+            l.spheres.push([x, 0.5, z], 0.3, (i % 4) as u32);
+        }
+        accel(l)
+    };
+    assert!(lattice(64).sphere_grid.is_some(), "64 spheres: no grid");
+    let l63 = lattice(63);
+    let why = l63.grid_declined.as_deref();
+    assert_eq!(why, Some("63 spheres, fewer than 64"), "63 spheres");
 }
 
 /// The grid walk's exit: a lane leaves the grid exactly when it steps past the last cell along
@@ -1260,8 +1305,8 @@ fn a_grid_walk_between_the_spheres_visits_every_cell_of_its_row_once() {
 }
 
 /// The tie rule: spheres at exactly the same place give exactly the same `t`, and every walk
-/// (binary single-ray, wide single-ray, packet) must return the lowest id among them, whatever
-/// order its traversal met them in.
+/// (binary single-ray, wide single-ray, packet on the default path and on the BVH) must return
+/// the lowest id among them, whatever order its traversal met them in.
 #[test]
 fn equal_t_goes_to_the_lowest_sphere_id_in_every_walk() {
     let mut scene = random_sphere_scene(300, 21, false);
@@ -1272,6 +1317,9 @@ fn equal_t_goes_to_the_lowest_sphere_id_in_every_walk() {
         s.push(c, r, m);
         s.push(c, r, m);
     }
+    // The same spheres with `--no-grid`: the same BVH, so the same leaf order and ids, but the
+    // packets walk the BVH (at 380 spheres the default may walk the grid).
+    let b = bvh_only(scene.clone());
     let a = accel(scene);
     let mut rng = Rng::new(77);
     let (lo, hi) = sphere_extent(&a.scene);
@@ -1297,7 +1345,12 @@ fn equal_t_goes_to_the_lowest_sphere_id_in_every_walk() {
         ties += (twins.len() > 1) as usize;
         let hw = a.closest1_wide(&r, &mut qs);
         let h8 = a.closest8(&RayPacket8::from_rays(&[r; LANES], 0xff), &mut qs);
-        for (what, h) in [("closest1_wide", hw), ("closest8", h8.lane(3))] {
+        let hb = b.closest8(&RayPacket8::from_rays(&[r; LANES], 0xff), &mut qs);
+        for (what, h) in [
+            ("closest1_wide", hw),
+            ("closest8", h8.lane(3)),
+            ("closest8 (BVH, --no-grid)", hb.lane(3)),
+        ] {
             assert_eq!(
                 (h.prim, h.t.to_bits()),
                 (h1.prim, h1.t.to_bits()),
