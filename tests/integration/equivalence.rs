@@ -1175,56 +1175,43 @@ fn the_grid_is_built_where_it_suits_and_walked_there() {
         shipped("whitted.toml").sphere_grid.is_none(),
         "7 spheres: a grid"
     );
+    // Why `accel` builds no grid for `random_sphere_scene(6000, seed)` with each sphere moved
+    // and resized by `f(index, centre)` (failing if it builds one).
+    let declined =
+        |what: &str, seed: u64, f: &mut dyn FnMut(usize, [f32; 3]) -> ([f32; 3], f32)| {
+            let mut scene = random_sphere_scene(6000, seed, false);
+            let old = std::mem::take(&mut scene.spheres);
+            for i in 0..old.len() {
+                let (c, r) = f(i, old.center(i));
+                scene.spheres.push(c, r, old.material[i]);
+            }
+            let a = accel(scene);
+            assert!(a.sphere_grid.is_none(), "{what}: a grid");
+            a.grid_declined.unwrap_or_default()
+        };
     // Radii spread over four decades: too many large spheres for the `rest` list.
-    let mut varied = random_sphere_scene(6000, 0x7a_12ed, false);
-    let old = std::mem::take(&mut varied.spheres);
     let mut rng = Rng::new(7);
-    for i in 0..old.len() {
-        let r = 0.01 * 10f32.powf(4.0 * rng.unit());
-        varied.spheres.push(old.center(i), r, old.material[i]);
-    }
-    let varied = accel(varied);
-    assert!(varied.sphere_grid.is_none(), "varied radii: a grid");
-    let why = varied.grid_declined.as_deref().unwrap_or("");
-    assert!(
-        why.contains("larger than 8x the median"),
-        "varied declined for: {why:?}"
-    );
+    let why = declined("varied radii", 0x7a_12ed, &mut |_, c| {
+        (c, 0.01 * 10f32.powf(4.0 * rng.unit()))
+    });
+    assert!(why.contains("larger than 8x the median"), "varied: {why:?}");
     // Clusters: four clumps of 1500 small spheres each, 1 unit across and 100 apart. Their grid
     // would hold a sphere in few of its cells and many spheres in each of those (the walk would
-    // cross empty cells and then test a crowd): `GridRule::min_efficiency` declines it, and
-    // says so.
-    let mut clumps = random_sphere_scene(6000, 0xc1_0b5, false);
-    let old = std::mem::take(&mut clumps.spheres);
-    for i in 0..old.len() {
-        let [x, y, z] = old.center(i);
+    // cross empty cells and then test a crowd): `GridRule::min_efficiency` declines it.
+    let why = declined("clumps", 0xc1_0b5, &mut |i, [x, y, z]| {
         let k = (i % 4) as f32;
-        let c = [0.05 * x + 100.0 * k, 0.05 * y, 0.05 * z + 50.0 * (k % 2.0)];
-        clumps.spheres.push(c, 0.02, old.material[i]);
-    }
-    let clumps = accel(clumps);
-    assert!(clumps.sphere_grid.is_none(), "clumps: a grid");
-    let why = clumps.grid_declined.as_deref().unwrap_or("");
-    assert!(
-        why.starts_with("efficiency "),
-        "clumps declined for: {why:?}"
-    );
+        (
+            [0.05 * x + 100.0 * k, 0.05 * y, 0.05 * z + 50.0 * (k % 2.0)],
+            0.02,
+        )
+    });
+    assert!(why.starts_with("efficiency "), "clumps: {why:?}");
     // A tiny cluster far from the origin: cells of 1e-3 at coordinates of 1e5 would be below the
     // DDA's rounding, so no grid (the BVH answers).
-    let mut far = random_sphere_scene(6000, 0xfa_12, false);
-    let old = std::mem::take(&mut far.spheres);
-    for i in 0..old.len() {
-        let [x, y, z] = old.center(i);
-        far.spheres
-            .push([1e5 + 1e-3 * x, 1e-3 * y, 1e-3 * z], 1e-4, old.material[i]);
-    }
-    let far = accel(far);
-    assert!(far.sphere_grid.is_none(), "tiny far cluster: a grid");
-    let why = far.grid_declined.as_deref().unwrap_or("");
-    assert!(
-        why.contains("below the DDA's rounding"),
-        "far declined for: {why:?}"
-    );
+    let why = declined("tiny far cluster", 0xfa_12, &mut |_, [x, y, z]| {
+        ([1e5 + 1e-3 * x, 1e-3 * y, 1e-3 * z], 1e-4)
+    });
+    assert!(why.contains("below the DDA's rounding"), "far: {why:?}");
     // The shipped hollow shell: its grid would cross the empty inside.
     let why = shipped("sphere_shell.toml").grid_declined.as_deref();
     assert!(
