@@ -88,6 +88,12 @@ pub struct GridRule {
     /// A sphere with a radius above this multiple of the median radius goes to `rest`.
     pub large_radius: f32,
     /// More `rest` spheres than this: no grid (they would be tested by every packet).
+    ///
+    /// 8 until 2026-12-23. Measured then (AMD EPYC, 2 threads, frame medians of 5, two
+    /// alternating rounds, grid with every large sphere in `rest` against `--no-grid`): 50,000
+    /// spheres of r 0.1 in an 80 × 12 × 80 slab with 8 spheres of r 5 among them 197.2/207.8
+    /// against 245.2/250.7 ms; with 20, 192.9/208.3 against 223.6/219.0; with 32, 210.3/208.7
+    /// against 205.0/206.5; with 64, 249.2/231.6 against 182.3/178.2. So 24, below the tie.
     pub max_rest: usize,
     /// More cell entries per gridded sphere than this: no grid (the spheres span several cells:
     /// too clustered or too varied in size for a uniform grid).
@@ -128,7 +134,7 @@ impl Default for GridRule {
         GridRule {
             min_spheres: 64,
             large_radius: 8.0,
-            max_rest: 8,
+            max_rest: 24,
             max_entries_per_sphere: 8.0,
             min_efficiency: 0.25,
             cells_per_sphere: 0.5,

@@ -1195,6 +1195,28 @@ fn the_grid_is_built_where_it_suits_and_walked_there() {
         (c, 0.01 * 10f32.powf(4.0 * rng.unit()))
     });
     assert!(why.contains("larger than 8x the median"), "varied: {why:?}");
+    // `GridRule::max_rest`' edge: 24 spheres of r 5 beside 6000 of r 0.05 go beside the grid;
+    // 25 are too many.
+    let with_large = |n: usize| {
+        let mut scene = random_sphere_scene(6000, 0x24, false);
+        let old = std::mem::take(&mut scene.spheres);
+        for i in 0..old.len() {
+            scene.spheres.push(old.center(i), 0.05, old.material[i]);
+        }
+        for k in 0..n {
+            let x = -9.0 + 18.0 * (k as f32 / n as f32);
+            scene.spheres.push([x, 0.0, 15.0], 5.0, (k % 4) as u32);
+        }
+        accel(scene)
+    };
+    let g = with_large(24);
+    let rest = g.sphere_grid.as_ref().map(|g| g.rest.len());
+    assert_eq!(rest, Some(24), "24 large: {:?}", g.grid_declined);
+    let why = with_large(25).grid_declined.unwrap_or_default();
+    assert!(
+        why.starts_with("25 spheres larger than"),
+        "25 large: {why:?}"
+    );
     // Clusters: four clumps of 1500 small spheres each, 1 unit across and 100 apart. Their grid
     // would hold a sphere in few of its cells and many spheres in each of those (the walk would
     // cross empty cells and then test a crowd): `GridRule::min_efficiency` declines it.
