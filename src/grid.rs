@@ -81,9 +81,9 @@ pub struct GridRule {
     /// million_spheres' field (on a plane) with only its count changed, so that the smaller
     /// field sits far from the camera, at 64 to 4000 spheres within ±5% either way (13.7–15.6
     /// ms); resized as `bench --scaling` resizes it (its near edge kept before the camera), at
-    /// 1000 spheres, three pairs: 52.2/44.9/38.1 → 38.6/30.9/26.3 ms. Below 64 the two scenes measured split: `whitted` (7 spheres) 7.9–8.0 → 7.3–7.6 ms,
-    /// `examples/particles` (10 spheres, 3.6 cell entries each) 5.2–5.3 → 5.5–5.7 ms; so the BVH
-    /// keeps them.
+    /// 1000 spheres, three pairs: 52.2/44.9/38.1 → 38.6/30.9/26.3 ms. Below 64 the two scenes
+    /// measured split: `whitted` (7 spheres) 7.9–8.0 → 7.3–7.6 ms, `examples/particles` (10
+    /// spheres, 3.6 cell entries each) 5.2–5.3 → 5.5–5.7 ms; so the BVH keeps them.
     pub min_spheres: usize,
     /// A sphere with a radius above this multiple of the median radius goes to `rest`.
     pub large_radius: f32,
