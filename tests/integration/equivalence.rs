@@ -1175,17 +1175,20 @@ fn the_grid_is_built_where_it_suits_and_walked_there() {
         shipped("whitted.toml").sphere_grid.is_none(),
         "7 spheres: a grid"
     );
-    // Why `accel` builds no grid for `random_sphere_scene(6000, seed)` with each sphere moved
-    // and resized by `f(index, centre)` (failing if it builds one).
+    // `random_sphere_scene(6000, seed)` with each sphere moved and resized by `f(index, centre)`.
+    let remapped = |seed: u64, f: &mut dyn FnMut(usize, [f32; 3]) -> ([f32; 3], f32)| {
+        let mut scene = random_sphere_scene(6000, seed, false);
+        let old = std::mem::take(&mut scene.spheres);
+        for i in 0..old.len() {
+            let (c, r) = f(i, old.center(i));
+            scene.spheres.push(c, r, old.material[i]);
+        }
+        scene
+    };
+    // Why `accel` builds no grid for `remapped(seed, f)` (failing if it builds one).
     let declined =
         |what: &str, seed: u64, f: &mut dyn FnMut(usize, [f32; 3]) -> ([f32; 3], f32)| {
-            let mut scene = random_sphere_scene(6000, seed, false);
-            let old = std::mem::take(&mut scene.spheres);
-            for i in 0..old.len() {
-                let (c, r) = f(i, old.center(i));
-                scene.spheres.push(c, r, old.material[i]);
-            }
-            let a = accel(scene);
+            let a = accel(remapped(seed, f));
             assert!(a.sphere_grid.is_none(), "{what}: a grid");
             a.grid_declined.unwrap_or_default()
         };
@@ -1198,11 +1201,7 @@ fn the_grid_is_built_where_it_suits_and_walked_there() {
     // `GridRule::max_rest`' edge: 24 spheres of r 5 beside 6000 of r 0.05 go beside the grid;
     // 25 are too many.
     let with_large = |n: usize| {
-        let mut scene = random_sphere_scene(6000, 0x24, false);
-        let old = std::mem::take(&mut scene.spheres);
-        for i in 0..old.len() {
-            scene.spheres.push(old.center(i), 0.05, old.material[i]);
-        }
+        let mut scene = remapped(0x24, &mut |_, c| (c, 0.05));
         for k in 0..n {
             let x = -9.0 + 18.0 * (k as f32 / n as f32);
             scene.spheres.push([x, 0.0, 15.0], 5.0, (k % 4) as u32);
