@@ -7,9 +7,11 @@
 //! diffuse radiance written), and mirror lanes push their reflection ray (offset origin,
 //! direction, colour weight, pixel) onto the next wave's queue. The queue is
 //! appended in lane order, packet after packet, so it is already compacted *stably*; it is read
-//! back as full 8-lane packets plus one masked tail. Then: swap → trace → shade → push, until the
-//! wave is empty or `max_depth` is reached. Every pixel receives exactly one contribution, so
-//! the image is bit-identical for any thread count.
+//! back as full 8-lane packets plus one masked tail. Then: swap → trace → shade → push, for
+//! `TILE_WAVES` waves; the rays left are appended to the band's queue, and once every tile of the
+//! band is done its deeper waves go the same way, until the wave is empty or `max_depth` is
+//! reached. Every pixel receives exactly one contribution, so the image is bit-identical for any
+//! thread count and any wave grouping.
 
 use super::camera::{CENTER, CameraBasis, sample_offset};
 use super::stats::Stats;
@@ -29,12 +31,28 @@ use rayon::prelude::*;
 /// 56.3/56.5/56.7) but slower on million_spheres, whose camera looks at the horizon
 /// (38.8/39.9/40.0 → 41.4/40.8/42.4 ms, primary class 23.4 → 24.8 ms). Not changed.
 ///
-/// A wavefront is one `TILE`×`TILE` tile. Wider tiles (16 rows × 64 or 256 columns) fill the deep
-/// waves' packets better (dense_field_100k at 256: bounce 5 occupancy 28% → 86%, shadow 89% →
-/// 99%) but make them less coherent (bounce 2 nodes per ray 9.96 → 10.20), and the waves' time
-/// moved by about 1 ms of a 75 ms frame (640×360, 1 thread), within the machine's noise; kept 16.
+/// A wavefront starts as one `TILE`×`TILE` tile (see `TILE_WAVES` for the deeper waves). Wider
+/// tiles (16 rows × 64 or 256 columns) fill the deep waves' packets better (dense_field_100k at
+/// 256: bounce 5 occupancy 28% → 86%, shadow 89% → 99%) but make them less coherent (bounce 2
+/// nodes per ray 9.96 → 10.20), and the waves' time moved by about 1 ms of a 75 ms frame
+/// (640×360, 1 thread), within the machine's noise; kept 16. (Measured in the BVH's time.)
 const PACKET_W: usize = 4;
 const PACKET_H: usize = 2;
+
+/// Reflection waves traced per tile; the deeper ones are traced per band (`TILE` rows, every
+/// tile's rays together), where a tile's few deep rays would leave most lanes empty.
+///
+/// Measured 2026-12-23 (AMD EPYC, in-process pairs, the variants alternating frame by frame,
+/// medians of the pair ratios, new / old against every wave per tile): 1 wave per tile, dense
+/// field 1M 0.984/0.988/0.986 (2 threads, 15 pairs each) and 0.981 (1 thread, 11),
+/// million_spheres 0.990 (2 threads) and 0.993 (1 thread), dense_field_100k 0.975,
+/// sphere_cube 1.002; 2 waves per tile, dense field 1M 0.995/0.992/0.995; none (the band's
+/// first reflection wave too) 1.014/1.039/1.047 (2 threads) and 1.013 (1 thread). On the dense
+/// field 1M the deep waves' packets fill (occupancy bounce 3 79% → 99.7%, bounce 5 38% →
+/// 98.4%; shadow 88% → 96%) and their rays run at 14–15 Mrays/s instead of 8–14. The first
+/// reflection wave starts where the tile's primary rays ended, whose cell records are then
+/// still in cache; a band's whole first wave starts after 80 tiles' primary walks.
+const TILE_WAVES: usize = 1;
 
 /// Per-worker buffers, allocated once per rayon job and reused for every tile.
 struct Buffers {
@@ -44,6 +62,8 @@ struct Buffers {
     scratch: WaveQueue,
     /// The current wave's shadow rays.
     shadows: ShadowQueue,
+    /// The band's rays past its tiles' waves (see `TILE_WAVES`), gathered tile after tile.
+    deferred: WaveQueue,
     /// One sample of a band when `samples` > 1 (empty otherwise).
     sample: Vec<[f32; 3]>,
 }
@@ -55,6 +75,7 @@ impl Buffers {
             next: WaveQueue::with_capacity(TILE * TILE),
             scratch: WaveQueue::with_capacity(TILE * TILE),
             shadows: ShadowQueue::with_capacity(TILE * TILE),
+            deferred: WaveQueue::with_capacity(TILE * TILE),
             sample: Vec::new(),
         }
     }
@@ -406,50 +427,61 @@ impl Ctx<'_> {
         q.clear();
     }
 
-    /// Renders tile `(tx0, ty0)` of the band whose first row is `y0` into `band`: one sample per
-    /// pixel written in place, or `samples` of them, each traced into the scratch band and added
-    /// up in sample order, then divided by their count (a box filter), exactly as the reference
-    /// sums them.
-    fn render_tile(
-        &self,
-        tx0: usize,
-        y0: usize,
-        band: &mut [[f32; 3]],
-        buf: &mut Buffers,
-        stats: &mut Stats,
-    ) {
+    /// Renders the band whose first row is `y0` into `band`: one sample per pixel written in
+    /// place, or `samples` of them, each traced into the scratch band and added up in sample
+    /// order, then divided by their count (a box filter), exactly as the reference sums them.
+    fn render_band(&self, y0: usize, band: &mut [[f32; 3]], buf: &mut Buffers, stats: &mut Stats) {
         let n = self.accel.scene.settings.samples.max(1);
         if n == 1 {
-            self.trace_tile(tx0, y0, CENTER, band, buf, stats);
+            self.trace_band(y0, CENTER, band, buf, stats);
             return;
         }
         let mut sample = std::mem::take(&mut buf.sample);
         sample.resize(band.len(), [0.0; 3]);
-        let (x_end, rows) = ((tx0 + TILE).min(self.width), band.len() / self.width);
-        let tile = |row: usize| row * self.width + tx0..row * self.width + x_end;
         for s in 0..n {
-            for row in 0..rows {
-                sample[tile(row)].fill([0.0; 3]);
-            }
-            self.trace_tile(tx0, y0, sample_offset(s, n), &mut sample, buf, stats);
-            for row in 0..rows {
-                for (acc, c) in band[tile(row)].iter_mut().zip(&sample[tile(row)]) {
-                    *acc = [acc[0] + c[0], acc[1] + c[1], acc[2] + c[2]];
-                }
+            sample.fill([0.0; 3]);
+            self.trace_band(y0, sample_offset(s, n), &mut sample, buf, stats);
+            for (acc, c) in band.iter_mut().zip(&sample) {
+                *acc = [acc[0] + c[0], acc[1] + c[1], acc[2] + c[2]];
             }
         }
         let nf = n as f32;
-        for row in 0..rows {
-            for acc in &mut band[tile(row)] {
-                *acc = [acc[0] / nf, acc[1] / nf, acc[2] / nf];
-            }
+        for acc in band.iter_mut() {
+            *acc = [acc[0] / nf, acc[1] / nf, acc[2] / nf];
         }
         buf.sample = sample;
     }
 
-    /// Traces the sample at sub-pixel position `off` of every pixel of the tile into `band`,
-    /// which must hold zero there.
-    fn trace_tile(
+    /// Traces the sample at sub-pixel position `off` of every pixel of the band into `band`,
+    /// which must hold zero there: tile by tile, the primary wave and the first `TILE_WAVES`
+    /// reflection waves; then the band's remaining rays, all its tiles' together, wave by wave.
+    fn trace_band(
+        &self,
+        y0: usize,
+        off: [f32; 2],
+        band: &mut [[f32; 3]],
+        buf: &mut Buffers,
+        stats: &mut Stats,
+    ) {
+        let max_depth = self.accel.scene.settings.max_depth as usize;
+        let tile_depth = TILE_WAVES.min(max_depth);
+        buf.deferred.clear();
+        for tx0 in (0..self.width).step_by(TILE) {
+            buf.next.clear();
+            self.trace_primary(tx0, y0, off, band, buf, stats);
+            self.trace_waves(band, buf, stats, 0, tile_depth);
+            if tile_depth < max_depth {
+                buf.deferred.append(&buf.next);
+            }
+        }
+        std::mem::swap(&mut buf.next, &mut buf.deferred);
+        self.trace_waves(band, buf, stats, tile_depth, max_depth);
+        buf.next.clear();
+    }
+
+    /// The tile's primary wave: its packets traced and shaded, their shadow rays traced, and
+    /// their reflection rays appended to `buf.next`.
+    fn trace_primary(
         &self,
         tx0: usize,
         y0: usize,
@@ -459,11 +491,10 @@ impl Ctx<'_> {
         stats: &mut Stats,
     ) {
         let band_rows = band.len() / self.width;
-        buf.next.clear();
         let one = Vec3x8::splat([1.0; 3]);
         let lane_dx = simd::from_array(std::array::from_fn(|i| (i % PACKET_W) as f32));
         let lane_dy = simd::from_array(std::array::from_fn(|i| (i / PACKET_W) as f32));
-        let mut timer = self.timing.then(std::time::Instant::now);
+        let timer = self.timing.then(std::time::Instant::now);
         let mut walked = stats.queries.closest;
         for by in (0..TILE.min(band_rows)).step_by(PACKET_H) {
             for bx in (0..TILE).step_by(PACKET_W) {
@@ -506,13 +537,27 @@ impl Ctx<'_> {
             }
         }
         self.trace_shadows(0, band, &mut buf.shadows, stats);
-        let mut depth = 0;
         stats.record_wave_walk(0, &mut walked);
-        if let Some(t) = &mut timer {
+        if let Some(t) = timer {
             stats.wave_nanos[0] += t.elapsed().as_nanos() as u64;
-            *t = std::time::Instant::now();
         }
-        while !buf.next.is_empty() && depth < self.accel.scene.settings.max_depth as usize {
+    }
+
+    /// The reflection waves after wave `from`, whose rays are in `buf.next`: swap → trace →
+    /// shade → push, until the wave is empty or wave `to` is traced. Wave `to`'s reflection
+    /// rays are left in `buf.next`.
+    fn trace_waves(
+        &self,
+        band: &mut [[f32; 3]],
+        buf: &mut Buffers,
+        stats: &mut Stats,
+        from: usize,
+        to: usize,
+    ) {
+        let mut depth = from;
+        let mut walked = stats.queries.closest;
+        let mut timer = self.timing.then(std::time::Instant::now);
+        while !buf.next.is_empty() && depth < to {
             depth += 1;
             std::mem::swap(&mut buf.current, &mut buf.next);
             buf.next.clear();
@@ -597,9 +642,7 @@ pub fn render_with(
         .enumerate()
         .map_init(Buffers::new, |buf, (band_index, band)| {
             let mut stats = Stats::default();
-            for tx0 in (0..ctx.width).step_by(TILE) {
-                ctx.render_tile(tx0, band_index * TILE, band, buf, &mut stats);
-            }
+            ctx.render_band(band_index * TILE, band, buf, &mut stats);
             progress();
             stats
         })

@@ -58,6 +58,16 @@ impl WaveQueue {
         simd::compact_into_u(simd::U8::from(*pixel), bits, &mut self.pixel);
     }
 
+    /// Appends every entry of `other` (in its order).
+    pub fn append(&mut self, other: &WaveQueue) {
+        for k in 0..3 {
+            self.origin[k].extend_from_slice(&other.origin[k]);
+            self.dir[k].extend_from_slice(&other.dir[k]);
+            self.weight[k].extend_from_slice(&other.weight[k]);
+        }
+        self.pixel.extend_from_slice(&other.pixel);
+    }
+
     /// Regroups the queue by direction octant (stable counting sort, so pixel order is kept
     /// inside each octant), using `out` as the destination; then swaps it in. An experiment in
     /// wave coherence: see `SORT_WAVES`.
