@@ -988,6 +988,15 @@ impl SphereGrid {
     /// does not wait on the step's own sphere test (at the price of one step with no lane per
     /// walk): dense field 1M 1.059, million_spheres 1.062. A step with no busy lane costs about
     /// 35 ns (~90 cycles): a step is bound by its work, not by the mispredicted exit.
+    ///
+    /// Nor by the latency of its chain (record → kernel → square root → division → stop test):
+    /// two cells per step (each lane's current cell and the one after it, the DDA advanced twice
+    /// and the stop test made once after both, so that the two chains overlap; timed as a
+    /// prototype, 2026-12-23, AMD EPYC, in-process pairs, 1 thread, 11 each) took packet steps
+    /// per primary ray 0.68 → 0.36 and the time 1.002× on the dense field 1M, 1.005× on
+    /// million_spheres. A step costs its instructions (~180 on the common path: ~50 DDA and
+    /// cell id, ~30 row loads and transpose, ~60 sphere kernel, ~25 hit and stop bookkeeping,
+    /// ~15 spills), and two cells are twice as many.
     #[inline(always)]
     fn walk(&self, p: &RayPacket8, tmax: F8, mut visit: impl FnMut(Mask8, F8, simd::U8) -> Mask8) {
         let (mut dda, enters) = self.dda_start(p.origin, p.dir, tmax);

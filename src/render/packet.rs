@@ -35,7 +35,7 @@ use rayon::prelude::*;
 /// tiles (16 rows × 64 or 256 columns) fill the deep waves' packets better (dense_field_100k at
 /// 256: bounce 5 occupancy 28% → 86%, shadow 89% → 99%) but make them less coherent (bounce 2
 /// nodes per ray 9.96 → 10.20), and the waves' time moved by about 1 ms of a 75 ms frame
-/// (640×360, 1 thread), within the machine's noise; kept 16. (Measured in the BVH's time.)
+/// (640×360, 1 thread), within the machine's noise; kept 16. (Measured before the grid existed.)
 const PACKET_W: usize = 4;
 const PACKET_H: usize = 2;
 
