@@ -1,8 +1,10 @@
 //! `wavetrace bench`: frame timing of one scene, and the field-generator scaling study.
 //!
 //! Figures are medians over repeated runs on this (shared, noisy) machine. Per-class throughput
-//! comes from one extra instrumented frame (timers around each wave and each shadow query), so
-//! the timed frames themselves carry no timer overhead.
+//! comes from extra instrumented frames (timers around each wave and each shadow query; as many
+//! as the timed frames, at most `CLASS_FRAMES`), each class's time the median over them, so the
+//! timed frames themselves carry no timer overhead. (Until 2026-12-23 one instrumented frame:
+//! its class times moved by up to ~10% from run to run on a quiet machine.)
 
 use std::path::{Path, PathBuf};
 
@@ -16,6 +18,9 @@ use crate::render::with_threads;
 use crate::render::{self, Mode};
 use crate::report::timing::{median, ms, time_frames};
 use crate::scene::Scene;
+
+/// Most instrumented frames the class figures are taken from.
+const CLASS_FRAMES: usize = 5;
 
 #[derive(Args, Debug)]
 pub struct BenchArgs {
@@ -59,10 +64,10 @@ pub struct ClassFigure {
     /// Lane occupancy of this class's packets, 0..1 (packet mode only).
     pub occupancy: Option<f64>,
     pub packets: u64,
-    /// From the instrumented frame (packet mode only).
+    /// This class's rays over `ms` (packet mode only).
     pub mrays_per_s: Option<f64>,
-    /// Wall time of this class in the instrumented frame (packet mode only): its summed
-    /// thread time divided by the thread count.
+    /// Wall time of this class (packet mode only): the median over the instrumented frames of
+    /// its thread time summed over threads, divided by the thread count.
     pub ms: Option<f64>,
     /// BVH nodes visited per ray of this class (leaves included; packet mode: a packet's visits
     /// divided by its active lanes; wide-BVH walks count one visit per wide node).
@@ -89,6 +94,8 @@ pub struct BenchReport {
     pub frame_ms_min: f64,
     pub frame_ms_max: f64,
     pub frames: usize,
+    /// Instrumented frames the class figures' times are medians of (0 outside packet mode).
+    pub class_frames: usize,
     /// CPU time per frame over all threads (10 ms resolution over the whole run).
     pub cpu_ms_per_frame: Option<f64>,
     pub rays_total: u64,
@@ -144,9 +151,22 @@ fn report(name: &str, scene: Scene, a: &BenchArgs) -> BenchReport {
     let (accel, build_times) = timed_builds(&scene, a.builds, &a.overrides);
     drop(scene);
     let (frame_times, cpu_ms_per_frame, stats) = time_frames(&accel, a.mode, a.frames);
-    let timed =
-        (a.mode == Mode::Packet).then(|| render::packet::render_with(&accel, &|| {}, true).1);
+    // The instrumented frames (packet mode only), after the timed ones.
+    let instrumented: Vec<render::Stats> = if a.mode == Mode::Packet {
+        (0..a.frames.clamp(1, CLASS_FRAMES))
+            .map(|_| render::packet::render_with(&accel, &|| {}, true).1)
+            .collect()
+    } else {
+        Vec::new()
+    };
+    let timed = (!instrumented.is_empty()).then_some(&instrumented);
     let threads = rayon::current_num_threads() as f64;
+    // A class's thread time in each instrumented frame, and its median: the nanoseconds the
+    // class figures are formed from.
+    let median_nanos = |frames: &Vec<render::Stats>, nanos: &dyn Fn(&render::Stats) -> u64| {
+        let v: Vec<f64> = frames.iter().map(|f| nanos(f) as f64).collect();
+        median(&v) as u64
+    };
     // Instrumented times are summed over threads; divide by the thread count for wall time.
     let mrays =
         |rays: u64, nanos: u64| (nanos > 0).then(|| rays as f64 / (nanos as f64 / threads) * 1e3);
@@ -156,7 +176,8 @@ fn report(name: &str, scene: Scene, a: &BenchArgs) -> BenchReport {
     };
     let mut classes = Vec::new();
     for k in 0..=stats.deepest_wave() {
-        let t = timed.as_ref();
+        let t =
+            timed.map(|f| median_nanos(f, &|s| s.wave_nanos[k].saturating_sub(s.shadow_nanos[k])));
         classes.push(ClassFigure {
             class: if k == 0 {
                 "primary".into()
@@ -166,13 +187,8 @@ fn report(name: &str, scene: Scene, a: &BenchArgs) -> BenchReport {
             rays: stats.rays[k],
             occupancy: stats.occupancy(k),
             packets: stats.packets[k],
-            mrays_per_s: t.and_then(|t| {
-                mrays(
-                    stats.rays[k],
-                    t.wave_nanos[k].saturating_sub(t.shadow_nanos[k]),
-                )
-            }),
-            ms: t.and_then(|t| wall_ms(t.wave_nanos[k].saturating_sub(t.shadow_nanos[k]))),
+            mrays_per_s: t.and_then(|t| mrays(stats.rays[k], t)),
+            ms: t.and_then(wall_ms),
             nodes_per_ray: per_ray(stats.wave_walks[k].nodes, stats.rays[k]),
             leaves_per_ray: per_ray(stats.wave_walks[k].leaves, stats.rays[k]),
             cells_per_ray: per_ray(stats.wave_walks[k].cells, stats.rays[k]),
@@ -180,17 +196,14 @@ fn report(name: &str, scene: Scene, a: &BenchArgs) -> BenchReport {
     }
     let shadow_rays = stats.total_shadow_rays();
     let shadow_packets: u64 = stats.shadow_packets.iter().sum();
+    let t = timed.map(|f| median_nanos(f, &|s| s.shadow_nanos.iter().sum()));
     classes.push(ClassFigure {
         class: "shadow".into(),
         rays: shadow_rays,
         occupancy: (shadow_packets > 0).then(|| shadow_rays as f64 / (shadow_packets as f64 * 8.0)),
         packets: shadow_packets,
-        mrays_per_s: timed
-            .as_ref()
-            .and_then(|t| mrays(shadow_rays, t.shadow_nanos.iter().sum())),
-        ms: timed
-            .as_ref()
-            .and_then(|t| wall_ms(t.shadow_nanos.iter().sum())),
+        mrays_per_s: t.and_then(|t| mrays(shadow_rays, t)),
+        ms: t.and_then(wall_ms),
         nodes_per_ray: per_ray(stats.queries.occluded.nodes, shadow_rays),
         leaves_per_ray: per_ray(stats.queries.occluded.leaves, shadow_rays),
         cells_per_ray: per_ray(stats.queries.occluded.cells, shadow_rays),
@@ -211,6 +224,7 @@ fn report(name: &str, scene: Scene, a: &BenchArgs) -> BenchReport {
         frame_ms_min: frame_times.iter().copied().fold(f64::INFINITY, f64::min),
         frame_ms_max: frame_times.iter().copied().fold(0.0, f64::max),
         frames: frame_times.len(),
+        class_frames: instrumented.len(),
         cpu_ms_per_frame,
         rays_total: stats.total_rays(),
         mrays_per_s_total: stats.total_rays() as f64 / frame_median / 1e3,

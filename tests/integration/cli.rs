@@ -708,6 +708,64 @@ fn bench_builds_0_is_refused() {
     );
 }
 
+/// `bench --json`'s class figures come from as many instrumented frames as `--frames`, at most
+/// five (each class's time their median), and every class that traced rays has a time and a
+/// throughput that agree with its ray count.
+#[test]
+fn bench_class_figures_come_from_up_to_five_instrumented_frames() {
+    for (frames, expected) in [("2", 2), ("7", 5)] {
+        let o = wavetrace(&[
+            "bench",
+            &shipped("whitted.toml"),
+            "--frames",
+            frames,
+            "--builds",
+            "1",
+            "--width",
+            "64",
+            "--height",
+            "36",
+            "--json",
+        ]);
+        assert!(o.status.success(), "{}", stderr(&o));
+        let j: serde_json::Value = serde_json::from_slice(&o.stdout).expect("JSON on stdout");
+        assert_eq!(j["frames"].as_u64(), frames.parse().ok(), "{j}");
+        assert_eq!(j["class_frames"], expected, "{j}");
+        let classes = j["classes"].as_array().expect("classes");
+        assert!(classes.len() >= 2, "{j}");
+        for c in classes.iter().filter(|c| c["rays"].as_u64() > Some(0)) {
+            let (ms, mrays) = (
+                c["ms"].as_f64().unwrap(),
+                c["mrays_per_s"].as_f64().unwrap(),
+            );
+            let rays = c["rays"].as_f64().unwrap();
+            assert!(ms > 0.0, "{c}");
+            // Mrays/s = rays / (ms · 1000), to the rounding of the two divisions.
+            assert!((mrays * ms * 1e3 / rays - 1.0).abs() < 1e-9, "{c}");
+        }
+    }
+    // The reference modes have no instrumented frames and no class times.
+    let o = wavetrace(&[
+        "bench",
+        &shipped("whitted.toml"),
+        "--frames",
+        "1",
+        "--builds",
+        "1",
+        "--width",
+        "32",
+        "--height",
+        "18",
+        "--mode",
+        "reference",
+        "--json",
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let j: serde_json::Value = serde_json::from_slice(&o.stdout).expect("JSON on stdout");
+    assert_eq!(j["class_frames"], 0, "{j}");
+    assert!(j["classes"][0]["ms"].is_null(), "{j}");
+}
+
 /// `info` names the sphere grid the packet queries walk, and `--no-grid` builds none; where
 /// there is no grid it says why.
 #[test]
