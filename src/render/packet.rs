@@ -7,11 +7,11 @@
 //! diffuse radiance written), and mirror lanes push their reflection ray (offset origin,
 //! direction, colour weight, pixel) onto the next wave's queue. The queue is
 //! appended in lane order, packet after packet, so it is already compacted *stably*; it is read
-//! back as full 8-lane packets plus one masked tail. Then: swap → trace → shade → push, for
-//! `TILE_WAVES` waves; the rays left are appended to the band's queue, and once every tile of the
-//! band is done its deeper waves go the same way, until the wave is empty or `max_depth` is
-//! reached. Every pixel receives exactly one contribution, so the image is bit-identical for any
-//! thread count and any wave grouping.
+//! back as full 8-lane packets plus one masked tail. Then: swap → trace → shade → push, until the
+//! wave is empty or `max_depth` is reached; in the tile while its waves are large, and in the
+//! band (all its tiles' small deep waves together) after the tiles (`MIN_TILE_WAVE`). Every
+//! pixel receives exactly one contribution, so the image is bit-identical for any thread count
+//! and any wave grouping.
 
 use super::camera::{CENTER, CameraBasis, sample_offset};
 use super::stats::Stats;
@@ -31,7 +31,7 @@ use rayon::prelude::*;
 /// 56.3/56.5/56.7) but slower on million_spheres, whose camera looks at the horizon
 /// (38.8/39.9/40.0 → 41.4/40.8/42.4 ms, primary class 23.4 → 24.8 ms). Not changed.
 ///
-/// A wavefront starts as one `TILE`×`TILE` tile (see `TILE_WAVES` for the deeper waves). Wider
+/// A wavefront starts as one `TILE`×`TILE` tile (see `MIN_TILE_WAVE` for the deeper waves). Wider
 /// tiles (16 rows × 64 or 256 columns) fill the deep waves' packets better (dense_field_100k at
 /// 256: bounce 5 occupancy 28% → 86%, shadow 89% → 99%) but make them less coherent (bounce 2
 /// nodes per ray 9.96 → 10.20), and the waves' time moved by about 1 ms of a 75 ms frame
@@ -39,20 +39,26 @@ use rayon::prelude::*;
 const PACKET_W: usize = 4;
 const PACKET_H: usize = 2;
 
-/// Reflection waves traced per tile; the deeper ones are traced per band (`TILE` rows, every
-/// tile's rays together), where a tile's few deep rays would leave most lanes empty.
+/// A tile's second and deeper reflection waves are traced in the tile while they hold at least
+/// this many rays (eight full packets); a smaller one joins the band's queue of its depth, and
+/// the band's queues are traced once all its tiles are done (`Ctx::trace_band`), where a tile's
+/// few deep rays would have left most lanes empty. The first reflection wave always stays in
+/// its tile: it starts where the tile's primary rays ended, whose cell records are then still
+/// in cache.
 ///
-/// Measured 2026-12-23 (AMD EPYC, in-process pairs, the variants alternating frame by frame,
-/// medians of the pair ratios, new / old against every wave per tile): 1 wave per tile, dense
-/// field 1M 0.984/0.988/0.986 (2 threads, 15 pairs each) and 0.981 (1 thread, 11),
-/// million_spheres 0.990 (2 threads) and 0.993 (1 thread), dense_field_100k 0.975,
-/// sphere_cube 1.002; 2 waves per tile, dense field 1M 0.995/0.992/0.995; none (the band's
-/// first reflection wave too) 1.014/1.039/1.047 (2 threads) and 1.013 (1 thread). On the dense
-/// field 1M the deep waves' packets fill (occupancy bounce 3 79% → 99.7%, bounce 5 38% →
-/// 98.4%; shadow 88% → 96%) and their rays run at 14–15 Mrays/s instead of 8–14. The first
-/// reflection wave starts where the tile's primary rays ended, whose cell records are then
-/// still in cache; a band's whole first wave starts after 80 tiles' primary walks.
-const TILE_WAVES: usize = 1;
+/// Measured 2026-12-23 (AMD EPYC, 2 threads unless said; in-process pairs, the variants
+/// alternating frame by frame, medians of the pair ratios, 15 pairs each; against every wave
+/// in its tile): dense field 1M 0.982/0.987 (0.987 with 1 thread), dense_field_100k 0.978,
+/// million_spheres 0.994, sphere_cube 1.001, mirror_hall 0.999/1.000, a camera inside a box of
+/// 250,000 spheres 0.996. On the dense field 1M the deep waves' packets fill (occupancy bounce 3
+/// 79% → 99.7%, bounce 5 38% → 98.4%; shadow 88% → 96%) and their rays run at 16–17 Mrays/s
+/// instead of 8–14. Against 64: 32 rays 1.007 and 128 rays 1.003 (dense field 1M). Measured
+/// and not kept: every wave after the first in the band (a fixed depth, not a size): dense
+/// field 1M 0.984–0.996, million_spheres 0.990–0.993, but mirror_hall 1.050, whose tiles'
+/// deep waves are full (~110 rays each) and lose their cache locality in the band; the band's
+/// first wave too, dense field 1M 1.014–1.047; the first wave by size as the deeper ones,
+/// dense field 1M 0.990–0.996.
+const MIN_TILE_WAVE: usize = 64;
 
 /// Per-worker buffers, allocated once per rayon job and reused for every tile.
 struct Buffers {
@@ -62,8 +68,9 @@ struct Buffers {
     scratch: WaveQueue,
     /// The current wave's shadow rays.
     shadows: ShadowQueue,
-    /// The band's rays past its tiles' waves (see `TILE_WAVES`), gathered tile after tile.
-    deferred: WaveQueue,
+    /// The band's rays left by its tiles' waves, per depth (see `MIN_TILE_WAVE`), gathered
+    /// tile after tile.
+    deferred: Vec<WaveQueue>,
     /// One sample of a band when `samples` > 1 (empty otherwise).
     sample: Vec<[f32; 3]>,
 }
@@ -75,7 +82,7 @@ impl Buffers {
             next: WaveQueue::with_capacity(TILE * TILE),
             scratch: WaveQueue::with_capacity(TILE * TILE),
             shadows: ShadowQueue::with_capacity(TILE * TILE),
-            deferred: WaveQueue::with_capacity(TILE * TILE),
+            deferred: Vec::new(),
             sample: Vec::new(),
         }
     }
@@ -453,8 +460,10 @@ impl Ctx<'_> {
     }
 
     /// Traces the sample at sub-pixel position `off` of every pixel of the band into `band`,
-    /// which must hold zero there: tile by tile, the primary wave and the first `TILE_WAVES`
-    /// reflection waves; then the band's remaining rays, all its tiles' together, wave by wave.
+    /// which must hold zero there: tile by tile, the primary wave, the first reflection wave and
+    /// the deeper ones while they hold at least `MIN_TILE_WAVE` rays; a smaller wave joins the
+    /// band's queue of its depth, and once every tile is done the band's waves are traced depth
+    /// by depth, each with its queue and the rays the band's previous wave left.
     fn trace_band(
         &self,
         y0: usize,
@@ -464,18 +473,31 @@ impl Ctx<'_> {
         stats: &mut Stats,
     ) {
         let max_depth = self.accel.scene.settings.max_depth as usize;
-        let tile_depth = TILE_WAVES.min(max_depth);
-        buf.deferred.clear();
+        if buf.deferred.len() < max_depth + 1 {
+            buf.deferred.resize_with(max_depth + 1, WaveQueue::default);
+        }
+        buf.deferred.iter_mut().for_each(WaveQueue::clear);
         for tx0 in (0..self.width).step_by(TILE) {
             buf.next.clear();
             self.trace_primary(tx0, y0, off, band, buf, stats);
-            self.trace_waves(band, buf, stats, 0, tile_depth);
-            if tile_depth < max_depth {
-                buf.deferred.append(&buf.next);
+            // `buf.next` holds wave `depth + 1`'s rays.
+            let mut depth = 0;
+            while depth < max_depth && !buf.next.is_empty() {
+                if depth >= 1 && buf.next.len() < MIN_TILE_WAVE {
+                    buf.deferred[depth + 1].append(&buf.next);
+                    break;
+                }
+                depth += 1;
+                self.trace_wave(depth, band, buf, stats);
             }
         }
-        std::mem::swap(&mut buf.next, &mut buf.deferred);
-        self.trace_waves(band, buf, stats, tile_depth, max_depth);
+        buf.next.clear();
+        for depth in 1..=max_depth {
+            buf.next.append(&buf.deferred[depth]);
+            if !buf.next.is_empty() {
+                self.trace_wave(depth, band, buf, stats);
+            }
+        }
         buf.next.clear();
     }
 
@@ -543,52 +565,45 @@ impl Ctx<'_> {
         }
     }
 
-    /// The reflection waves after wave `from`, whose rays are in `buf.next`: swap → trace →
-    /// shade → push, until the wave is empty or wave `to` is traced. Wave `to`'s reflection
-    /// rays are left in `buf.next`.
-    fn trace_waves(
+    /// Wave `depth`, whose rays are in `buf.next`: swap → trace → shade → push; the wave's
+    /// reflection rays are left in `buf.next`.
+    fn trace_wave(
         &self,
+        depth: usize,
         band: &mut [[f32; 3]],
         buf: &mut Buffers,
         stats: &mut Stats,
-        from: usize,
-        to: usize,
     ) {
-        let mut depth = from;
         let mut walked = stats.queries.closest;
-        let mut timer = self.timing.then(std::time::Instant::now);
-        while !buf.next.is_empty() && depth < to {
-            depth += 1;
-            std::mem::swap(&mut buf.current, &mut buf.next);
-            buf.next.clear();
-            if self.accel.sort_waves {
-                buf.current.sort_by_octant(&mut buf.scratch);
-            }
-            for start in (0..buf.current.len()).step_by(LANES) {
-                let (packet, weight, pixel) = buf.current.load(start);
-                stats.rays[depth] += simd::mask_bits(packet.active).count_ones() as u64;
-                stats.packets[depth] += 1;
-                let (hit, rec) = self
-                    .accel
-                    .closest8_adaptive_with_record(&packet, &mut stats.queries);
-                self.shade8(
-                    &packet,
-                    (&hit, &rec),
-                    &weight,
-                    &pixel,
-                    depth,
-                    band,
-                    &mut buf.next,
-                    &mut buf.shadows,
-                    stats,
-                );
-            }
-            self.trace_shadows(depth, band, &mut buf.shadows, stats);
-            stats.record_wave_walk(depth, &mut walked);
-            if let Some(t) = &mut timer {
-                stats.wave_nanos[depth] += t.elapsed().as_nanos() as u64;
-                *t = std::time::Instant::now();
-            }
+        let timer = self.timing.then(std::time::Instant::now);
+        std::mem::swap(&mut buf.current, &mut buf.next);
+        buf.next.clear();
+        if self.accel.sort_waves {
+            buf.current.sort_by_octant(&mut buf.scratch);
+        }
+        for start in (0..buf.current.len()).step_by(LANES) {
+            let (packet, weight, pixel) = buf.current.load(start);
+            stats.rays[depth] += simd::mask_bits(packet.active).count_ones() as u64;
+            stats.packets[depth] += 1;
+            let (hit, rec) = self
+                .accel
+                .closest8_adaptive_with_record(&packet, &mut stats.queries);
+            self.shade8(
+                &packet,
+                (&hit, &rec),
+                &weight,
+                &pixel,
+                depth,
+                band,
+                &mut buf.next,
+                &mut buf.shadows,
+                stats,
+            );
+        }
+        self.trace_shadows(depth, band, &mut buf.shadows, stats);
+        stats.record_wave_walk(depth, &mut walked);
+        if let Some(t) = timer {
+            stats.wave_nanos[depth] += t.elapsed().as_nanos() as u64;
         }
     }
 }
