@@ -107,6 +107,12 @@ impl WaveQueue {
     }
 
     /// The packet of entries `start..start + 8`; past the end lanes are inactive.
+    ///
+    /// Inlined: out of line (as LLVM left it once the wave loop became a function of its own,
+    /// `render::packet::Ctx::trace_wave`) its packet came back through memory, 6.5% of
+    /// mirror_hall's samples, and the frame took 3.5% longer (2 threads, four alternating
+    /// rounds, frame medians of 9).
+    #[inline(always)]
     pub fn load(&self, start: usize) -> (RayPacket8, Vec3x8, [u32; LANES]) {
         let (origin, active) = load3(&self.origin, start, 0.0);
         let (dir, _) = load3(&self.dir, start, 1.0);
