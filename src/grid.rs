@@ -606,6 +606,12 @@ impl SphereGrid {
     /// candidate branches and full rows (2026-12-18, 2 threads, three alternating rounds, frame
     /// medians of five): dense field 1M 70.9/71.6/69.6 → 72.8/73.6/73.8 ms, 100k 57.8/57.4/57.6
     /// → 60.2/59.8/60.2, million_spheres 40.3/40.1/40.1 → 41.3/41.7/41.5.
+    ///
+    /// And (2026-12-23, AMD EPYC, in-process pairs): this walk monomorphized over the sphere
+    /// formula, with the records' length asserted once before it, so that the step's test of
+    /// the formula and the row loads' length checks (three fused compare-and-branch pairs a
+    /// step) could go: dense field 1M 0.992 and 1.021 (1 thread, 15 pairs each), 0.993 (2
+    /// threads, 21); million_spheres 1.009 (2 threads, 21), 1.005 (1 thread, 15). No gain.
     #[inline(always)]
     fn closest8_walk_unchecked(
         &self,
