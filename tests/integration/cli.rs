@@ -713,22 +713,17 @@ fn bench_builds_0_is_refused() {
 /// throughput that agree with its ray count.
 #[test]
 fn bench_class_figures_come_from_up_to_five_instrumented_frames() {
-    for (frames, expected) in [("2", 2), ("7", 5)] {
-        let o = wavetrace(&[
-            "bench",
-            &shipped("whitted.toml"),
-            "--frames",
-            frames,
-            "--builds",
-            "1",
-            "--width",
-            "64",
-            "--height",
-            "36",
-            "--json",
-        ]);
+    // `bench --json` of whitted.toml at 64×36 with one build, `frames` frames, in `mode`.
+    let bench = |frames: &str, mode: &str| {
+        let scene = shipped("whitted.toml");
+        let args = ["bench", &scene, "--frames", frames, "--builds", "1"];
+        let size = ["--width", "64", "--height", "36", "--mode", mode, "--json"];
+        let o = wavetrace(&[&args[..], &size[..]].concat());
         assert!(o.status.success(), "{}", stderr(&o));
-        let j: serde_json::Value = serde_json::from_slice(&o.stdout).expect("JSON on stdout");
+        serde_json::from_slice::<serde_json::Value>(&o.stdout).expect("JSON on stdout")
+    };
+    for (frames, expected) in [("2", 2), ("7", 5)] {
+        let j = bench(frames, "packet");
         assert_eq!(j["frames"].as_u64(), frames.parse().ok(), "{j}");
         assert_eq!(j["class_frames"], expected, "{j}");
         let classes = j["classes"].as_array().expect("classes");
@@ -745,23 +740,7 @@ fn bench_class_figures_come_from_up_to_five_instrumented_frames() {
         }
     }
     // The reference modes have no instrumented frames and no class times.
-    let o = wavetrace(&[
-        "bench",
-        &shipped("whitted.toml"),
-        "--frames",
-        "1",
-        "--builds",
-        "1",
-        "--width",
-        "32",
-        "--height",
-        "18",
-        "--mode",
-        "reference",
-        "--json",
-    ]);
-    assert!(o.status.success(), "{}", stderr(&o));
-    let j: serde_json::Value = serde_json::from_slice(&o.stdout).expect("JSON on stdout");
+    let j = bench("1", "reference");
     assert_eq!(j["class_frames"], 0, "{j}");
     assert!(j["classes"][0]["ms"].is_null(), "{j}");
 }
