@@ -51,8 +51,8 @@ const PACKET_H: usize = 2;
 /// in its tile): dense field 1M 0.982/0.987 (0.987 with 1 thread), dense_field_100k 0.978,
 /// million_spheres 0.994, sphere_cube 1.001, mirror_hall 0.999/1.000, a camera inside a box of
 /// 250,000 spheres 0.996. On the dense field 1M the deep waves' packets fill (occupancy bounce 3
-/// 79% → 99.7%, bounce 5 38% → 98.4%; shadow 88% → 96%) and their rays run at 16–17 Mrays/s
-/// instead of 8–14. Against 64: 32 rays 1.007 and 128 rays 1.003 (dense field 1M). Measured
+/// 79% → 99.7%, bounce 5 38% → 98.4%; shadow 88% → 96%) and their rays ran at 16–17 Mrays/s
+/// instead of 8–14 (measured with the first form below). Against 64: 32 rays 1.007 and 128 rays 1.003 (dense field 1M). Measured
 /// and not kept: every wave after the first in the band (a fixed depth, not a size): dense
 /// field 1M 0.984–0.996, million_spheres 0.990–0.993, but mirror_hall 1.050, whose tiles'
 /// deep waves are full (~110 rays each) and lose their cache locality in the band; the band's
