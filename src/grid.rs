@@ -213,6 +213,30 @@ fn record_radius(word: simd::U8) -> F8 {
     wide::bytemuck::cast::<simd::U8, F8>(word & simd::u_splat(!RADIUS_MORE))
 }
 
+/// Whether every busy lane starts outside its cell's inline sphere `(c, r)` and moves away from
+/// it (`sphere::moves_away8`): then no lane can hit that sphere, and a walk's first step skips
+/// its test. That is the common first step of a shadow or reflection packet: each lane starts in
+/// the cell of its own sphere, 10⁻² off its surface (on the dense field 1M, 42,391 of the 44,718
+/// shadow walks that enter the grid, and 59,555 closest-hit walks, about every reflection
+/// packet's; on million_spheres, whose diffuse plane casts most shadow rays, 25,906 of 60,866).
+/// Only the first step asks: later a lane's cell holds a sphere ahead of it.
+///
+/// Measured (2026-12-23, AMD EPYC, in-process pairs, the skip on against off frame by frame,
+/// medians of the pair ratios, 21–31 pairs): dense field 1M, 2 threads, 0.992, 0.989, 0.983
+/// (1.011 in a first run of 15), 1 thread 0.985; dense_field_100k 0.984 (2 threads), 0.989 (1
+/// thread); million_spheres 0.989, 0.993; sphere_cube 1.012, 0.997, 0.999; mirror_hall 0.999;
+/// a camera inside a box of 250,000 spheres 1.004; a coil of 50,000 spheres 0.998. About 1% on
+/// the fields, where a secondary packet walks 3 (shadow) to 10 (deep bounces) steps; the skipped
+/// test overlaps other work, so it saves less than its instructions. Images byte-identical on
+/// the nine shipped scenes.
+#[inline(always)]
+fn leave_their_spheres(p: &RayPacket8, lanes: Mask8, c: Vec3x8, r: F8) -> bool {
+    simd::none(simd::and_not(
+        lanes,
+        sphere::moves_away8(p.origin, p.dir, c, r),
+    ))
+}
+
 /// Word offsets in a `CellRecord`.
 const REC_ID: usize = 4;
 const REC_MORE: usize = 5;
@@ -630,19 +654,21 @@ impl SphereGrid {
             let [x, y, z, r_more] = simd::load_half_rows8::<0>(rows, cell_ids);
             let c = Vec3x8::new(as_f(x), as_f(y), as_f(z));
             let r = record_radius(r_more);
-            let (t, valid) = sphere::sphere_t8::<false>(p.origin, p.dir, pre, c, r, formula);
-            let cand = simd::and(simd::and(lanes, valid), simd::gt(t, simd::splat(0.0)));
-            let mut closer = simd::and(cand, simd::lt(t, hit.t));
-            if simd::any(simd::and(cand, simd::eq(t, hit.t))) {
-                let now = Hit8 {
-                    t: hit.t,
-                    prim: self.winner_ids(win, hit.prim),
-                };
-                let ids = simd::load_half_rows8::<1>(rows, cell_ids)[REC_ID - 4];
-                closer = now.closer_lanes(t, ids, cand);
+            if !(cells == 1 && leave_their_spheres(p, lanes, c, r)) {
+                let (t, valid) = sphere::sphere_t8::<false>(p.origin, p.dir, pre, c, r, formula);
+                let cand = simd::and(simd::and(lanes, valid), simd::gt(t, simd::splat(0.0)));
+                let mut closer = simd::and(cand, simd::lt(t, hit.t));
+                if simd::any(simd::and(cand, simd::eq(t, hit.t))) {
+                    let now = Hit8 {
+                        t: hit.t,
+                        prim: self.winner_ids(win, hit.prim),
+                    };
+                    let ids = simd::load_half_rows8::<1>(rows, cell_ids)[REC_ID - 4];
+                    closer = now.closer_lanes(t, ids, cand);
+                }
+                hit.t = simd::select(closer, t, hit.t);
+                win = simd::select_u(closer, cell_ids, win);
             }
-            hit.t = simd::select(closer, t, hit.t);
-            win = simd::select_u(closer, cell_ids, win);
             let more = simd::and(lanes, simd::u_lt(simd::u_splat(!RADIUS_MORE), r_more));
             if simd::any(more) {
                 let w = simd::load_half_rows8::<1>(rows, cell_ids);
@@ -766,19 +792,27 @@ impl SphereGrid {
         let mut cells = 0u64;
         self.walk(p, hit.t, |lanes, t_exit, cell_ids| {
             cells += 1;
-            self.test_cells(p, pre, formula, lanes, cell_ids, |t, ids, cand, sphere| {
-                let mut closer = hit.closer_lanes(t, ids, cand);
-                if simd::any(closer) {
-                    let (c, r, _) = sphere();
-                    closer = simd::and(closer, sphere::admits8(p.origin, pre, c, r, t));
-                }
-                hit.t = simd::select(closer, t, hit.t);
-                hit.prim = simd::select_u(closer, ids, hit.prim);
-                if simd::any(closer) {
-                    let (c, r, material) = sphere();
-                    rec.set(closer, c, r, material);
-                }
-            });
+            self.test_cells(
+                p,
+                pre,
+                formula,
+                lanes,
+                false,
+                cell_ids,
+                |t, ids, cand, sphere| {
+                    let mut closer = hit.closer_lanes(t, ids, cand);
+                    if simd::any(closer) {
+                        let (c, r, _) = sphere();
+                        closer = simd::and(closer, sphere::admits8(p.origin, pre, c, r, t));
+                    }
+                    hit.t = simd::select(closer, t, hit.t);
+                    hit.prim = simd::select_u(closer, ids, hit.prim);
+                    if simd::any(closer) {
+                        let (c, r, material) = sphere();
+                        rec.set(closer, c, r, material);
+                    }
+                },
+            );
             // Lanes whose hit lies before the cell's exit are done (see the module doc).
             let done = simd::le(hit.t, t_exit * simd::splat(1.0 - STOP_SLACK));
             simd::and_not(lanes, done)
@@ -817,14 +851,22 @@ impl SphereGrid {
         self.walk(&q, p.tmax, |lanes, t_exit, cell_ids| {
             cells += 1;
             let tmax = p.tmax;
-            self.test_cells(&q, pre, formula, lanes, cell_ids, |t, _, cand, sphere| {
-                let hits = simd::and(cand, simd::lt(t, tmax));
-                if simd::any(hits) {
-                    let (c, r, _) = sphere();
-                    let counted = sphere::admits8(q.origin, pre, c, r, t);
-                    blocked = simd::or(blocked, simd::and(hits, counted));
-                }
-            });
+            self.test_cells(
+                &q,
+                pre,
+                formula,
+                lanes,
+                cells == 1,
+                cell_ids,
+                |t, _, cand, sphere| {
+                    let hits = simd::and(cand, simd::lt(t, tmax));
+                    if simd::any(hits) {
+                        let (c, r, _) = sphere();
+                        let counted = sphere::admits8(q.origin, pre, c, r, t);
+                        blocked = simd::or(blocked, simd::and(hits, counted));
+                    }
+                },
+            );
             // Done: blocked, or the segment ends within this cell.
             let ends = simd::le(tmax, t_exit * simd::splat(1.0 - STOP_SLACK));
             simd::and_not(simd::and_not(lanes, blocked), ends)
@@ -832,7 +874,8 @@ impl SphereGrid {
         (simd::and(blocked, p.active), cells)
     }
 
-    /// Tests the spheres of each lane's cell (`cell_ids`, lanes in `lanes`) and hands every
+    /// Tests the spheres of each lane's cell (`cell_ids`, lanes in `lanes`; on a walk's `first`
+    /// step not the inline spheres every lane leaves, `leave_their_spheres`) and hands every
     /// valid candidate (`t > 0`, the sphere's line met) to `found(t, ids, candidates, sphere)`,
     /// where `sphere()` gives the tested spheres' centres, radii and materials: the cells'
     /// inline spheres first, then their further ones in order.
@@ -859,6 +902,7 @@ impl SphereGrid {
         pre: &SphereRay8,
         formula: SphereFormula,
         lanes: Mask8,
+        first: bool,
         cell_ids: simd::U8,
         mut found: impl FnMut(F8, simd::U8, Mask8, &dyn Fn() -> (Vec3x8, F8, simd::U8)),
     ) {
@@ -867,11 +911,13 @@ impl SphereGrid {
         let c = Vec3x8::new(as_f(w[0]), as_f(w[1]), as_f(w[2]));
         let r = record_radius(w[3]);
         let (id, material, more_count) = (w[REC_ID], w[REC_MATERIAL], w[REC_MORE_COUNT]);
-        let (t, valid) = sphere::sphere_t8::<true>(p.origin, p.dir, pre, c, r, formula);
-        let cand = simd::and(simd::and(lanes, valid), simd::gt(t, simd::splat(0.0)));
-        // Only where some lane has a candidate (most tests miss).
-        if simd::any(cand) {
-            found(t, id, cand, &|| (c, r, material));
+        if !(first && leave_their_spheres(p, lanes, c, r)) {
+            let (t, valid) = sphere::sphere_t8::<true>(p.origin, p.dir, pre, c, r, formula);
+            let cand = simd::and(simd::and(lanes, valid), simd::gt(t, simd::splat(0.0)));
+            // Only where some lane has a candidate (most tests miss).
+            if simd::any(cand) {
+                found(t, id, cand, &|| (c, r, material));
+            }
         }
         let more = simd::and(lanes, simd::u_lt(simd::u_splat(0), more_count));
         if simd::any(more) {

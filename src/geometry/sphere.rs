@@ -173,6 +173,14 @@ fn roots1<R: Real>(
 /// ~0.3 |f| of the surface); elsewhere the f32 form is already good to ~4 ε. Always taking the
 /// f64 form cost 35% of the frame on million_spheres (CPU time per frame 140 → 190 ms, 2
 /// threads, same run); gated, the packet path takes it only when some lane needs it.
+///
+/// Measured and not kept (2026-12-23, AMD EPYC, in-process pairs, 15 each): the gate narrowed,
+/// once some lane cancels, to the lanes whose outcome the f64 form could change, leaving out a
+/// lane that moves away (`b < 0`) from a sphere it is clearly outside of (`c0 > 2⁻²⁰ · f·f`,
+/// 16 ε: the exact `c` is then positive, `q = b − √disc < 0`, and both roots are negative
+/// whatever `c`'s last bits are). That is every shadow and reflection ray at its own sphere, in
+/// its first cell, 10⁻² off the surface. Images byte-identical on the nine shipped scenes, but
+/// no faster: dense field 1M 1.008 (2 threads) and 0.999 (1 thread), million_spheres 0.993.
 const NORM_CANCELLATION: f32 = 0.5;
 
 /// `b² − a·c` is used where `a·c < DISC_CANCELLATION · b²`, so that it cancels at most one bit
@@ -197,6 +205,35 @@ pub fn sphere_t1<R: Real>(
 ) -> Option<R> {
     let (_, _, _, tn, tf) = roots1(o, d, pre, c, r, formula)?;
     Some(if tn > R::ZERO { tn } else { tf })
+}
+
+/// `c0 = f·f − r²`, as the kernels form it, exceeds this multiple of `f·f` only where the exact
+/// `|f|² − r²` is positive: `c0`'s error is at most about 5 ε of `f·f` (three roundings in the
+/// dot product, one in `r²`, one in the difference; ε = 2⁻²⁴), and 2⁻²⁰ is 16 ε.
+const CLEARLY_OUTSIDE: f32 = 1.0 / (1u32 << 20) as f32;
+
+/// The lanes whose ray starts clearly outside the sphere `(c, r)` and moves away from its
+/// centre: `b = −f·d < 0` and `c0 = f·f − r² > 2⁻²⁰·f·f`, formed as `roots8` forms them. No such
+/// lane has a root `t > 0` in either formula, so `sphere_t8` gives it no candidate, and a walk
+/// may skip the sphere for it:
+/// - robust: `q = b − √disc ≤ b < 0` (or NaN, with `disc` NaN and the lane invalid), so
+///   `t1 = q/a < 0`, and `t0 = c/q < 0`, since `c` is positive both as `c0` and as its f64
+///   re-evaluation (`NORM_CANCELLATION`; the exact value is positive by the margin above);
+/// - naive: `a·c0 > 2⁻²⁰·a·f·f ≥ 2⁻²⁰·b²` (Cauchy–Schwarz), so `disc = b² − a·c0` falls below
+///   `b²` by more than its roundings, `√disc < |b|`, and both `(b ± √disc)/a < 0`.
+///
+/// A shadow or reflection ray meets this at its first cell: its own sphere, whose surface it
+/// leaves 10⁻² off (`offset`), on the side its direction points to.
+#[inline(always)]
+pub fn moves_away8(o: Vec3x8, d: Vec3x8, c: Vec3x8, r: F8) -> Mask8 {
+    let f = o - c;
+    let b = -f.dot(d);
+    let ff = f.dot(f);
+    let c0 = ff - r * r;
+    simd::and(
+        simd::lt(b, simd::splat(0.0)),
+        simd::gt(c0, simd::splat(CLEARLY_OUTSIDE) * ff),
+    )
 }
 
 /// The 8-wide `roots1`: the same operations in the same order. Lanes outside the returned mask

@@ -831,6 +831,88 @@ fn ray_pointing_away_misses() {
     }
 }
 
+/// Hard case: a ray that starts on, or within a few ulps of, a sphere's surface and leaves it
+/// (a shadow or reflection ray at its own sphere, which the grid walk's first step skips when
+/// `moves_away8` holds for every busy lane). A lane the predicate admits must get no candidate
+/// (`valid` and `t > 0`) from `sphere_t8` in either formula, with or without the early exit;
+/// lanes a hair inside the sphere, or exactly on it, must be left to the kernel, which may find
+/// their far side. Spheres from r = 10⁻³ to the 10⁴ ground, near and far from the origin;
+/// directions from straight out to a few 10⁻⁶ off the tangent plane.
+#[test]
+fn rays_leaving_a_sphere_from_its_surface_are_skipped_only_where_they_cannot_hit_it() {
+    let mut rng = Rng::new(0x005e_ed0f_a1a7);
+    let spheres: [([f32; 3], f32); 5] = [
+        ([0.0, 0.0, 0.0], 1.0),
+        ([3.0, -2.0, 7.0], 0.2),
+        ([1000.0, 2000.0, -3000.0], 0.01),
+        ([0.0, -10_000.0, 0.0], 10_000.0),
+        ([0.001, 0.0, 0.0], 1.0e-3),
+    ];
+    let (mut admitted, mut declined_hits) = (0usize, 0usize);
+    for _ in 0..PACKETS {
+        let (c, r) = spheres[rng.below(spheres.len())];
+        let c = Vec3A::from_array(c);
+        let mut o = [Vec3A::ZERO; LANES];
+        let mut d = [Vec3A::ZERO; LANES];
+        for lane in 0..LANES {
+            let n = rng.direction();
+            // On the surface as f32 rounds it, or off it by a few ulps of the radius, or by the
+            // renderer's 10⁻² offset.
+            let gap = match rng.below(4) {
+                0 => 0.0,
+                1 => r * f32::EPSILON * rng.range(-8.0, 8.0),
+                2 => r * f32::EPSILON * rng.range(8.0, 64.0),
+                _ => 1.0e-2,
+            };
+            o[lane] = c + n * (r + gap);
+            // Away from the centre: the normal's half-space, down to grazing.
+            let t = rng.direction();
+            let tangent = (t - n * t.dot(n)).normalize_or_zero();
+            let lift = [1.0, 0.3, 1.0e-3, 1.0e-6][rng.below(4)] * rng.unit();
+            d[lane] = (n * lift + tangent).normalize_or_zero();
+        }
+        let v = |a: &[Vec3A; LANES]| {
+            Vec3x8::new(
+                simd::from_array(a.map(|p| p.x)),
+                simd::from_array(a.map(|p| p.y)),
+                simd::from_array(a.map(|p| p.z)),
+            )
+        };
+        let (ov, dv) = (v(&o), v(&d));
+        let cv = Vec3x8::splat(c.to_array());
+        let rv = simd::splat(r);
+        let away = simd::mask_bits(sphere::moves_away8(ov, dv, cv, rv));
+        let pre = sphere::SphereRay8::new(dv);
+        for formula in FORMULAS {
+            let (t8, valid8) = sphere::sphere_t8::<true>(ov, dv, &pre, cv, rv, formula);
+            let (t, valid) = sphere::sphere_t8::<false>(ov, dv, &pre, cv, rv, formula);
+            let cand = simd::mask_bits(simd::and(valid, simd::gt(t, simd::splat(0.0))));
+            let cand8 = simd::mask_bits(simd::and(valid8, simd::gt(t8, simd::splat(0.0))));
+            assert_eq!(
+                cand, cand8,
+                "{formula:?}: the early exit changed a candidate"
+            );
+            for lane in 0..LANES {
+                let bit = 1 << lane;
+                assert!(
+                    away & bit == 0 || cand & bit == 0,
+                    "{formula:?}: lane {lane} was skipped but hits: origin {:?}, dir {:?}, \
+                     sphere {c:?} r {r}, t = {}",
+                    o[lane],
+                    d[lane],
+                    simd::to_array(t)[lane]
+                );
+                admitted += (away & bit != 0) as usize;
+                declined_hits += (away & bit == 0 && cand & bit != 0) as usize;
+            }
+        }
+    }
+    // Not vacuous: most lanes are admitted, and some declined ones (inside by an ulp, or on
+    // the surface) do hit the sphere, which a looser predicate would have skipped.
+    assert!(admitted > PACKETS * LANES, "admitted {admitted}");
+    assert!(declined_hits > 0, "no declined lane hit its sphere");
+}
+
 #[test]
 fn hit_beyond_tmax_is_not_reported() {
     let s = unit_sphere();
