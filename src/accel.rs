@@ -96,6 +96,18 @@ pub struct Accel {
 /// neighbourhoods for little octant gain. With the sphere grid it did not pay either: dense
 /// field 1M, 2 threads, four alternating rounds, frame medians 125.8/95.6/121.5/102.5 →
 /// 122.4/118.3/105.0/105.7 ms, bounce 1 26.4–34.9 → 28.6–38.6 ms.
+///
+/// Nor would a better key (2026-12-23, a simulation, not built): with every reflection ray's
+/// walk length logged (dense field 1M, one frame: 3.67 cells per bounce-1 ray, 4.68 deeper,
+/// geometrically distributed, one ray in five longer than 5 cells), each wave re-ordered and
+/// cut into packets of 8 as the renderer cuts it, the packet steps summed (the step count of a
+/// packet is its longest lane's): octant 0.962 of the steps as traced (bounce 1) and 0.982
+/// (deeper); the direction's y 0.892 / 0.953; the origin's height 0.915 / 0.948; both (y
+/// quantized to quarters, then height) 0.853 / 0.898; and sorted by the true walk lengths, which
+/// no key knows beforehand, 0.543 / 0.489. The best correlation of a ray's walk length with any
+/// of these terms was −0.49 (direction y). A counting sort of a tile's ~126 bounce-1 rays (ten
+/// words each) costs about what 15% of its ~134 packet steps do, and it breaks up the pixel
+/// order's neighbourhoods as the octant sort did.
 pub const SORT_WAVES: bool = false;
 
 /// The default `single_ray_max_lanes`: 0, packets are always traced as packets.
