@@ -485,15 +485,18 @@ impl Accel {
     /// The closest hits of the packet's active lanes; inactive lanes keep `tmax` and `MISS`.
     #[inline]
     pub fn closest8(&self, p: &RayPacket8, stats: &mut QueryStats) -> Hit8 {
-        self.closest8_with_record(p, stats).0
+        self.closest8_with_record(p, false, stats).0
     }
 
     /// `closest8`, and the hit spheres' records where the sphere grid answered (see
-    /// `SphereRecord8`; measured in `render::packet::Ctx::surface`).
+    /// `SphereRecord8`; measured in `render::packet::Ctx::surface`). `from_surfaces`: the rays
+    /// start on surfaces, as reflection rays do (a hint for the grid walk's first step, see
+    /// `grid::SphereGrid::closest8`; the hits are the same either way).
     #[inline]
     pub fn closest8_with_record(
         &self,
         p: &RayPacket8,
+        from_surfaces: bool,
         stats: &mut QueryStats,
     ) -> (Hit8, SphereRecord8) {
         let mut hit = Hit8::miss(p.tmax);
@@ -504,7 +507,8 @@ impl Accel {
         let grid = self.sphere_grid.as_ref().filter(|g| g.accepts(p));
         match (&self.sphere_bvh, grid) {
             (_, Some(grid)) => {
-                stats.closest.cells += grid.closest8(p, &pre, spheres, formula, &mut hit, &mut rec);
+                stats.closest.cells +=
+                    grid.closest8(p, &pre, spheres, formula, from_surfaces, &mut hit, &mut rec);
             }
             (Some(bvh), None) => {
                 let slab = SlabRay8::new(p.origin, p.dir, &self.kernels);
@@ -621,7 +625,7 @@ impl Accel {
     /// Results are identical either way (same kernels, same closest hit).
     #[inline]
     pub fn closest8_adaptive(&self, p: &RayPacket8, stats: &mut QueryStats) -> Hit8 {
-        self.closest8_adaptive_with_record(p, stats).0
+        self.closest8_adaptive_with_record(p, false, stats).0
     }
 
     /// `closest8_adaptive` with the records of `closest8_with_record` (none for a packet traced
@@ -630,11 +634,12 @@ impl Accel {
     pub fn closest8_adaptive_with_record(
         &self,
         p: &RayPacket8,
+        from_surfaces: bool,
         stats: &mut QueryStats,
     ) -> (Hit8, SphereRecord8) {
         let bits = simd::mask_bits(p.active);
         if bits.count_ones() > self.single_ray_max_lanes {
-            return self.closest8_with_record(p, stats);
+            return self.closest8_with_record(p, from_surfaces, stats);
         }
         let mut t = simd::to_array(p.tmax);
         let mut prim = simd::u_to_array(simd::u_splat(crate::scene::prim_id::MISS));

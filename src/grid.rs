@@ -219,16 +219,18 @@ fn record_radius(word: simd::U8) -> F8 {
 /// the cell of its own sphere, 10⁻² off its surface (on the dense field 1M, 42,391 of the 44,718
 /// shadow walks that enter the grid, and 59,555 closest-hit walks, about every reflection
 /// packet's; on million_spheres, whose diffuse plane casts most shadow rays, 25,906 of 60,866).
-/// Only the first step asks: later a lane's cell holds a sphere ahead of it.
+/// Only the first step asks (later a lane's cell holds a sphere ahead of it), and the closest-hit
+/// walk only for rays that start on surfaces (`from_surfaces`): asked of primary packets too, it
+/// cost their class 1–2% on the 100k field and million_spheres (pairs as below: 1.020, 1.011).
 ///
-/// Measured (2026-12-23, AMD EPYC, in-process pairs, the skip on against off frame by frame,
-/// medians of the pair ratios, 21–31 pairs): dense field 1M, 2 threads, 0.992, 0.989, 0.983
-/// (1.011 in a first run of 15), 1 thread 0.985; dense_field_100k 0.984 (2 threads), 0.989 (1
-/// thread); million_spheres 0.989, 0.993; sphere_cube 1.012, 0.997, 0.999; mirror_hall 0.999;
-/// a camera inside a box of 250,000 spheres 1.004; a coil of 50,000 spheres 0.998. About 1% on
-/// the fields, where a secondary packet walks 3 (shadow) to 10 (deep bounces) steps; the skipped
-/// test overlaps other work, so it saves less than its instructions. Images byte-identical on
-/// the nine shipped scenes.
+/// Measured (2026-12-23, AMD EPYC, 2 threads, in-process pairs, the skip on against off frame by
+/// frame, medians of the pair ratios, 21 pairs; class times from instrumented frames): dense
+/// field 1M frame 0.990 (shadow class 0.970, bounce 1 0.988, primary 1.004), dense_field_100k
+/// 0.991 (shadow 0.979, bounce 1 0.970, deeper 0.973), million_spheres 0.985 (shadow 0.976,
+/// bounce 1 0.954); 15 pairs: sphere_cube 0.989 (shadow 0.972), a camera inside a box of
+/// 250,000 spheres 0.989, mirror_hall 1.008 and a coil of 50,000 spheres 1.006 (both within
+/// their noise). The skipped test overlaps other work, so it saves less than its instructions.
+/// Images byte-identical on the nine shipped scenes.
 #[inline(always)]
 fn leave_their_spheres(p: &RayPacket8, lanes: Mask8, c: Vec3x8, r: F8) -> bool {
     simd::none(simd::and_not(
@@ -523,7 +525,9 @@ impl SphereGrid {
     /// `hit` (which comes as `Hit8::miss(tmax)`: a lane whose id is unchanged at the end found no
     /// sphere here) exactly as the BVH walk over all spheres would, and `rec` with the hit sphere
     /// of every lane whose hit changes. Returns the cells
-    /// visited (packet steps), for the statistics.
+    /// visited (packet steps), for the statistics. `from_surfaces`: the rays start on surfaces
+    /// (reflection rays), so that the walk's first step asks whether every lane leaves its
+    /// cell's sphere (`leave_their_spheres`); a hint only, the hits are the same either way.
     ///
     /// The box check every sphere query applies to a candidate (`sphere::admits1`) is made here
     /// once per lane, on the final hit of the walk and the `rest` spheres, not on every closer
@@ -537,6 +541,7 @@ impl SphereGrid {
     /// here (primary class 28.0 → 29.4 ms: the one check is ~45 vector operations, 3% of a
     /// primary packet's 5.4 steps). With the re-walk inlined beside the first walk, the first
     /// ran slower (73.9 ms in the same run as 70.3 before).
+    #[allow(clippy::too_many_arguments)]
     #[inline]
     pub fn closest8(
         &self,
@@ -544,12 +549,13 @@ impl SphereGrid {
         pre: &SphereRay8,
         s: &Spheres,
         formula: SphereFormula,
+        from_surfaces: bool,
         hit: &mut Hit8,
         rec: &mut SphereRecord8,
     ) -> u64 {
         let start = *hit;
         self.closest8_rest::<false>(p, pre, s, formula, hit, rec);
-        let mut cells = self.closest8_walk_unchecked(p, pre, formula, hit, rec);
+        let mut cells = self.closest8_walk_unchecked(p, pre, formula, from_surfaces, hit, rec);
         let changed = simd::and_not(p.active, simd::u_eq(hit.prim, start.prim));
         let counted = sphere::admits8(p.origin, pre, rec.center, rec.radius, hit.t);
         let recheck = simd::and_not(changed, counted);
@@ -642,6 +648,7 @@ impl SphereGrid {
         p: &RayPacket8,
         pre: &SphereRay8,
         formula: SphereFormula,
+        from_surfaces: bool,
         hit: &mut Hit8,
         rec: &mut SphereRecord8,
     ) -> u64 {
@@ -654,7 +661,7 @@ impl SphereGrid {
             let [x, y, z, r_more] = simd::load_half_rows8::<0>(rows, cell_ids);
             let c = Vec3x8::new(as_f(x), as_f(y), as_f(z));
             let r = record_radius(r_more);
-            if !(cells == 1 && leave_their_spheres(p, lanes, c, r)) {
+            if !(from_surfaces && cells == 1 && leave_their_spheres(p, lanes, c, r)) {
                 let (t, valid) = sphere::sphere_t8::<false>(p.origin, p.dir, pre, c, r, formula);
                 let cand = simd::and(simd::and(lanes, valid), simd::gt(t, simd::splat(0.0)));
                 let mut closer = simd::and(cand, simd::lt(t, hit.t));

@@ -544,7 +544,9 @@ impl Ctx<'_> {
                 };
                 stats.rays[0] += bits.count_ones() as u64;
                 stats.packets[0] += 1;
-                let (hit, rec) = self.accel.closest8_with_record(&packet, &mut stats.queries);
+                let (hit, rec) =
+                    self.accel
+                        .closest8_with_record(&packet, false, &mut stats.queries);
                 self.shade8(
                     &packet,
                     (&hit, &rec),
@@ -585,9 +587,9 @@ impl Ctx<'_> {
             let (packet, weight, pixel) = buf.current.load(start);
             stats.rays[depth] += simd::mask_bits(packet.active).count_ones() as u64;
             stats.packets[depth] += 1;
-            let (hit, rec) = self
-                .accel
-                .closest8_adaptive_with_record(&packet, &mut stats.queries);
+            let (hit, rec) =
+                self.accel
+                    .closest8_adaptive_with_record(&packet, true, &mut stats.queries);
             self.shade8(
                 &packet,
                 (&hit, &rec),

@@ -1408,7 +1408,7 @@ fn equal_t_goes_to_the_lowest_sphere_id_on_the_grid() {
             ray(o, (target - o).normalize(), f32::INFINITY)
         });
         let p = RayPacket8::from_rays(&rays, 0xff);
-        let (h8, rec) = a.closest8_with_record(&p, &mut qs);
+        let (h8, rec) = a.closest8_with_record(&p, false, &mut qs);
         let materials = simd::u_to_array(rec.material);
         for (lane, r) in rays.iter().enumerate() {
             let h1 = a.closest1(r, &mut qs);
@@ -1608,6 +1608,65 @@ fn sample_pattern_is_stratified() {
     }
 }
 
+/// Hard case: rays that start on the grid's spheres, as reflection rays do, which the walk's
+/// first step lets skip the spheres they leave (`closest8_with_record` with `from_surfaces`).
+/// Each lane leaves a random sphere of the dense 100k field 10⁻² off its surface, outward into
+/// the sphere's hemisphere (the skip's case) or, in one lane in eight, inward through it or
+/// from a hair inside it (which must stop the skip for the whole packet, and hit the sphere's
+/// far side). Every lane's hit must be the scalar walk's, bit for bit, with and without the hint.
+#[test]
+fn rays_leaving_grid_spheres_hit_what_the_scalar_walk_hits() {
+    let accel = shipped("dense_field_100k.toml");
+    assert!(accel.sphere_grid.is_some(), "a grid");
+    let s = &accel.scene.spheres;
+    let mut rng = Rng::new(0x0ff5_e7ed);
+    let mut qs = QueryStats::default();
+    let (mut hits, mut own) = (0usize, 0usize);
+    for _ in 0..3000 {
+        let rays: [Ray1<f32>; LANES] = std::array::from_fn(|_| {
+            let i = loop {
+                let i = rng.below(s.len());
+                if s.r[i] < 1.0 {
+                    break i; // a field sphere, not the ground
+                }
+            };
+            let c = Vec3A::new(s.cx[i], s.cy[i], s.cz[i]);
+            let n = rng.direction();
+            let d = rng.direction();
+            let out = if d.dot(n) < 0.0 { -d } else { d };
+            match rng.below(8) {
+                0 => ray(c + n * (s.r[i] * (1.0 - 1.0e-6)), out, f32::INFINITY),
+                1 => ray(c + n * (s.r[i] + 1.0e-2), -n, f32::INFINITY),
+                _ => ray(c + n * (s.r[i] + 1.0e-2), out, f32::INFINITY),
+            }
+        });
+        let p = RayPacket8::from_rays(&rays, 0xff);
+        let (hinted, _) = accel.closest8_with_record(&p, true, &mut qs);
+        let plain = accel.closest8(&p, &mut qs);
+        for (lane, r) in rays.iter().enumerate() {
+            let h1 = accel.closest1(r, &mut qs);
+            for (what, h) in [("hinted", hinted.lane(lane)), ("plain", plain.lane(lane))] {
+                assert_eq!(
+                    (h.prim, h.t.to_bits()),
+                    (h1.prim, h1.t.to_bits()),
+                    "{what} closest8 differs from closest1 for {}",
+                    describe_ray(r)
+                );
+            }
+            hits += h1.is_hit() as usize;
+            let leaves = |i: usize| {
+                let c = Vec3A::new(s.cx[i], s.cy[i], s.cz[i]);
+                (r.origin - c).length() < s.r[i]
+            };
+            own += (h1.is_hit() && leaves(h1.prim as usize)) as usize;
+        }
+    }
+    // Not vacuous: most rays hit a neighbour or the ground, and the ones from inside hit their
+    // own sphere's far side.
+    assert!(hits > 3000 * LANES / 2, "hits {hits}");
+    assert!(own > 3000 * LANES / 16, "far-side hits {own}");
+}
+
 /// The sphere records the grid walk hands to shading (`closest8_with_record`) must be the hit
 /// sphere's own centre, radius and material, exactly as the scene holds them, on every lane that
 /// claims one; and no lane whose hit is not a sphere may claim one. Hard case: on sphere_cube a
@@ -1634,7 +1693,7 @@ fn grid_sphere_records_are_the_hit_spheres_data() {
             });
             let p = RayPacket8::from_rays(&rays, 0xff);
             let mut qs = QueryStats::default();
-            let (hit, rec) = accel.closest8_with_record(&p, &mut qs);
+            let (hit, rec) = accel.closest8_with_record(&p, true, &mut qs);
             assert_eq!(
                 simd::u_to_array(hit.prim),
                 simd::u_to_array(accel.closest8(&p, &mut qs).prim)
