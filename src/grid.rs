@@ -213,9 +213,9 @@ fn record_radius(word: simd::U8) -> F8 {
     wide::bytemuck::cast::<simd::U8, F8>(word & simd::u_splat(!RADIUS_MORE))
 }
 
-/// Whether every busy lane starts outside its cell's inline sphere `(c, r)` and moves away from
-/// it (`sphere::moves_away8`): then no lane can hit that sphere, and a walk's first step skips
-/// its test. That is the common first step of a shadow or reflection packet: each lane starts in
+/// Whether every busy lane starts outside the sphere `(c, r)` and moves away from it
+/// (`sphere::moves_away8`): then no lane can hit it, and its test is skipped: a cell's inline
+/// sphere on a walk's first step, or a ground (`SphereGrid::ground_radius`) for shadow rays. That is the common first step of a shadow or reflection packet: each lane starts in
 /// the cell of its own sphere, 10⁻² off its surface (on the dense field 1M, 42,391 of the 44,718
 /// shadow walks that enter the grid, and 59,555 closest-hit walks, about every reflection
 /// packet's; on million_spheres, whose diffuse plane casts most shadow rays, 25,906 of 60,866).
@@ -267,6 +267,10 @@ pub struct SphereGrid {
     pub rest: Vec<u32>,
     /// Rays whose origin has a coordinate beyond this magnitude take the BVH.
     pub safe_radius: f32,
+    /// A `rest` sphere of a larger radius is a ground under the grid (larger than the grid's
+    /// box: the sum of its sides), which `occluded8_rest` lets a packet skip when every lane
+    /// leaves it.
+    pub ground_radius: f32,
 }
 
 impl SphereGrid {
@@ -489,6 +493,7 @@ impl SphereGrid {
             occupied,
             rest,
             safe_radius,
+            ground_radius: (0..3).map(|k| bounds.max[k] - bounds.min[k]).sum(),
         })
     }
 
@@ -1213,7 +1218,9 @@ impl SphereGrid {
     /// medians of 5: 216.2/206.7/200.2/222.2/212.5 → 207.3/204.1/214.0/204.3/205.5 ms, shadow
     /// class median 27.2 → 26.6 ms; 1 thread, five rounds: shadow class median 52.6 → 52.3 ms,
     /// bounce 2 35.5 → 38.1 ms (there the packets mix directions and the check rarely pays).
-    /// The profile had put the ground sphere's f64 path at ~0.3% of the frame.
+    /// The profile had put the ground sphere's f64 path at ~0.3% of the frame. (Measured again
+    /// in in-process pairs on 2026-12-23, the skip pays for shadow rays and a ground: kept in
+    /// `occluded8_rest`, see there.)
     #[inline]
     fn closest8_rest<const CHECKED: bool>(
         &self,
@@ -1237,6 +1244,19 @@ impl SphereGrid {
 
     /// The packet's active lanes that a `rest` sphere blocks (the part of `occluded8` beside
     /// the walk).
+    ///
+    /// A ground (`ground_radius`) that every active lane leaves (`leave_their_spheres`: the
+    /// packet's shadow rays start above it and head up to a light above it) is skipped: its
+    /// test, which takes the f64 form of `c` for every lane near its surface, cannot block them.
+    /// Measured (2026-12-23, AMD EPYC, 2 threads, in-process pairs, shadow class time from
+    /// instrumented frames, new / without): dense field 1M 0.950, 0.946 and 0.948 (frame 0.996,
+    /// 0.985, 0.995), dense_field_100k 0.948. Asked of every `rest` sphere it cost where none is
+    /// a ground and few packets leave one: 50,000 small spheres with 8 large ones beside the
+    /// grid, shadow class 1.033, frame 1.042; sphere_cube (3) 1.012; asked only of a ground,
+    /// 0.994 and 0.999 there. (In 2026-12-21's cross-binary rounds the same skip, of every
+    /// `rest` sphere, had looked no faster: see `closest8_rest`.) For reflection rays in
+    /// `closest8_rest`, whose packets mix rays going up and down, it measured 1.000 / 0.994
+    /// (bounce 1) and 1.013 / 1.001 (deeper) on the two dense fields: not kept.
     #[inline]
     fn occluded8_rest(
         &self,
@@ -1251,6 +1271,10 @@ impl SphereGrid {
                 active: simd::and_not(p.active, blocked),
                 ..*p
             };
+            let (c, r) = (Vec3x8::splat(s.center(i as usize)), s.r[i as usize]);
+            if r > self.ground_radius && leave_their_spheres(&q, q.active, c, simd::splat(r)) {
+                continue;
+            }
             blocked = simd::or(
                 blocked,
                 sphere::occluded8_pre(&q, pre, s, i as usize, formula),
