@@ -214,12 +214,13 @@ fn record_radius(word: simd::U8) -> F8 {
 }
 
 /// Whether every busy lane starts outside the sphere `(c, r)` and moves away from it
-/// (`sphere::moves_away8`): then no lane can hit it, and its test is skipped: a cell's inline
-/// sphere on a walk's first step, or a ground (`SphereGrid::ground_radius`) for shadow rays. That is the common first step of a shadow or reflection packet: each lane starts in
-/// the cell of its own sphere, 10⁻² off its surface (on the dense field 1M, 42,391 of the 44,718
-/// shadow walks that enter the grid, and 59,555 closest-hit walks, about every reflection
-/// packet's; on million_spheres, whose diffuse plane casts most shadow rays, 25,906 of 60,866).
-/// Only the first step asks (later a lane's cell holds a sphere ahead of it), and the closest-hit
+/// (`sphere::moves_away8`): then no lane can hit it, and its test is skipped. It is asked of a
+/// cell's inline sphere on a walk's first step, and for shadow rays of a ground
+/// (`SphereGrid::ground_radius`, see `occluded8_rest`). The first step of a shadow or
+/// reflection packet is the common case: each lane starts in the cell of its own sphere, 10⁻²
+/// off its surface (on the dense field 1M, 42,391 of the 44,718 shadow walks that enter the
+/// grid, and 59,555 closest-hit walks, about every reflection packet's; on million_spheres,
+/// whose diffuse plane casts most shadow rays, 25,906 of 60,866). Only the first step asks (later a lane's cell holds a sphere ahead of it), and the closest-hit
 /// walk only for rays that start on surfaces (`from_surfaces`): asked of primary packets too, it
 /// cost their class 1–2% on the 100k field and million_spheres (pairs as below: 1.020, 1.011).
 ///
