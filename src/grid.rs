@@ -547,6 +547,15 @@ impl SphereGrid {
     /// here (primary class 28.0 → 29.4 ms: the one check is ~45 vector operations, 3% of a
     /// primary packet's 5.4 steps). With the re-walk inlined beside the first walk, the first
     /// ran slower (73.9 ms in the same run as 70.3 before).
+    ///
+    /// A ground (`is_ground`: the dense field's r = 10⁴ sphere under the grid) is tested after
+    /// the walk, and only on the lanes that can still reach it (`closest8_grounds_reached`); the
+    /// other `rest` spheres before it, as their hits may end a walk early. Exact too: a lane's
+    /// ground candidate at `t ≤ hit.t` counts only if the ray enters the ground's box by
+    /// `reach(t) ≤ reach(hit.t)`, the very check `admits8` makes, so a lane that does not enter it
+    /// by `reach(hit.t)` has no candidate there that could count, and the final hit, when it is
+    /// admitted, is still the nearest admitted one. (Tested before the walk, the ground bounds
+    /// it, but under the dense field the walk leaves the grid's box before it meets the ground.)
     #[allow(clippy::too_many_arguments)]
     #[inline]
     pub fn closest8(
@@ -562,6 +571,7 @@ impl SphereGrid {
         let start = *hit;
         self.closest8_rest::<false>(p, pre, s, formula, hit, rec);
         let mut cells = self.closest8_walk_unchecked(p, pre, formula, from_surfaces, hit, rec);
+        self.closest8_grounds_reached(p, pre, s, formula, hit, rec);
         let changed = simd::and_not(p.active, simd::u_eq(hit.prim, start.prim));
         let counted = sphere::admits8(p.origin, pre, rec.center, rec.radius, hit.t);
         let recheck = simd::and_not(changed, counted);
@@ -1208,7 +1218,9 @@ impl SphereGrid {
     }
 
     /// The `rest` spheres' closest hits for the packet (the part of `closest8` beside the walk),
-    /// with their records; each closer candidate put to the box check when `CHECKED`.
+    /// with their records; each closer candidate put to the box check when `CHECKED`. Unchecked
+    /// (before `closest8`'s walk) it leaves the grounds to `closest8_grounds_reached`, after the
+    /// walk; the checked re-walk of `closest8_recheck` tests them all here.
     ///
     /// Measured and not kept (2026-12-21): skipping a `rest` sphere that every active lane
     /// moves away from (here and in `occluded8_rest`). Exact by a padded test: `b = −f·d < 0`
@@ -1234,11 +1246,69 @@ impl SphereGrid {
     ) {
         for &i in &self.rest {
             let i = i as usize;
+            if !CHECKED && self.is_ground(s, i) {
+                continue;
+            }
             sphere::intersect8_pre_checked::<CHECKED>(p, pre, s, i, formula, hit);
             let won = simd::and(p.active, simd::u_eq(hit.prim, simd::u_splat(i as u32)));
             if simd::any(won) {
                 let c = Vec3x8::splat(s.center(i));
                 rec.set(won, c, simd::splat(s.r[i]), simd::u_splat(s.material[i]));
+            }
+        }
+    }
+
+    /// Whether `rest` sphere `i` is a ground: larger than the grid's box (`ground_radius`).
+    #[inline]
+    fn is_ground(&self, s: &Spheres, i: usize) -> bool {
+        s.r[i] > self.ground_radius
+    }
+
+    /// The grounds' closest hits after `closest8`'s walk, with their records, on the lanes whose
+    /// ray enters the ground's box by `reach(hit.t)` (`admits8` at the walk's hit: no other lane
+    /// can have a candidate there that counts, see `closest8`).
+    ///
+    /// Why after the walk: a packet whose lanes all hit the field before the ground's box, or
+    /// miss the box (the sky), then skips the ground's test, which takes the f64 form of `c`
+    /// near its surface (every ray of the dense field is within its cancellation range:
+    /// `|c| < NORM_CANCELLATION · f·f`). Under the dense field the walk leaves the grid's box
+    /// before it meets the ground, so it takes no more steps without the ground's bound.
+    /// Measured (2026-12-23, AMD EPYC, in-process pairs, medians of the pair ratios, new / the
+    /// ground first): dense field 1M, 2 threads, 21 pairs each, frame 0.959, 0.956, 0.977,
+    /// 0.984, 0.996, 0.992 (1 thread, 15 pairs: 0.981, 13 of 15 faster), primary class 0.96–0.99,
+    /// bounce 1 0.96–0.99; dense_field_100k 0.976 (16 of 21) and 0.996 (9 of 15);
+    /// million_spheres (no `rest` sphere) 1.002. Every `rest` sphere tested after the walk cost
+    /// where they are not grounds, since their hits no longer end the walks early: 20 spheres of
+    /// r = 5 among 50,000 of r = 0.1 (all 20 beside the grid), frame 1.069, bounce 1 1.237; 8
+    /// of them, 1.016.
+    #[inline]
+    fn closest8_grounds_reached(
+        &self,
+        p: &RayPacket8,
+        pre: &SphereRay8,
+        s: &Spheres,
+        formula: SphereFormula,
+        hit: &mut Hit8,
+        rec: &mut SphereRecord8,
+    ) {
+        for &i in &self.rest {
+            let i = i as usize;
+            if !self.is_ground(s, i) {
+                continue;
+            }
+            let (c, r) = (Vec3x8::splat(s.center(i)), simd::splat(s.r[i]));
+            let reach = simd::and(p.active, sphere::admits8(p.origin, pre, c, r, hit.t));
+            if simd::none(reach) {
+                continue;
+            }
+            let q = RayPacket8 {
+                active: reach,
+                ..*p
+            };
+            sphere::intersect8_pre_checked::<false>(&q, pre, s, i, formula, hit);
+            let won = simd::and(reach, simd::u_eq(hit.prim, simd::u_splat(i as u32)));
+            if simd::any(won) {
+                rec.set(won, c, r, simd::u_splat(s.material[i]));
             }
         }
     }
@@ -1273,7 +1343,8 @@ impl SphereGrid {
                 ..*p
             };
             let (c, r) = (Vec3x8::splat(s.center(i as usize)), s.r[i as usize]);
-            if r > self.ground_radius && leave_their_spheres(&q, q.active, c, simd::splat(r)) {
+            if self.is_ground(s, i as usize) && leave_their_spheres(&q, q.active, c, simd::splat(r))
+            {
                 continue;
             }
             blocked = simd::or(

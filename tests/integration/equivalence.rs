@@ -1667,6 +1667,92 @@ fn rays_leaving_grid_spheres_hit_what_the_scalar_walk_hits() {
     assert!(own > 3000 * LANES / 16, "far-side hits {own}");
 }
 
+/// Hard case: a ground that the closest-hit walk does not bound. `SphereGrid::closest8` tests a
+/// ground (a `rest` sphere larger than the grid's box) after the walk, and only on the lanes
+/// whose ray enters the ground's box by the walk's hit; here the dense 100k field's ground is
+/// raised by 0.8, so that the bottom layer's spheres sink into it, and rays from above the field
+/// come down steeply beside them: the walk finds a sunk sphere's hidden part behind the ground
+/// surface, and the ground must still win. Other rays hit the spheres' visible parts, with the
+/// ground below (skipped on their lanes). Every lane's hit must be the scalar walk's, bit for bit.
+#[test]
+fn a_ground_tested_after_the_walk_still_wins_where_it_is_nearer() {
+    let mut scene = crate::common::shipped_scene("dense_field_100k.toml", 64, 36);
+    let is_ground = |s: &Spheres, i: usize| s.r[i] > 1000.0;
+    let ground = (0..scene.spheres.len())
+        .find(|&i| is_ground(&scene.spheres, i))
+        .expect("the ground sphere");
+    scene.spheres.cy[ground] += 0.8;
+    let accel = accel(scene);
+    let g = accel.sphere_grid.as_ref().expect("a grid");
+    let s = &accel.scene.spheres;
+    let ground = (0..s.len()).find(|&i| is_ground(s, i)).expect("the ground");
+    assert_eq!(g.rest, vec![ground as u32], "the ground beside the grid");
+    // The same field without the ground (shrunk to a speck far below), for what lies behind it.
+    let mut scene = accel.scene.clone();
+    scene.spheres.cy[ground] = -1.0e5;
+    scene.spheres.r[ground] = 1.0;
+    let no_ground = bvh_only(scene);
+    let mut rng = Rng::new(0x5c0f_f1e5);
+    let mut qs = QueryStats::default();
+    let (mut ground_hits, mut sunk_behind, mut sphere_hits) = (0usize, 0usize, 0usize);
+    for _ in 0..4000 {
+        let rays: [Ray1<f32>; LANES] = std::array::from_fn(|lane| {
+            let (i, c) = loop {
+                let i = rng.below(s.len());
+                let c = Vec3A::new(s.cx[i], s.cy[i], s.cz[i]);
+                let top = s.cy[ground] + (s.r[ground].powi(2) - c.x * c.x - c.z * c.z).sqrt();
+                if s.r[i] < 1.0 && c.y < top - 0.5 * s.r[i] {
+                    break (i, c); // a sphere of the bottom layer, sunk past its centre
+                }
+            };
+            let a = rng.unit() * std::f32::consts::TAU;
+            let (aim, tilt) = if lane % 2 == 0 {
+                // Just inside its equator, which the ground hides from above: ground, then it.
+                let rho = s.r[i] * (0.9 + 0.09 * rng.unit());
+                (c + Vec3A::new(a.cos(), 0.0, a.sin()) * rho, 0.3)
+            } else {
+                // Anywhere near it, from a slant: its cap, its neighbours or the ground.
+                let rho = s.r[i] * 1.5 * rng.unit();
+                (c + Vec3A::new(a.cos(), 0.0, a.sin()) * rho, 3.0)
+            };
+            let o = Vec3A::new(
+                aim.x + (rng.unit() - 0.5) * tilt,
+                12.0,
+                aim.z + (rng.unit() - 0.5) * tilt,
+            );
+            ray(o, (aim - o).normalize(), f32::INFINITY)
+        });
+        let p = RayPacket8::from_rays(&rays, 0xff);
+        let (hinted, _) = accel.closest8_with_record(&p, true, &mut qs);
+        let plain = accel.closest8(&p, &mut qs);
+        for (lane, r) in rays.iter().enumerate() {
+            let h1 = accel.closest1(r, &mut qs);
+            for (what, h) in [("hinted", hinted.lane(lane)), ("plain", plain.lane(lane))] {
+                assert_eq!(
+                    (h.prim, h.t.to_bits()),
+                    (h1.prim, h1.t.to_bits()),
+                    "{what} closest8 differs from closest1 for {}",
+                    describe_ray(r)
+                );
+            }
+            if h1.prim == ground as u32 {
+                ground_hits += 1;
+                let behind = no_ground.closest1(r, &mut qs);
+                sunk_behind += (behind.is_hit() && behind.t < 20.0) as usize;
+            } else {
+                sphere_hits += h1.is_hit() as usize;
+            }
+        }
+    }
+    // Not vacuous: many ground hits have a sunk sphere right behind them, which the walk finds
+    // first, and many rays hit a sphere with the ground below them.
+    assert!(
+        sunk_behind > 4000 * LANES / 20,
+        "sunk behind {sunk_behind} of {ground_hits}"
+    );
+    assert!(sphere_hits > 4000 * LANES / 4, "sphere hits {sphere_hits}");
+}
+
 /// The sphere records the grid walk hands to shading (`closest8_with_record`) must be the hit
 /// sphere's own centre, radius and material, exactly as the scene holds them, on every lane that
 /// claims one; and no lane whose hit is not a sphere may claim one. Hard case: on sphere_cube a
