@@ -95,6 +95,43 @@ struct Ctx<'a> {
     height: usize,
     /// Time each wave and the shadow queries (for `bench`; off in a plain render).
     timing: bool,
+    /// The scene's materials as one-vector tables, when there are at most 8 of them.
+    materials8: Option<MaterialTable8>,
+}
+
+/// A scene's materials (at most 8) as lookup tables of one vector per word, lane `i` holding
+/// material `i`'s: a packet's colours and mirror flags are then one permute per word
+/// (`simd::lookup8`), not a load per lane and word from the material list, whose stores into
+/// per-lane arrays and reloads as vectors the profile had at a sixth of `shade8`'s samples.
+/// Measured (2026-12-23, AMD EPYC, 2 threads, in-process pairs, medians of the pair ratios, new
+/// / the per-lane loads, frame): dense field 1M 0.967 and 0.985 (21 pairs; 16 and 12 faster;
+/// primary class 0.966, 0.973), 1 thread 0.978 (15); dense_field_100k 0.967 (14 of 15);
+/// million_spheres 0.985 (21); sphere_cube 0.964 (13 of 15); mirror_hall 0.918 (15 of 15).
+/// Images byte-identical on the shipped scenes.
+struct MaterialTable8 {
+    color: [F8; 3],
+    /// All bits set in a mirror's lane (a mask once looked up).
+    mirror: F8,
+}
+
+impl MaterialTable8 {
+    fn new(materials: &[crate::scene::Material]) -> Option<MaterialTable8> {
+        if materials.len() > LANES {
+            return None;
+        }
+        let word = |f: &dyn Fn(&crate::scene::Material) -> f32| {
+            simd::from_array(std::array::from_fn(|i| materials.get(i).map_or(0.0, f)))
+        };
+        let mirror_bits = materials
+            .iter()
+            .enumerate()
+            .filter(|(_, m)| m.kind == MaterialKind::Mirror)
+            .fold(0u32, |bits, (i, _)| bits | 1 << i);
+        Some(MaterialTable8 {
+            color: [0, 1, 2].map(|k| word(&|m| m.color[k])),
+            mirror: simd::mask_from_bits(mirror_bits),
+        })
+    }
 }
 
 /// Per-lane surface data gathered from the hit primitives.
@@ -282,14 +319,27 @@ impl Ctx<'_> {
             plane_n[lane] = [pl.nx[i], pl.ny[i], pl.nz[i]];
             plane_scale[lane] = pl.d[i].abs();
         });
-        let mut color = [[0.0f32; 3]; LANES];
-        let mut mirror_bits = 0u32;
-        simd::for_each_lane(hit_bits, |lane| {
-            let m = &materials[material[lane] as usize];
-            color[lane] = m.color;
-            // Without a branch: half the field's spheres are mirrors, in no pattern.
-            mirror_bits |= ((m.kind == MaterialKind::Mirror) as u32) << lane;
-        });
+        let (color, mirror) = if let Some(table) = &self.materials8 {
+            let ids = simd::U8::from(material);
+            // Lanes without a hit keep colour 0 and no mirror, as the per-lane loads left them.
+            let hit = simd::mask_from_bits(hit_bits);
+            let zero = simd::splat(0.0);
+            let color = table
+                .color
+                .map(|word| simd::select(hit, simd::lookup8(word, ids), zero));
+            let mirror = simd::and(hit, simd::lookup8(table.mirror, ids));
+            (Vec3x8::new(color[0], color[1], color[2]), mirror)
+        } else {
+            let mut color = [[0.0f32; 3]; LANES];
+            let mut mirror_bits = 0u32;
+            simd::for_each_lane(hit_bits, |lane| {
+                let m = &materials[material[lane] as usize];
+                color[lane] = m.color;
+                // Without a branch: half the field's spheres are mirrors, in no pattern.
+                mirror_bits |= ((m.kind == MaterialKind::Mirror) as u32) << lane;
+            });
+            (Vec3x8::from_lanes(color), simd::mask_from_bits(mirror_bits))
+        };
         let (mut point, mut normal) =
             crate::geometry::sphere::surface8(p, c, r, hit.t, self.accel.kernels.sphere_formula);
         let sphere_scale = simd::max(simd::max(simd::max(c.x.abs(), c.y.abs()), c.z.abs()), r);
@@ -306,8 +356,8 @@ impl Ctx<'_> {
             normal,
             geo: normal,
             scale: offset::point_scale8(p.origin, p.dir, hit.t, scale),
-            color: Vec3x8::from_lanes(color),
-            mirror: simd::mask_from_bits(mirror_bits),
+            color,
+            mirror,
         }
     }
 
@@ -651,6 +701,7 @@ pub fn render_with(
         width: cam.width as usize,
         height: cam.height as usize,
         timing,
+        materials8: MaterialTable8::new(&accel.scene.materials),
     };
     let mut fb = Framebuffer::new(cam.width, cam.height);
     let stats = fb

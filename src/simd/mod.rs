@@ -541,6 +541,24 @@ pub fn f_to_u(x: F8) -> U8 {
     x.fast_trunc_int().cast_unsigned()
 }
 
+/// `table[idx[i]]` for every lane, for indices below 8: one permute where AVX2 is enabled (a
+/// lookup in a table that fits in one vector, such as a scene's materials). An index of 8 or
+/// more reads `table[idx % 8]` (the permute uses its low three bits).
+#[inline]
+pub fn lookup8(table: F8, idx: U8) -> F8 {
+    #[cfg(all(target_arch = "x86_64", target_feature = "avx2"))]
+    {
+        use std::arch::x86_64::{__m256i, _mm256_permutevar8x32_ps};
+        // SAFETY: AVX2 is enabled for this build; the permute reads no memory.
+        F8::from(unsafe { _mm256_permutevar8x32_ps(table.into(), __m256i::from(idx)) })
+    }
+    #[cfg(not(all(target_arch = "x86_64", target_feature = "avx2")))]
+    {
+        let (t, i) = (table.to_array(), idx.to_array());
+        F8::new(std::array::from_fn(|lane| t[i[lane] as usize % LANES]))
+    }
+}
+
 /// `src[idx[i]]` for every lane: one gather instruction where AVX2 is enabled. Indices past the
 /// end are clamped to the last element, so the load is always in bounds (callers pass valid
 /// indices; the clamp only makes this function sound for any input). `src` must not be empty.

@@ -786,6 +786,49 @@ fn packet_image_and_ray_counts_match_f32_reference_on_every_shipped_scene() {
     }
 }
 
+/// The packet path looks a packet's colours and mirror flags up in one-vector tables when the
+/// scene has at most 8 materials, and per lane from the material list beyond that; every shipped
+/// scene has 8 or fewer. Here the random scene with 8 materials (the tables' edge) and with 12
+/// (the list), every material on some spheres and the last two on the planes, half of them
+/// mirrors: the packet image must be the f32 reference's, bit for bit.
+#[test]
+fn packet_image_matches_reference_with_eight_materials_and_with_more() {
+    for count in [8usize, 12] {
+        let mut scene = random_sphere_scene(1500, 0x3a7e_0000 + count as u64, true);
+        scene.materials = (0..count)
+            .map(|i| Material {
+                kind: if i % 2 == 0 {
+                    MaterialKind::Mirror
+                } else {
+                    MaterialKind::Diffuse
+                },
+                color: [0.3 + 0.05 * i as f32, 0.9 - 0.04 * i as f32, 0.5],
+            })
+            .collect();
+        let s = &mut scene.spheres;
+        for i in 0..s.len() {
+            s.material[i] = ((i * 7) % count) as u32;
+        }
+        scene.planes.material = vec![count as u32 - 1, count as u32 - 2];
+        let a = accel(scene);
+        let (fp, sp) = render::render(&a, Mode::Packet, &|| {});
+        let (fr, _) = render::render(&a, Mode::Reference, &|| {});
+        let e = metrics::compare(&fp, &fr);
+        assert_eq!(
+            (e.max_abs, e.non_finite),
+            (0.0, 0),
+            "{count} materials; {}",
+            first_differing_pixel(&fp, &fr, ("packet", "f32 reference"))
+        );
+        // Not vacuous: the mirrors reflect.
+        assert!(
+            sp.rays[1] > 500,
+            "{count} materials: {} reflection rays",
+            sp.rays[1]
+        );
+    }
+}
+
 /// `scenes/stability/` holds the hard numerical cases, which exist to show f32 error (and one
 /// known bug); they take part in every packet-versus-f32 and BVH test, but not in the f32-versus-
 /// f64 bounds, which `tests/integration/stability.rs` checks case by case.

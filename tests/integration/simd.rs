@@ -259,6 +259,31 @@ fn comparisons_match_scalar_and_nan_compares_false() {
 
 // ----- select ------------------------------------------------------------------------------------
 
+/// `lookup8` must give every lane `table[idx % 8]` with its bits intact (NaN payloads, -0), for
+/// every index 0..8 in every lane and for indices past 8 (which a caller may hold in lanes it
+/// ignores: the permute reads their low three bits, never memory).
+#[test]
+fn lookup8_reads_the_table_lane_of_each_index() {
+    let mut rng = Rng::new(0x1007_c8e8);
+    for _ in 0..2000 {
+        let t: [f32; LANES] = std::array::from_fn(|_| any_f32(&mut rng));
+        let idx: [u32; LANES] = std::array::from_fn(|_| match rng.next_u32() % 4 {
+            0 => rng.next_u32(),
+            _ => rng.next_u32() % 8,
+        });
+        let got = to_array(lookup8(from_array(t), U8::from(idx)));
+        for lane in 0..LANES {
+            let want = t[idx[lane] as usize % LANES];
+            assert_eq!(
+                got[lane].to_bits(),
+                want.to_bits(),
+                "lane {lane}, index {}",
+                idx[lane]
+            );
+        }
+    }
+}
+
 #[test]
 fn select_matches_scalar_and_keeps_unselected_bits() {
     let mut rng = Rng::new(3);
