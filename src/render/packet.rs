@@ -97,6 +97,39 @@ struct Ctx<'a> {
     timing: bool,
     /// The scene's materials as one-vector tables, when there are at most 8 of them.
     materials8: Option<MaterialTable8>,
+    /// The scene's planes likewise.
+    planes8: Option<PlaneTable8>,
+}
+
+/// A scene's planes (at most 8) as lookup tables of one vector per word, as `MaterialTable8`:
+/// the normal, `|d|` (the offset's scale) and the material of each plane lane by one permute
+/// per word, instead of five loads and stores per plane lane. Measured (2026-12-23, AMD EPYC,
+/// 2 threads, in-process pairs, medians of the pair ratios, new / the per-lane loads, frame):
+/// mirror_hall (3 planes) 0.859 (15 of 15 faster); sphere_cube (1) 0.959 (17 of 21; primary
+/// class 0.924, 21 of 21); million_spheres (1) 0.964 and 0.987 (21 pairs each); the dense
+/// field (none) 0.996. Images byte-identical on the shipped scenes.
+struct PlaneTable8 {
+    normal: [F8; 3],
+    scale: F8,
+    /// The material indices, as the bits of the lanes.
+    material: F8,
+}
+
+impl PlaneTable8 {
+    fn new(pl: &crate::scene::Planes) -> Option<PlaneTable8> {
+        if pl.len() > LANES {
+            return None;
+        }
+        let word =
+            |v: &[f32]| simd::from_array(std::array::from_fn(|i| v.get(i).map_or(0.0, |x| *x)));
+        let d: Vec<f32> = pl.d.iter().map(|d| d.abs()).collect();
+        let material: Vec<f32> = pl.material.iter().map(|&m| f32::from_bits(m)).collect();
+        Some(PlaneTable8 {
+            normal: [word(&pl.nx), word(&pl.ny), word(&pl.nz)],
+            scale: word(&d),
+            material: word(&material),
+        })
+    }
 }
 
 /// A scene's materials (at most 8) as lookup tables of one vector per word, lane `i` holding
@@ -310,15 +343,37 @@ impl Ctx<'_> {
         let c = rec.center;
         // Lanes without a sphere hold no record: r = 1 keeps their (unused) values finite.
         let r = simd::select(spheres, rec.radius, simd::splat(1.0));
-        let mut material = simd::u_to_array(rec.material);
-        let mut plane_n = [[0.0f32; 3]; LANES];
-        let mut plane_scale = [0.0f32; LANES];
-        simd::for_each_lane(plane_bits, |lane| {
-            let i = (prim[lane] & prim_id::INDEX_MASK) as usize;
-            material[lane] = pl.material[i];
-            plane_n[lane] = [pl.nx[i], pl.ny[i], pl.nz[i]];
-            plane_scale[lane] = pl.d[i].abs();
-        });
+        let (material, plane_n, plane_scale) = match &self.planes8 {
+            Some(table) => {
+                // Lanes that hit no plane look up plane 0 (or what their index's low bits
+                // name), which only the plane lanes' selects below use.
+                let ids = hit.prim & simd::u_splat(prim_id::INDEX_MASK);
+                let on_plane = simd::mask_from_bits(plane_bits);
+                let plane_material = wide::bytemuck::cast(simd::lookup8(table.material, ids));
+                let n = table.normal.map(|word| simd::lookup8(word, ids));
+                (
+                    simd::u_to_array(simd::select_u(on_plane, plane_material, rec.material)),
+                    Vec3x8::new(n[0], n[1], n[2]),
+                    simd::lookup8(table.scale, ids),
+                )
+            }
+            _ => {
+                let mut material = simd::u_to_array(rec.material);
+                let mut plane_n = [[0.0f32; 3]; LANES];
+                let mut plane_scale = [0.0f32; LANES];
+                simd::for_each_lane(plane_bits, |lane| {
+                    let i = (prim[lane] & prim_id::INDEX_MASK) as usize;
+                    material[lane] = pl.material[i];
+                    plane_n[lane] = [pl.nx[i], pl.ny[i], pl.nz[i]];
+                    plane_scale[lane] = pl.d[i].abs();
+                });
+                (
+                    material,
+                    Vec3x8::from_lanes(plane_n),
+                    simd::from_array(plane_scale),
+                )
+            }
+        };
         let (color, mirror) = if let Some(table) = &self.materials8 {
             let ids = simd::U8::from(material);
             // Lanes without a hit keep colour 0 and no mirror, as the per-lane loads left them.
@@ -346,10 +401,10 @@ impl Ctx<'_> {
         let mut scale = simd::select(spheres, sphere_scale, simd::splat(0.0));
         if plane_bits != 0 {
             let on_plane = simd::mask_from_bits(plane_bits);
-            let n = crate::geometry::plane::facing8(Vec3x8::from_lanes(plane_n), p.dir);
+            let n = crate::geometry::plane::facing8(plane_n, p.dir);
             normal = Vec3x8::select(on_plane, n, normal);
             point = Vec3x8::select(on_plane, p.origin + p.dir * hit.t, point);
-            scale = simd::select(on_plane, simd::from_array(plane_scale), scale);
+            scale = simd::select(on_plane, plane_scale, scale);
         }
         Surface {
             point,
@@ -702,6 +757,7 @@ pub fn render_with(
         height: cam.height as usize,
         timing,
         materials8: MaterialTable8::new(&accel.scene.materials),
+        planes8: PlaneTable8::new(&accel.scene.planes),
     };
     let mut fb = Framebuffer::new(cam.width, cam.height);
     let stats = fb

@@ -786,14 +786,15 @@ fn packet_image_and_ray_counts_match_f32_reference_on_every_shipped_scene() {
     }
 }
 
-/// The packet path looks a packet's colours and mirror flags up in one-vector tables when the
-/// scene has at most 8 materials, and per lane from the material list beyond that; every shipped
-/// scene has 8 or fewer. Here the random scene with 8 materials (the tables' edge) and with 12
-/// (the list), every material on some spheres and the last two on the planes, half of them
-/// mirrors: the packet image must be the f32 reference's, bit for bit.
+/// The packet path looks a packet's colours and mirror flags, and its plane lanes' normals,
+/// scales and materials, up in one-vector tables when the scene has at most 8 materials (8
+/// planes), and per lane from the lists beyond that; every shipped scene has 8 or fewer. Here
+/// the random scene with 8 materials and 8 planes (the tables' edge) and with 12 and 10 (the
+/// lists), every material on some spheres and planes, half of them mirrors: the packet image
+/// must be the f32 reference's, bit for bit.
 #[test]
-fn packet_image_matches_reference_with_eight_materials_and_with_more() {
-    for count in [8usize, 12] {
+fn packet_image_matches_reference_with_eight_materials_and_planes_and_with_more() {
+    for (count, planes) in [(8usize, 8usize), (12, 10)] {
         let mut scene = random_sphere_scene(1500, 0x3a7e_0000 + count as u64, true);
         scene.materials = (0..count)
             .map(|i| Material {
@@ -809,7 +810,18 @@ fn packet_image_matches_reference_with_eight_materials_and_with_more() {
         for i in 0..s.len() {
             s.material[i] = ((i * 7) % count) as u32;
         }
-        scene.planes.material = vec![count as u32 - 1, count as u32 - 2];
+        // Walls around the cloud (n·x + d = 0): beside it, beyond it and above it, a later
+        // plane nearer than the earlier ones of its direction, so that the last four are seen.
+        let walls = [
+            [1.0, 0.0, 0.0],
+            [-1.0, 0.0, 0.0],
+            [0.0, 0.0, 1.0],
+            [0.0, 1.0, 0.0],
+        ];
+        for k in scene.planes.len()..planes {
+            scene.planes.push(walls[k % 4], -(60.0 - 3.0 * k as f32), 0);
+        }
+        scene.planes.material = (0..planes).map(|k| ((k * 5 + 3) % count) as u32).collect();
         let a = accel(scene);
         let (fp, sp) = render::render(&a, Mode::Packet, &|| {});
         let (fr, _) = render::render(&a, Mode::Reference, &|| {});
@@ -817,7 +829,7 @@ fn packet_image_matches_reference_with_eight_materials_and_with_more() {
         assert_eq!(
             (e.max_abs, e.non_finite),
             (0.0, 0),
-            "{count} materials; {}",
+            "{count} materials, {planes} planes; {}",
             first_differing_pixel(&fp, &fr, ("packet", "f32 reference"))
         );
         // Not vacuous: the mirrors reflect.
