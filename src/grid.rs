@@ -11,8 +11,9 @@
 //!
 //! The grid is only an index over the spheres the `Accel` already holds (in BVH leaf order); the
 //! spheres it does not suit (`rest`: a huge ground sphere, say) are tested by brute force beside
-//! it, and `SphereGrid::build` declines scenes it does not suit at all (see `GridRule`). The
-//! BVH stays: the scalar reference and the single-ray queries walk it.
+//! it (before the closest-hit walk, or a ground after it: `closest8`), and `SphereGrid::build`
+//! declines scenes it does not suit at all (see `GridRule`). The BVH stays: the scalar
+//! reference and the single-ray queries walk it.
 //!
 //! **Exactness.** The packet path must return the reference's closest hit bit for bit. Both test
 //! spheres with lane-for-lane identical kernels and break ties at equal `t` by the lower id, so

@@ -648,6 +648,11 @@ fn max_abs8(v: Vec3x8) -> F8 {
 /// measured no clear difference: dense field 1M, 1 thread, three rounds, frame medians
 /// 171/159/158 → 158/160/153 ms; dense field 100k and million_spheres moved by more than that
 /// either way between rounds.
+///
+/// Measured and not kept (2026-12-23, AMD EPYC, 2 threads, in-process pairs, 21 each): the
+/// fallback's normal (three divisions) formed only when a lane the caller uses (a mask passed
+/// in) is not `valid`: frame 0.987 on the dense field 1M (12 of 21 faster), 1.000 on
+/// million_spheres (10 of 21), within the pairs' noise.
 #[inline]
 pub fn surface8(
     p: &RayPacket8,
