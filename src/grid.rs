@@ -1250,12 +1250,7 @@ impl SphereGrid {
             if !CHECKED && self.is_ground(s, i) {
                 continue;
             }
-            sphere::intersect8_pre_checked::<CHECKED>(p, pre, s, i, formula, hit);
-            let won = simd::and(p.active, simd::u_eq(hit.prim, simd::u_splat(i as u32)));
-            if simd::any(won) {
-                let c = Vec3x8::splat(s.center(i));
-                rec.set(won, c, simd::splat(s.r[i]), simd::u_splat(s.material[i]));
-            }
+            rest_sphere8::<CHECKED>(p, pre, s, i, formula, hit, rec);
         }
     }
 
@@ -1306,11 +1301,7 @@ impl SphereGrid {
                 active: reach,
                 ..*p
             };
-            sphere::intersect8_pre_checked::<false>(&q, pre, s, i, formula, hit);
-            let won = simd::and(reach, simd::u_eq(hit.prim, simd::u_splat(i as u32)));
-            if simd::any(won) {
-                rec.set(won, c, r, simd::u_splat(s.material[i]));
-            }
+            rest_sphere8::<false>(&q, pre, s, i, formula, hit, rec);
         }
     }
 
@@ -1354,6 +1345,26 @@ impl SphereGrid {
             );
         }
         blocked
+    }
+}
+
+/// Sphere `i`'s (a `rest` sphere's) closest hit for the packet's active lanes, and its record on
+/// the lanes it wins; each closer candidate put to the box check when `CHECKED`.
+#[inline(always)]
+fn rest_sphere8<const CHECKED: bool>(
+    p: &RayPacket8,
+    pre: &SphereRay8,
+    s: &Spheres,
+    i: usize,
+    formula: SphereFormula,
+    hit: &mut Hit8,
+    rec: &mut SphereRecord8,
+) {
+    sphere::intersect8_pre_checked::<CHECKED>(p, pre, s, i, formula, hit);
+    let won = simd::and(p.active, simd::u_eq(hit.prim, simd::u_splat(i as u32)));
+    if simd::any(won) {
+        let c = Vec3x8::splat(s.center(i));
+        rec.set(won, c, simd::splat(s.r[i]), simd::u_splat(s.material[i]));
     }
 }
 

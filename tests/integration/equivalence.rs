@@ -1663,6 +1663,30 @@ fn sample_pattern_is_stratified() {
     }
 }
 
+/// The scalar walk's hits of `rays` (one packet, every lane active), after asserting that the
+/// packet's, with and without the `from_surfaces` hint, are the same bit for bit.
+fn assert_grid_hits_match_scalar(
+    accel: &Accel,
+    rays: &[Ray1<f32>; LANES],
+    qs: &mut QueryStats,
+) -> [Hit1<f32>; LANES] {
+    let p = RayPacket8::from_rays(rays, 0xff);
+    let (hinted, _) = accel.closest8_with_record(&p, true, qs);
+    let plain = accel.closest8(&p, qs);
+    std::array::from_fn(|lane| {
+        let (r, h1) = (&rays[lane], accel.closest1(&rays[lane], qs));
+        for (what, h) in [("hinted", hinted.lane(lane)), ("plain", plain.lane(lane))] {
+            assert_eq!(
+                (h.prim, h.t.to_bits()),
+                (h1.prim, h1.t.to_bits()),
+                "{what} closest8 differs from closest1 for {}",
+                describe_ray(r)
+            );
+        }
+        h1
+    })
+}
+
 /// Hard case: rays that start on the grid's spheres, as reflection rays do, which the walk's
 /// first step lets skip the spheres they leave (`closest8_with_record` with `from_surfaces`).
 /// Each lane leaves a random sphere of the dense 100k field 10⁻² off its surface, outward into
@@ -1695,19 +1719,8 @@ fn rays_leaving_grid_spheres_hit_what_the_scalar_walk_hits() {
                 _ => ray(c + n * (s.r[i] + 1.0e-2), out, f32::INFINITY),
             }
         });
-        let p = RayPacket8::from_rays(&rays, 0xff);
-        let (hinted, _) = accel.closest8_with_record(&p, true, &mut qs);
-        let plain = accel.closest8(&p, &mut qs);
-        for (lane, r) in rays.iter().enumerate() {
-            let h1 = accel.closest1(r, &mut qs);
-            for (what, h) in [("hinted", hinted.lane(lane)), ("plain", plain.lane(lane))] {
-                assert_eq!(
-                    (h.prim, h.t.to_bits()),
-                    (h1.prim, h1.t.to_bits()),
-                    "{what} closest8 differs from closest1 for {}",
-                    describe_ray(r)
-                );
-            }
+        let scalar = assert_grid_hits_match_scalar(accel, &rays, &mut qs);
+        for (r, &h1) in rays.iter().zip(&scalar) {
             hits += h1.is_hit() as usize;
             let leaves = |i: usize| {
                 let c = Vec3A::new(s.cx[i], s.cy[i], s.cz[i]);
@@ -1777,19 +1790,8 @@ fn a_ground_tested_after_the_walk_still_wins_where_it_is_nearer() {
             );
             ray(o, (aim - o).normalize(), f32::INFINITY)
         });
-        let p = RayPacket8::from_rays(&rays, 0xff);
-        let (hinted, _) = accel.closest8_with_record(&p, true, &mut qs);
-        let plain = accel.closest8(&p, &mut qs);
-        for (lane, r) in rays.iter().enumerate() {
-            let h1 = accel.closest1(r, &mut qs);
-            for (what, h) in [("hinted", hinted.lane(lane)), ("plain", plain.lane(lane))] {
-                assert_eq!(
-                    (h.prim, h.t.to_bits()),
-                    (h1.prim, h1.t.to_bits()),
-                    "{what} closest8 differs from closest1 for {}",
-                    describe_ray(r)
-                );
-            }
+        let scalar = assert_grid_hits_match_scalar(&accel, &rays, &mut qs);
+        for (r, &h1) in rays.iter().zip(&scalar) {
             if h1.prim == ground as u32 {
                 ground_hits += 1;
                 let behind = no_ground.closest1(r, &mut qs);
