@@ -343,39 +343,45 @@ impl Ctx<'_> {
         let c = rec.center;
         // Lanes without a sphere hold no record: r = 1 keeps their (unused) values finite.
         let r = simd::select(spheres, rec.radius, simd::splat(1.0));
-        let (material, plane_n, plane_scale) = match &self.planes8 {
-            Some(table) => {
-                // Lanes that hit no plane look up plane 0 (or what their index's low bits
-                // name), which only the plane lanes' selects below use.
-                let ids = hit.prim & simd::u_splat(prim_id::INDEX_MASK);
-                let on_plane = simd::mask_from_bits(plane_bits);
-                let plane_material = wide::bytemuck::cast(simd::lookup8(table.material, ids));
-                let n = table.normal.map(|word| simd::lookup8(word, ids));
-                (
-                    simd::u_to_array(simd::select_u(on_plane, plane_material, rec.material)),
-                    Vec3x8::new(n[0], n[1], n[2]),
-                    simd::lookup8(table.scale, ids),
-                )
-            }
-            _ => {
-                let mut material = simd::u_to_array(rec.material);
-                let mut plane_n = [[0.0f32; 3]; LANES];
-                let mut plane_scale = [0.0f32; LANES];
-                simd::for_each_lane(plane_bits, |lane| {
-                    let i = (prim[lane] & prim_id::INDEX_MASK) as usize;
-                    material[lane] = pl.material[i];
-                    plane_n[lane] = [pl.nx[i], pl.ny[i], pl.nz[i]];
-                    plane_scale[lane] = pl.d[i].abs();
-                });
-                (
-                    material,
-                    Vec3x8::from_lanes(plane_n),
-                    simd::from_array(plane_scale),
-                )
-            }
-        };
+        // The plane lanes' materials, normals and scales (only where a lane hit a plane).
+        let mut material = rec.material;
+        let mut plane = None;
+        if plane_bits != 0 {
+            let on_plane = simd::mask_from_bits(plane_bits);
+            let (plane_material, n, scale) = match &self.planes8 {
+                Some(table) => {
+                    // Lanes that hit no plane look up what their index's low bits name, which
+                    // only the plane lanes' selects use.
+                    let ids = hit.prim & simd::u_splat(prim_id::INDEX_MASK);
+                    let n = table.normal.map(|word| simd::lookup8(word, ids));
+                    (
+                        wide::bytemuck::cast(simd::lookup8(table.material, ids)),
+                        Vec3x8::new(n[0], n[1], n[2]),
+                        simd::lookup8(table.scale, ids),
+                    )
+                }
+                None => {
+                    let mut material = [0u32; LANES];
+                    let mut plane_n = [[0.0f32; 3]; LANES];
+                    let mut plane_scale = [0.0f32; LANES];
+                    simd::for_each_lane(plane_bits, |lane| {
+                        let i = (prim[lane] & prim_id::INDEX_MASK) as usize;
+                        material[lane] = pl.material[i];
+                        plane_n[lane] = [pl.nx[i], pl.ny[i], pl.nz[i]];
+                        plane_scale[lane] = pl.d[i].abs();
+                    });
+                    (
+                        simd::U8::from(material),
+                        Vec3x8::from_lanes(plane_n),
+                        simd::from_array(plane_scale),
+                    )
+                }
+            };
+            material = simd::select_u(on_plane, plane_material, material);
+            plane = Some((on_plane, n, scale));
+        }
         let (color, mirror) = if let Some(table) = &self.materials8 {
-            let ids = simd::U8::from(material);
+            let ids = material;
             // Lanes without a hit keep colour 0 and no mirror, as the per-lane loads left them.
             let hit = simd::mask_from_bits(hit_bits);
             let zero = simd::splat(0.0);
@@ -387,6 +393,7 @@ impl Ctx<'_> {
         } else {
             let mut color = [[0.0f32; 3]; LANES];
             let mut mirror_bits = 0u32;
+            let material = simd::u_to_array(material);
             simd::for_each_lane(hit_bits, |lane| {
                 let m = &materials[material[lane] as usize];
                 color[lane] = m.color;
@@ -399,8 +406,7 @@ impl Ctx<'_> {
             crate::geometry::sphere::surface8(p, c, r, hit.t, self.accel.kernels.sphere_formula);
         let sphere_scale = simd::max(simd::max(simd::max(c.x.abs(), c.y.abs()), c.z.abs()), r);
         let mut scale = simd::select(spheres, sphere_scale, simd::splat(0.0));
-        if plane_bits != 0 {
-            let on_plane = simd::mask_from_bits(plane_bits);
+        if let Some((on_plane, plane_n, plane_scale)) = plane {
             let n = crate::geometry::plane::facing8(plane_n, p.dir);
             normal = Vec3x8::select(on_plane, n, normal);
             point = Vec3x8::select(on_plane, p.origin + p.dir * hit.t, point);
