@@ -12,7 +12,9 @@ pub mod stats;
 pub mod wave;
 
 use crate::accel::Accel;
+use rayon::prelude::*;
 pub use stats::Stats;
+use std::mem::MaybeUninit;
 
 /// Rows per band and the side of a packet-path tile. 16 measured faster than 8 (more reflection
 /// rays per wave, so fuller packets) and than 32 (no gain, coarser load balancing).
@@ -38,6 +40,54 @@ impl Framebuffer {
     pub fn get(&self, x: u32, y: u32) -> [f32; 3] {
         self.pixels[(y * self.width + x) as usize]
     }
+
+    /// Renders a `width`×`height` frame in bands of `TILE` rows on the rayon pool and adds up
+    /// their `Stats`: `band(scratch, index, pixels)` renders band `index` into its pixels, which
+    /// it gets zeroed; `scratch()` makes a worker's reusable buffers (rayon's `map_init`).
+    ///
+    /// Each band is zeroed by the task that renders it, not the whole frame by one `memset`
+    /// before the bands start (`Framebuffer::new`: `calloc` of a block the allocator had reused,
+    /// 11 MB at 1280×720, on one thread while the other waited; and the band's rows are then in
+    /// cache when it is traced). Measured 2026-12-24 (AMD EPYC, packet path, in-process pairs,
+    /// new / old, medians of 21 pair ratios, 2 threads): million_spheres 0.977 (faster in 21 of
+    /// 21) and 0.983 (17), dense field 1M 0.979 (15) and 0.990 (15), dense_field_100k 0.977
+    /// (18), sphere_cube 0.981 (19), mirror_hall 0.995 (16); 1 thread, million_spheres 0.990
+    /// (15 of 15).
+    pub fn render_bands<T: Send>(
+        width: u32,
+        height: u32,
+        scratch: impl Fn() -> T + Sync + Send,
+        band: impl Fn(&mut T, usize, &mut [[f32; 3]]) -> Stats + Sync + Send,
+    ) -> (Framebuffer, Stats) {
+        let n = width as usize * height as usize;
+        let mut pixels: Vec<[f32; 3]> = Vec::with_capacity(n);
+        let stats = pixels.spare_capacity_mut()[..n]
+            .par_chunks_mut(width as usize * TILE)
+            .enumerate()
+            .map_init(scratch, |s, (index, pixels)| band(s, index, zeroed(pixels)))
+            .reduce(Stats::default, |a, b| a.merge(&b));
+        // SAFETY: the chunks cover the first `n` elements of the spare capacity, and `zeroed`
+        // wrote every element of each chunk before its band was rendered. (Were a band to panic,
+        // the panic would leave this function before here, and the vector would be dropped
+        // with length 0.)
+        unsafe { pixels.set_len(n) };
+        let fb = Framebuffer {
+            width,
+            height,
+            pixels,
+        };
+        (fb, stats)
+    }
+}
+
+/// `pixels` set to zero, as the initialised pixels they then are.
+fn zeroed(pixels: &mut [MaybeUninit<[f32; 3]>]) -> &mut [[f32; 3]] {
+    for p in pixels.iter_mut() {
+        p.write([0.0; 3]);
+    }
+    // SAFETY: every element was written just above, and `MaybeUninit<T>` has the size,
+    // alignment and layout of `T`.
+    unsafe { &mut *(pixels as *mut [MaybeUninit<[f32; 3]>] as *mut [[f32; 3]]) }
 }
 
 /// Which renderer to run.
@@ -123,4 +173,59 @@ pub fn thread_pool(threads: Option<usize>) -> crate::error::Result<rayon::Thread
 /// Worker threads of the pool the caller runs on.
 pub fn threads_in_use() -> usize {
     rayon::current_num_threads()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// `render_bands` must hand each band its own `TILE` rows (the last one short), zeroed,
+    /// and return every pixel as the bands left it: here a frame whose height is not a multiple
+    /// of `TILE`, on a pool of 3 workers, where the odd bands write nothing (their pixels must
+    /// come back zero) and the even ones write their index and each pixel's position.
+    #[test]
+    fn render_bands_zeroes_each_band_and_keeps_what_it_wrote() {
+        let (w, h) = (7u32, 2 * TILE as u32 + 5);
+        let pool = thread_pool(Some(3)).unwrap();
+        let (fb, stats) = pool.install(|| {
+            Framebuffer::render_bands(
+                w,
+                h,
+                || (),
+                |_, index, band| {
+                    let rows = if index == 2 { 5 } else { TILE };
+                    assert_eq!(band.len(), rows * w as usize, "band {index}");
+                    assert!(
+                        band.iter().all(|p| *p == [0.0; 3]),
+                        "band {index} not zeroed"
+                    );
+                    if index.is_multiple_of(2) {
+                        for (k, p) in band.iter_mut().enumerate() {
+                            *p = [index as f32 + 1.0, k as f32, 0.5];
+                        }
+                    }
+                    let mut s = Stats::default();
+                    s.rays[0] = 1;
+                    s
+                },
+            )
+        });
+        assert_eq!(
+            (fb.width, fb.height, fb.pixels.len()),
+            (w, h, (w * h) as usize)
+        );
+        assert_eq!(stats.rays[0], 3, "one Stats per band, added up");
+        for y in 0..h {
+            for x in 0..w {
+                let index = y as usize / TILE;
+                let k = (y as usize % TILE) * w as usize + x as usize;
+                let want = if index.is_multiple_of(2) {
+                    [index as f32 + 1.0, k as f32, 0.5]
+                } else {
+                    [0.0; 3]
+                };
+                assert_eq!(fb.get(x, y), want, "pixel ({x}, {y})");
+            }
+        }
+    }
 }

@@ -765,20 +765,13 @@ pub fn render_with(
         materials8: MaterialTable8::new(&accel.scene.materials),
         planes8: PlaneTable8::new(&accel.scene.planes),
     };
-    let mut fb = Framebuffer::new(cam.width, cam.height);
-    let stats = fb
-        .pixels
-        .par_chunks_mut(ctx.width * TILE)
-        .enumerate()
-        .map_init(Buffers::new, |buf, (band_index, band)| {
-            let mut stats = Stats::default();
-            ctx.render_band(band_index * TILE, band, buf, &mut stats);
-            progress();
-            stats
-        })
-        .reduce(Stats::default, |a, b| a.merge(&b));
     debug_assert!(ctx.height > 0);
-    (fb, stats)
+    Framebuffer::render_bands(cam.width, cam.height, Buffers::new, |buf, index, band| {
+        let mut stats = Stats::default();
+        ctx.render_band(index * TILE, band, buf, &mut stats);
+        progress();
+        stats
+    })
 }
 
 /// The primitive id hit by every pixel's primary ray, traced in the same 4×2 packets as a render.

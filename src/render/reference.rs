@@ -170,12 +170,11 @@ pub fn trace1_logged<R: Real>(
 pub fn render<R: Real>(accel: &Accel, progress: &(dyn Fn() + Sync)) -> (Framebuffer, Stats) {
     let cam = CameraBasis::<R>::new(&accel.scene.camera);
     let (w, h) = (accel.scene.camera.width, accel.scene.camera.height);
-    let mut fb = Framebuffer::new(w, h);
-    let stats = fb
-        .pixels
-        .par_chunks_mut(w as usize * TILE)
-        .enumerate()
-        .map(|(band, rows)| {
+    Framebuffer::render_bands(
+        w,
+        h,
+        || (),
+        |_, band, rows| {
             let mut stats = Stats::default();
             for (k, px) in rows.iter_mut().enumerate() {
                 let x = (k % w as usize) as u32;
@@ -185,9 +184,8 @@ pub fn render<R: Real>(accel: &Accel, progress: &(dyn Fn() + Sync)) -> (Framebuf
             }
             progress();
             stats
-        })
-        .reduce(Stats::default, |a, b| a.merge(&b));
-    (fb, stats)
+        },
+    )
 }
 
 /// The primitive id hit by every pixel's primary ray (`prim_id::MISS` where it misses).
