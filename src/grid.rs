@@ -1012,7 +1012,12 @@ impl SphereGrid {
     /// per-axis index checks): dense field 1M, 2 threads, six alternating rounds (each the
     /// fastest of 3 frames), frame median 116.2 → 107.0 ms but fastest round 92.2 → 96.8 ms;
     /// million_spheres 72.9 → 71.5 ms, fastest 58.4 → 67.8 ms. Not clearly faster, and its stop
-    /// rule would have needed its own exactness argument. Walking two packets interleaved, one
+    /// rule would have needed its own exactness argument. (Measured again on 2026-12-24, AMD
+    /// EPYC, with the per-axis exit test kept and lanes with a non-finite `cell/d` or offset
+    /// given an exit of +∞, in-process pairs of 21, new / old, 2 threads: dense field 1M 0.987
+    /// and 0.995 (1 thread, 15 pairs: 0.989), dense_field_100k 1.037, million_spheres 0.998,
+    /// sphere_cube 0.988; images byte-identical. Within the noise, and its boundary distances'
+    /// error would have been about 12 ε·R instead of 9 at the safe radius.) Walking two packets interleaved, one
     /// step of each in turn (for more loads in flight), was slower: primary class 55–61 →
     /// 76–80 ms (three rounds, 2 threads); so was a branch-free step (the hit's record fetched
     /// once after the walk): frame 124–150 → 151–156 ms.
