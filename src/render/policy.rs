@@ -210,6 +210,11 @@ impl KernelConfig {
 
     /// `v / |v|`; with approximate math `v · rsqrt(v·v)` from the hardware estimate (and one
     /// Newton step for `EstimateNewton`). Exact is bit-identical to `Real::normalize`.
+    ///
+    /// (Exact with one division and three multiplies, `v · (1/|v|)`, here and in
+    /// `length_and_unit8`, timed on the packet path alone, 2026-12-24, AMD EPYC, in-process
+    /// pairs of 21, 2 threads: million_spheres frame 0.995, dense field 1M 0.990. Too little to
+    /// change the reference's values with it, and every accuracy figure measured so far.)
     #[inline]
     pub fn normalize8(&self, v: Vec3x8) -> Vec3x8 {
         match self.approx_math {
