@@ -1006,6 +1006,12 @@ impl SphereGrid {
     /// threads); with 4 KB pages, 1.045, 1.050 and 1.032. The footprint of the records is not
     /// what a step waits on.
     ///
+    /// Nor is it their cache level (2026-12-24, AMD EPYC, 1 thread, a throwaway build): each
+    /// primary packet's query run a second time right after the first, with all it reads then
+    /// in cache, took 0.874 of the first run's cycles on the dense field 1M, 0.903 on the 100k
+    /// field, 0.811 on million_spheres and 0.902 on sphere_cube (cycle counters around both
+    /// runs, six frames each).
+    ///
     /// Also measured and not kept, with the records already loaded as rows: a leaner DDA (one
     /// fused multiply-add per axis from a precomputed `cell/d` and `(min + ahead − o)/d`, the
     /// step's sign from `cell/d`, and lanes stopped by the grid's exit distance instead of
