@@ -45,6 +45,19 @@ impl Framebuffer {
     /// their `Stats`: `band(scratch, index, pixels)` renders band `index` into its pixels, which
     /// it gets zeroed; `scratch()` makes a worker's reusable buffers (rayon's `map_init`).
     ///
+    /// The workers take the bands one at a time in image order (`par_bridge`), not as rayon
+    /// splits an indexed range (each worker a half of the frame, stealing halves of halves):
+    /// the two threads then trace neighbouring bands, whose rays read much the same grid
+    /// cells, and the frame ends with whichever bands are last in the image rather than in a
+    /// split (a band's pixels depend on nothing but the band, and `Stats` are sums of counts,
+    /// so the order changes neither). Measured 2026-12-24 (AMD EPYC, packet path, in-process
+    /// pairs, new / old, medians of 21 pair ratios, 2 threads): dense field 1M 0.973 and 0.974
+    /// (faster in 15 and 21 of 21), million_spheres 0.990 and 0.985 (16, 17), dense_field_100k
+    /// 0.996 (14), sphere_cube 0.990 (16), mirror_hall 0.953 (21 of 21). Ordered instead by
+    /// the bands' times in the previous frame, longest first (for the shortest tail): dense
+    /// field 1M 0.992, million_spheres 0.992, sphere_cube 0.981 — no better, and it needs the
+    /// previous frame's times, so not kept.
+    ///
     /// Each band is zeroed by the task that renders it, not the whole frame by one `memset`
     /// before the bands start (`Framebuffer::new`: `calloc` of a block the allocator had reused,
     /// 11 MB at 1280×720, on one thread while the other waited; and the band's rows are then in
@@ -62,8 +75,9 @@ impl Framebuffer {
         let n = width as usize * height as usize;
         let mut pixels: Vec<[f32; 3]> = Vec::with_capacity(n);
         let stats = pixels.spare_capacity_mut()[..n]
-            .par_chunks_mut(width as usize * TILE)
+            .chunks_mut(width as usize * TILE)
             .enumerate()
+            .par_bridge()
             .map_init(scratch, |s, (index, pixels)| band(s, index, zeroed(pixels)))
             .reduce(Stats::default, |a, b| a.merge(&b));
         // SAFETY: the chunks cover the first `n` elements of the spare capacity, and `zeroed`

@@ -742,7 +742,8 @@ pub fn render(accel: &Accel, progress: &(dyn Fn() + Sync)) -> (Framebuffer, Stat
 /// `render`, optionally timing each wave and the shadow queries into `Stats` (which costs two
 /// clock reads per shadow packet).
 ///
-/// A band of `TILE` rows is one rayon task. Measured and not kept (2026-12-23, Intel Xeon, 2
+/// A band of `TILE` rows is one rayon task, the bands taken in image order
+/// (`Framebuffer::render_bands`). Measured and not kept (2026-12-23, Intel Xeon, 2
 /// threads, in-process pairs, 15 each, new / old): each `TILE`×`TILE` tile a task of its own
 /// (3,600 instead of 45, for a finer balance at the frame's end, where the benches saw the two
 /// threads 2.8% idle on the dense field 1M and 4.4% on million_spheres), traced into a
