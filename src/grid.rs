@@ -1023,10 +1023,10 @@ impl SphereGrid {
     /// given an exit of +∞, in-process pairs of 21, new / old, 2 threads: dense field 1M 0.987
     /// and 0.995 (1 thread, 15 pairs: 0.989), dense_field_100k 1.037, million_spheres 0.998,
     /// sphere_cube 0.988; images byte-identical. Within the noise, and its boundary distances'
-    /// error would have been about 12 ε·R instead of 9 at the safe radius.) Walking two packets interleaved, one
-    /// step of each in turn (for more loads in flight), was slower: primary class 55–61 →
-    /// 76–80 ms (three rounds, 2 threads); so was a branch-free step (the hit's record fetched
-    /// once after the walk): frame 124–150 → 151–156 ms.
+    /// error would have been about 12 ε·R instead of 9 at the safe radius.) Walking two packets
+    /// interleaved, one step of each in turn (for more loads in flight), was slower: primary
+    /// class 55–61 → 76–80 ms (three rounds, 2 threads); so was a branch-free step (the hit's
+    /// record fetched once after the walk): frame 124–150 → 151–156 ms.
     ///
     /// Measured and not kept: a sliced walk for coherent packets (Wald et al. 2006's coherent
     /// grid traversal, per 8-ray packet): the grid cut into slices one cell thick across the
