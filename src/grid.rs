@@ -1246,6 +1246,15 @@ impl SphereGrid {
     /// The profile had put the ground sphere's f64 path at ~0.3% of the frame. (Measured again
     /// in in-process pairs on 2026-12-23, the skip pays for shadow rays and a ground: kept in
     /// `occluded8_rest`, see there.)
+    ///
+    /// Measured and not kept (2026-12-24, AMD EPYC, 2 threads, in-process pairs of 21, new /
+    /// old): each non-ground `rest` sphere tested only on the lanes whose ray enters its box by
+    /// `reach(hit.t)` (`admits8`, as `closest8_grounds_reached` gates a ground; here and in
+    /// `occluded8_rest` at `tmax`), and skipped when none does. Exact, images byte-identical,
+    /// but no faster: 20 spheres of r = 5 beside a grid of 50,000 of r = 0.1, frame 1.005; 8 of
+    /// them 1.011; sphere_cube (3) 1.013; dense field 1M (its ground only, in the shadow test)
+    /// 1.005. The kernel's own early exit (no lane's line meets the sphere) already ends most
+    /// of these tests about as soon.
     #[inline]
     fn closest8_rest<const CHECKED: bool>(
         &self,
