@@ -659,6 +659,12 @@ impl SphereGrid {
     /// the formula and the row loads' length checks (three fused compare-and-branch pairs a
     /// step) could go: dense field 1M 0.992 and 1.021 (1 thread, 15 pairs each), 0.993 (2
     /// threads, 21); million_spheres 1.009 (2 threads, 21), 1.005 (1 thread, 15). No gain.
+    ///
+    /// And (2026-12-24, AMD EPYC, in-process pairs of 21, 2 threads): the further spheres'
+    /// branch moved into a `#[cold]` function kept out of line, for a smaller loop: frame 1.021
+    /// on the dense field 1M and 1.034 on million_spheres. (Profile-guided optimisation, which
+    /// lays out this loop from measured branch counts, measured about 5% faster; see
+    /// `Cargo.toml`.)
     #[inline(always)]
     fn closest8_walk_unchecked(
         &self,
