@@ -56,7 +56,9 @@ impl Framebuffer {
     /// 0.996 (14), sphere_cube 0.990 (16), mirror_hall 0.953 (21 of 21). Ordered instead by
     /// the bands' times in the previous frame, longest first (for the shortest tail): dense
     /// field 1M 0.992, million_spheres 0.992, sphere_cube 0.981 — no better, and it needs the
-    /// previous frame's times, so not kept.
+    /// previous frame's times, so not kept. Bottom to top instead (so that a frame would end on
+    /// its sky): dense field 1M 0.998, million_spheres 1.003, sphere_cube 0.969, mirror_hall
+    /// 1.048 (slower in 19 of 21) — not kept.
     ///
     /// Each band is zeroed by the task that renders it, not the whole frame by one `memset`
     /// before the bands start (`Framebuffer::new`: `calloc` of a block the allocator had reused,
