@@ -662,9 +662,14 @@ impl SphereGrid {
     ///
     /// And (2026-12-24, AMD EPYC, in-process pairs of 21, 2 threads): the further spheres'
     /// branch moved into a `#[cold]` function kept out of line, for a smaller loop: frame 1.021
-    /// on the dense field 1M and 1.034 on million_spheres. (Profile-guided optimisation, which
-    /// lays out this loop from measured branch counts, measured about 5% faster; see
-    /// `Cargo.toml`.)
+    /// on the dense field 1M and 1.034 on million_spheres. Nor did `std::hint::cold_path` in
+    /// the rare branches (the further spheres, the tie at equal `t`, a winner from the overflow
+    /// arrays), which keeps the code in line but lays it out of the loop's path: 0.997 on the
+    /// dense field 1M, 1.000 on million_spheres (2026-12-24, 21 pairs each, 2 threads).
+    /// (Profile-guided optimisation measured about 5% faster, see `Cargo.toml`, but not here:
+    /// profiled beside the plain build, 1 thread, 20 frames of the dense field 1M each, this
+    /// function had the same samples, 3,583 and 3,587; the fewer were in the shading and the
+    /// queues.)
     #[inline(always)]
     fn closest8_walk_unchecked(
         &self,
