@@ -667,9 +667,9 @@ impl SphereGrid {
     /// arrays), which keeps the code in line but lays it out of the loop's path: 0.997 on the
     /// dense field 1M, 1.000 on million_spheres (2026-12-24, 21 pairs each, 2 threads).
     /// (Profile-guided optimisation measured about 5% faster, see `Cargo.toml`, but not here:
-    /// profiled beside the plain build, 1 thread, 20 frames of the dense field 1M each, this
-    /// function had the same samples, 3,583 and 3,587; the fewer were in the shading and the
-    /// queues.)
+    /// in one pair profiled beside the plain build, 1 thread, 20 frames of the dense field 1M
+    /// each, this function had the same samples, 3,583 and 3,587; the fewer were in the
+    /// shading and the queues.)
     #[inline(always)]
     fn closest8_walk_unchecked(
         &self,
