@@ -1095,6 +1095,22 @@ impl SphereGrid {
     /// million_spheres. A step costs its instructions (~180 on the common path: ~50 DDA and
     /// cell id, ~30 row loads and transpose, ~60 sphere kernel, ~25 hit and stop bookkeeping,
     /// ~15 spills), and two cells are twice as many.
+    ///
+    /// Nor by the wait for its records: software-pipelined, each step's next cells and their
+    /// half rows computed and loaded before its own sphere test (so that the test's inputs are
+    /// in registers when it issues; the cell after a walk's last is loaded for nothing,
+    /// clamped), measured 2026-12-24 (AMD EPYC, 2 threads, in-process pairs of 21, the two
+    /// forms separate monomorphized copies of `closest8` and `occluded8`, the shadow walk on
+    /// half rows in both): frame 0.981 on the dense field 1M (faster in 13 of 21), 0.990 on
+    /// million_spheres (12), 0.993 on the 100k field (12); shadow class 0.960, 1.015, 0.972.
+    /// Images byte-identical on the nine shipped scenes. Within the noise: not kept. (Switched
+    /// inside one function, with both loops in it, the same change had looked better, 0.95–0.98,
+    /// but that binary's frames were slower than this build's: dense field 1M, three
+    /// alternating rounds, 66–72 → 82–88 ms.) `llvm-mca -mcpu=znver3` of the
+    /// step's common path (176 instructions) gives ~98 cycles a step even with every load in L1,
+    /// its dispatch stalled on a full FP scheduler in 96% of the stall cycles: a step's ~165
+    /// vector operations wait on its own chain (cell id → rows → kernel's square root and
+    /// division → hit update), and about one step fits in the scheduler at a time.
     #[inline(always)]
     fn walk(&self, p: &RayPacket8, tmax: F8, mut visit: impl FnMut(Mask8, F8, simd::U8) -> Mask8) {
         let (mut dda, enters) = self.dda_start(p.origin, p.dir, tmax);
@@ -1206,8 +1222,8 @@ impl SphereGrid {
     ///
     /// (Prefetching the record of that next cell while the current cell's spheres are tested
     /// measured slower: dense field 1M, 2 threads, three alternating rounds, frame median
-    /// 127–137 → 155–171 ms; the out-of-order core already runs ahead into the next step's
-    /// loads, which do not depend on the current step's tests.)
+    /// 127–137 → 155–171 ms. The loads themselves moved a step ahead were no faster either,
+    /// see `walk`.)
     #[inline(always)]
     fn dda_advance(&self, dda: &mut Dda, exit: &[F8; 3]) -> Mask8 {
         let sx = simd::and(simd::le(exit[0], exit[1]), simd::le(exit[0], exit[2]));
