@@ -241,6 +241,11 @@ fn leave_their_spheres(p: &RayPacket8, lanes: Mask8, c: Vec3x8, r: F8) -> bool {
     ))
 }
 
+/// The first halves of eight lanes' cell records, transposed (`simd::load_half_rows8::<0>`): the
+/// inline spheres' centres' x, y, z and their radius words (`RADIUS_MORE` set on a cell with
+/// further spheres).
+type Half8 = [simd::U8; 4];
+
 /// Word offsets in a `CellRecord`.
 const REC_ID: usize = 4;
 const REC_MORE: usize = 5;
@@ -684,9 +689,8 @@ impl SphereGrid {
         let mut win = simd::u_splat(WIN_NONE);
         let rows = self.rows();
         let as_f = |u: simd::U8| wide::bytemuck::cast::<simd::U8, F8>(u);
-        self.walk(p, hit.t, |lanes, t_exit, cell_ids| {
+        self.walk(p, hit.t, |lanes, t_exit, cell_ids, [x, y, z, r_more]| {
             cells += 1;
-            let [x, y, z, r_more] = simd::load_half_rows8::<0>(rows, cell_ids);
             let c = Vec3x8::new(as_f(x), as_f(y), as_f(z));
             let r = record_radius(r_more);
             if !(from_surfaces && cells == 1 && leave_their_spheres(p, lanes, c, r)) {
@@ -825,7 +829,7 @@ impl SphereGrid {
         rec: &mut SphereRecord8,
     ) -> u64 {
         let mut cells = 0u64;
-        self.walk(p, hit.t, |lanes, t_exit, cell_ids| {
+        self.walk(p, hit.t, |lanes, t_exit, cell_ids, half| {
             cells += 1;
             self.test_cells(
                 p,
@@ -834,6 +838,7 @@ impl SphereGrid {
                 lanes,
                 false,
                 cell_ids,
+                half,
                 |t, ids, cand, sphere| {
                     let mut closer = hit.closer_lanes(t, ids, cand);
                     if simd::any(closer) {
@@ -883,7 +888,7 @@ impl SphereGrid {
         if simd::none(q.active) {
             return (blocked, cells);
         }
-        self.walk(&q, p.tmax, |lanes, t_exit, cell_ids| {
+        self.walk(&q, p.tmax, |lanes, t_exit, cell_ids, half| {
             cells += 1;
             let tmax = p.tmax;
             self.test_cells(
@@ -893,6 +898,7 @@ impl SphereGrid {
                 lanes,
                 cells == 1,
                 cell_ids,
+                half,
                 |t, _, cand, sphere| {
                     let hits = simd::and(cand, simd::lt(t, tmax));
                     if simd::any(hits) {
@@ -915,8 +921,14 @@ impl SphereGrid {
     /// where `sphere()` gives the tested spheres' centres, radii and materials: the cells'
     /// inline spheres first, then their further ones in order.
     ///
-    /// The records come as whole rows, transposed (`simd::load_rows8`), not as one gather per
-    /// word (centre, radius, overflow count; id and material on a candidate): on the AMD EPYC
+    /// The cells' first halves come from the walk (`half`, loaded a step ahead); the second
+    /// halves (id, material, the overflow range) are read only when some lane has a candidate
+    /// or a cell has further spheres (`RADIUS_MORE`), as `closest8`'s walk reads them. (Before
+    /// the walk was pipelined this read whole rows, transposed, `simd::load_rows8`: a step ahead
+    /// they would have been eight vectors to carry; see `walk` for the two measured together.)
+    ///
+    /// The records come as rows, transposed, not as one gather per word (centre, radius,
+    /// overflow count; id and material on a candidate): on the AMD EPYC
     /// (Zen 3) the profile had a quarter of the walk's samples waiting on those gathers even
     /// with the grid in L2 (10,000-sphere field). Dense field 1M, 2 threads, six alternating
     /// rounds (each the fastest of 3 frames): frame median 152.5 → 121.2 ms; 1 thread, three
@@ -939,30 +951,35 @@ impl SphereGrid {
         lanes: Mask8,
         first: bool,
         cell_ids: simd::U8,
+        half: Half8,
         mut found: impl FnMut(F8, simd::U8, Mask8, &dyn Fn() -> (Vec3x8, F8, simd::U8)),
     ) {
-        let w = simd::load_rows8(self.rows(), cell_ids);
         let as_f = |u: simd::U8| wide::bytemuck::cast::<simd::U8, F8>(u);
-        let c = Vec3x8::new(as_f(w[0]), as_f(w[1]), as_f(w[2]));
-        let r = record_radius(w[3]);
-        let (id, material, more_count) = (w[REC_ID], w[REC_MATERIAL], w[REC_MORE_COUNT]);
+        let [x, y, z, r_more] = half;
+        let c = Vec3x8::new(as_f(x), as_f(y), as_f(z));
+        let r = record_radius(r_more);
+        let rows = self.rows();
         if !(first && leave_their_spheres(p, lanes, c, r)) {
             let (t, valid) = sphere::sphere_t8::<true>(p.origin, p.dir, pre, c, r, formula);
             let cand = simd::and(simd::and(lanes, valid), simd::gt(t, simd::splat(0.0)));
-            // Only where some lane has a candidate (most tests miss).
+            // Only where some lane has a candidate (most tests miss); the id and material are
+            // then read from the rows' second halves.
             if simd::any(cand) {
+                let w = simd::load_half_rows8::<1>(rows, cell_ids);
+                let (id, material) = (w[REC_ID - 4], w[REC_MATERIAL - 4]);
                 found(t, id, cand, &|| (c, r, material));
             }
         }
-        let more = simd::and(lanes, simd::u_lt(simd::u_splat(0), more_count));
+        let more = simd::and(lanes, simd::u_lt(simd::u_splat(!RADIUS_MORE), r_more));
         if simd::any(more) {
+            let w = simd::load_half_rows8::<1>(rows, cell_ids);
             self.test_more(
                 p,
                 pre,
                 formula,
                 more,
-                w[REC_MORE],
-                more_count,
+                w[REC_MORE - 4],
+                w[REC_MORE_COUNT - 4],
                 |t, ids, cand, slot, c, r| {
                     let material = || simd::gather8_u(&self.more_materials, slot);
                     found(t, ids, cand, &|| (c, r, material()));
@@ -972,9 +989,11 @@ impl SphereGrid {
     }
 
     /// The lockstep DDA: clips each active lane to the grid and `(0, tmax)`, then calls
-    /// `visit(lanes, t_exit, cell_ids)` for the lanes' current cells until it returns no lane;
-    /// lanes that leave the grid drop out. `visit` must drop every lane whose segment ends in
-    /// the cell (`tmax ≤ (1 − STOP_SLACK) · t_exit`): the walk itself does not test it.
+    /// `visit(lanes, t_exit, cell_ids, half)` for the lanes' current cells until it returns no
+    /// lane, `half` being the first halves of the cells' records (`Half8`), loaded a step ahead
+    /// (see the end of this doc); lanes that leave the grid drop out. `visit` must drop every
+    /// lane whose segment ends in the cell (`tmax ≤ (1 − STOP_SLACK) · t_exit`): the walk itself
+    /// does not test it.
     ///
     /// A packet walks until its last lane is done: on the dense field 1M the lanes of a step
     /// were 55% busy for primary rays, 43% for reflections and 48% for shadow rays. Walking a
@@ -1096,42 +1115,60 @@ impl SphereGrid {
     /// cell id, ~30 row loads and transpose, ~60 sphere kernel, ~25 hit and stop bookkeeping,
     /// ~15 spills), and two cells are twice as many.
     ///
-    /// Nor by the wait for its records: software-pipelined, each step's next cells and their
-    /// half rows computed and loaded before its own sphere test (so that the test's inputs are
-    /// in registers when it issues; the cell after a walk's last is loaded for nothing,
-    /// clamped), measured 2026-12-24 (AMD EPYC, 2 threads, in-process pairs of 21, the two
-    /// forms separate monomorphized copies of `closest8` and `occluded8`, the shadow walk on
-    /// half rows in both): frame 0.981 on the dense field 1M (faster in 13 of 21), 0.990 on
-    /// million_spheres (12), 0.993 on the 100k field (12); shadow class 0.960, 1.015, 0.972.
-    /// Images byte-identical on the nine shipped scenes. Within the noise: not kept. (Switched
-    /// inside one function, with both loops in it, the same change had looked better, 0.95–0.98,
-    /// but that binary's frames were slower than this build's: dense field 1M, three
-    /// alternating rounds, 66–72 → 82–88 ms.) `llvm-mca -mcpu=znver3` of the
-    /// step's common path (176 instructions) gives ~98 cycles a step even with every load in L1,
-    /// its dispatch stalled on a full FP scheduler in 96% of the stall cycles: a step's ~165
-    /// vector operations wait on its own chain (cell id → rows → kernel's square root and
-    /// division → hit update), and about one step fits in the scheduler at a time.
+    /// What does shorten it a little: the walk is software-pipelined. Each step first moves the
+    /// DDA on and loads the next cells' half rows, then tests the cells whose rows the step
+    /// before loaded, so that the sphere test's inputs are in registers when it issues, and the
+    /// next rows' loads run under it. (The cell after a walk's last is loaded for nothing; a
+    /// lane that steps out of the grid there has its id clamped by `load_half_rows8`.)
+    /// `llvm-mca -mcpu=znver3` of the step's common path (176 instructions) gives ~98 cycles a
+    /// step with every load in L1, its dispatch stalled on a full FP scheduler in 96% of the
+    /// stall cycles: the step's ~165 vector operations wait on its own chain (cell id → rows →
+    /// the kernel's square root and division → hit update), and about one step fits in the
+    /// scheduler at a time; pipelined, ~90 cycles. Measured 2026-12-24 (AMD EPYC, 2 threads,
+    /// in-process pairs of 21, the two forms as separate monomorphized copies of `closest8` and
+    /// `occluded8`, the old one exactly the previous code, with whole rows in the shadow walk):
+    /// frame 0.974 on the dense field 1M (faster in 14 of 21), 0.971 on the 100k field (15),
+    /// 0.989 on million_spheres (12), 0.982 on sphere_cube (14), 0.990 on mirror_hall (11);
+    /// shadow class 0.971, 0.932, 1.017, 0.940, 1.001. Against the pipelined closest-hit walk
+    /// alone (shadows on half rows in both): dense field 1M 0.981, 0.953, and 0.988 with 1
+    /// thread (15 pairs). Images byte-identical on the nine shipped scenes. Small, and within
+    /// the noise of any one scene, but below 1 on all five. (A first form switched inside one
+    /// function, with both loops in it, had looked better, 0.95–0.98, but that binary's frames
+    /// were slower than the plain build's: dense field 1M, three alternating rounds, 66–72 →
+    /// 82–88 ms. An in-process switch needs the two forms in separate copies.)
     #[inline(always)]
-    fn walk(&self, p: &RayPacket8, tmax: F8, mut visit: impl FnMut(Mask8, F8, simd::U8) -> Mask8) {
+    fn walk(
+        &self,
+        p: &RayPacket8,
+        tmax: F8,
+        mut visit: impl FnMut(Mask8, F8, simd::U8, Half8) -> Mask8,
+    ) {
         let (mut dda, enters) = self.dda_start(p.origin, p.dir, tmax);
         let mut lanes = simd::and(p.active, enters);
         if simd::none(lanes) {
             return;
         }
+        let rows = self.rows();
+        let (mut exit, mut t_exit, mut ids) = self.dda_cell(&dda);
+        let mut half = simd::load_half_rows8::<0>(rows, ids);
         loop {
-            let (exit, t_exit, ids) = self.dda_cell(&dda);
-            lanes = visit(lanes, t_exit, ids);
+            // The next cells and their records first, then this step's test: see above.
+            // (`load_half_rows8` clamps the ids of lanes that step out of the grid here.)
+            let out = self.dda_advance(&mut dda, &exit);
+            let (exit_next, t_exit_next, ids_next) = self.dda_cell(&dda);
+            let half_next = simd::load_half_rows8::<0>(rows, ids_next);
+            lanes = visit(lanes, t_exit, ids, half);
             // Leaving the grid. A lane whose segment ends in this cell, `tmax ≤ (1 − STOP_SLACK)
             // · t_exit`, is already dropped by `visit`: `occluded8`'s visitor makes that very
             // test, and `closest8`'s drops a lane whose hit lies before that bound, where the
             // hit (which only shortens) is at most the `tmax` passed in. (With the slack: the
             // exit distance's rounding must not drop a lane whose segment reaches the next
             // cell.)
-            let out = self.dda_advance(&mut dda, &exit);
             lanes = simd::and_not(lanes, out);
             if simd::none(lanes) {
                 return;
             }
+            (exit, t_exit, ids, half) = (exit_next, t_exit_next, ids_next, half_next);
         }
     }
 
@@ -1222,8 +1259,8 @@ impl SphereGrid {
     ///
     /// (Prefetching the record of that next cell while the current cell's spheres are tested
     /// measured slower: dense field 1M, 2 threads, three alternating rounds, frame median
-    /// 127–137 → 155–171 ms. The loads themselves moved a step ahead were no faster either,
-    /// see `walk`.)
+    /// 127–137 → 155–171 ms. The loads themselves moved a step ahead, as `walk` now makes them,
+    /// were a little faster: see there.)
     #[inline(always)]
     fn dda_advance(&self, dda: &mut Dda, exit: &[F8; 3]) -> Mask8 {
         let sx = simd::and(simd::le(exit[0], exit[1]), simd::le(exit[0], exit[2]));
