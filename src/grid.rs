@@ -1224,7 +1224,12 @@ impl SphereGrid {
     /// (Measured and not kept, 2026-12-23, Intel Xeon, in-process pairs, 1 thread, 15 each: the
     /// walk's state held as `index + ahead` per axis, with the cell id less one per-lane offset
     /// and the exit index moved by `ahead`, which drops three adds and two live vectors a step
-    /// and gives the same values: dense field 1M 1.004, million_spheres 1.007.)
+    /// and gives the same values: dense field 1M 1.004, million_spheres 1.007. Nor, 2026-12-24,
+    /// AMD EPYC, in-process pairs of 21, 2 threads, the two forms as separate copies of the
+    /// queries: the cell id kept as an integer beside the indices and moved by a per-axis
+    /// stride at each step, two blends and an add instead of this recomputation's two
+    /// multiplies, two adds and a conversion, which also takes the loads' addresses off the
+    /// float chain: dense field 1M 0.979, million_spheres 1.011, dense_field_100k 1.007.)
     ///
     /// The lanes' current cells: each axis's exit distance, the nearest of them, the cell ids.
     #[inline(always)]
