@@ -1135,7 +1135,13 @@ impl SphereGrid {
     /// the noise of any one scene, but below 1 on all five. (A first form switched inside one
     /// function, with both loops in it, had looked better, 0.95–0.98, but that binary's frames
     /// were slower than the plain build's: dense field 1M, three alternating rounds, 66–72 →
-    /// 82–88 ms. An in-process switch needs the two forms in separate copies.)
+    /// 82–88 ms. An in-process switch needs the two forms in separate copies.) A third stage
+    /// was slower: the DDA and loads two cells ahead, the sphere test one cell ahead and the hit
+    /// update, tie and further spheres of the current cell after them (so that the update's
+    /// inputs are ready when it issues, the walk's exit still tested before the next test):
+    /// closest-hit walk only, the same pairs, frame 1.043 on the dense field 1M (faster in 1 of
+    /// 21), 1.034 on million_spheres, 1.027 on the 100k field; the state carried across steps
+    /// (two cells' ids, exits and rows, and the test's roots) costs more than the waits it saves.
     #[inline(always)]
     fn walk(
         &self,
