@@ -1158,7 +1158,8 @@ impl SphereGrid {
         let (mut exit, mut t_exit, mut ids) = self.dda_cell(&dda);
         let mut half = simd::load_half_rows8::<0>(rows, ids);
         loop {
-            // The next cells and their records first, then this step's test: see above.
+            // The next cells and their records first, then this step's test (see the end of
+            // this function's doc).
             // (`load_half_rows8` clamps the ids of lanes that step out of the grid here.)
             let out = self.dda_advance(&mut dda, &exit);
             let (exit_next, t_exit_next, ids_next) = self.dda_cell(&dda);
