@@ -1131,7 +1131,8 @@ impl SphereGrid {
     /// 0.989 on million_spheres (12), 0.982 on sphere_cube (14), 0.990 on mirror_hall (11);
     /// shadow class 0.971, 0.932, 1.017, 0.940, 1.001. Against the pipelined closest-hit walk
     /// alone (shadows on half rows in both): dense field 1M 0.981, 0.953, and 0.988 with 1
-    /// thread (15 pairs). Images byte-identical on the nine shipped scenes. Small, and within
+    /// thread (15 pairs). Images byte-identical on the 24 scenes in `scenes/` (the nine shipped,
+    /// the stability scenes and the examples). Small, and within
     /// the noise of any one scene, but below 1 on all five. (A first form switched inside one
     /// function, with both loops in it, had looked better, 0.95–0.98, but that binary's frames
     /// were slower than the plain build's: dense field 1M, three alternating rounds, 66–72 →
