@@ -128,6 +128,18 @@ pub struct GridRule {
     /// Off the lattice a sphere straddles cells and is tested from each, and a step's extra
     /// sphere tests (`more_spheres`) cost more than the steps saved.
     pub cells_per_sphere: f32,
+    /// Cell records of at least this many bytes: the reflection and shadow walks prefetch
+    /// (`SphereGrid::prefetch`).
+    ///
+    /// Measured 2026-12-24 (AMD EPYC, 32 MB L3; 2 threads, in-process pairs of 21, the two
+    /// forms as separate copies of the queries, medians of the pair ratios, with / without;
+    /// frame, bounce 1, bounces 2–5): SCENE.md's field of 1M spheres (32.6 MB of records)
+    /// 0.964/0.923/0.922 and again 0.954/0.928/0.905; of 500,000 (16.3 MB) 0.984/0.961/0.955;
+    /// of 300,000 (9.8 MB) 1.001/0.989/0.983; of 100,000 (3.5 MB) 1.013/1.028/1.020;
+    /// sphere_cube (3.5 MB) 1.009/1.008/0.975; million_spheres (33 MB, one layer, whose
+    /// reflections mostly leave it at once) 1.003/1.009/1.000. So 12 MiB, between the tie and
+    /// the first gain.
+    pub prefetch_min_bytes: usize,
 }
 
 impl Default for GridRule {
@@ -139,6 +151,7 @@ impl Default for GridRule {
             max_entries_per_sphere: 8.0,
             min_efficiency: 0.25,
             cells_per_sphere: 0.5,
+            prefetch_min_bytes: 12 << 20,
         }
     }
 }
@@ -278,6 +291,9 @@ pub struct SphereGrid {
     /// box: the sum of its sides), which `occluded8_rest` lets a packet skip when every lane
     /// leaves it.
     pub ground_radius: f32,
+    /// Whether the reflection and shadow walks prefetch the cell records two cells ahead
+    /// (`walk`); set where the records outgrow the caches (`GridRule::prefetch_min_bytes`).
+    pub prefetch: bool,
 }
 
 impl SphereGrid {
@@ -501,6 +517,7 @@ impl SphereGrid {
             rest,
             safe_radius,
             ground_radius: (0..3).map(|k| bounds.max[k] - bounds.min[k]).sum(),
+            prefetch: size_of::<CellRecord>() * cells >= rule.prefetch_min_bytes,
         })
     }
 
@@ -689,7 +706,9 @@ impl SphereGrid {
         let mut win = simd::u_splat(WIN_NONE);
         let rows = self.rows();
         let as_f = |u: simd::U8| wide::bytemuck::cast::<simd::U8, F8>(u);
-        self.walk(p, hit.t, |lanes, t_exit, cell_ids, [x, y, z, r_more]| {
+        let prefetch = from_surfaces && self.prefetch;
+        self.walk(p, hit.t, prefetch, |lanes, t_exit, cell_ids, half| {
+            let [x, y, z, r_more] = half;
             cells += 1;
             let c = Vec3x8::new(as_f(x), as_f(y), as_f(z));
             let r = record_radius(r_more);
@@ -829,7 +848,7 @@ impl SphereGrid {
         rec: &mut SphereRecord8,
     ) -> u64 {
         let mut cells = 0u64;
-        self.walk(p, hit.t, |lanes, t_exit, cell_ids, half| {
+        self.walk(p, hit.t, false, |lanes, t_exit, cell_ids, half| {
             cells += 1;
             self.test_cells(
                 p,
@@ -888,7 +907,9 @@ impl SphereGrid {
         if simd::none(q.active) {
             return (blocked, cells);
         }
-        self.walk(&q, p.tmax, |lanes, t_exit, cell_ids, half| {
+        // Shadow rays start on surfaces, as reflection rays do (see `walk`).
+        let prefetch = self.prefetch;
+        self.walk(&q, p.tmax, prefetch, |lanes, t_exit, cell_ids, half| {
             cells += 1;
             let tmax = p.tmax;
             self.test_cells(
@@ -1143,11 +1164,33 @@ impl SphereGrid {
     /// closest-hit walk only, the same pairs, frame 1.043 on the dense field 1M (faster in 1 of
     /// 21), 1.034 on million_spheres, 1.027 on the 100k field; the state carried across steps
     /// (two cells' ids, exits and rows, and the test's roots) costs more than the waits it saves.
+    ///
+    /// `prefetch`: the walk also asks the cache for the records of each lane's cell after the
+    /// next one, guessed as the next cell's neighbour along the ray's main axis
+    /// (`main_stride`: one add a step, and eight prefetches), so that a record not in the
+    /// caches has two steps to arrive instead of one. For the reflection and shadow walks of
+    /// large grids (`SphereGrid::prefetch`): their lanes scatter, and on the dense field 1M
+    /// their steps waited on memory. Measured first (2026-12-24, AMD EPYC, 1 thread, cycle
+    /// counters, a throwaway build): each packet's closest-hit query run a second time right
+    /// after the first, with what it read then in cache, took 0.63 of the first run's cycles
+    /// for bounce 1 and 0.58 for deeper bounces on the dense field 1M (32 MB of records),
+    /// against 0.81 and 0.65 on the 100k field (3.5 MB) and 0.93 and 0.955 for primary
+    /// packets; and a reflection step cost ~1.46× a primary one on the 1M field, ~1.05× on the
+    /// 100k field. Then, in-process pairs of 21 (2 threads, separate copies of the queries,
+    /// with / without), dense field 1M, frame, bounce 1, bounces 2–5, shadow: this form
+    /// 0.964/0.923/0.922/0.982 and again 0.954/0.928/0.905/0.988. Not kept: the cell three
+    /// ahead (twice the stride) 0.975/0.942/0.954/0.996; both two and three ahead
+    /// 0.981/0.941/0.952/1.027; the exact cell after the next (the DDA's own choice of axis
+    /// from the next cell's exit distances, ten operations more a step) 0.994/0.970/0.951/
+    /// 1.039; primary walks prefetching too, primary class 1.025 (their lanes share the
+    /// records' lines and find them in cache). Where the records fit in the caches the
+    /// prefetch only costs (see `GridRule::prefetch_min_bytes`).
     #[inline(always)]
     fn walk(
         &self,
         p: &RayPacket8,
         tmax: F8,
+        prefetch: bool,
         mut visit: impl FnMut(Mask8, F8, simd::U8, Half8) -> Mask8,
     ) {
         let (mut dda, enters) = self.dda_start(p.origin, p.dir, tmax);
@@ -1158,6 +1201,11 @@ impl SphereGrid {
         let rows = self.rows();
         let (mut exit, mut t_exit, mut ids) = self.dda_cell(&dda);
         let mut half = simd::load_half_rows8::<0>(rows, ids);
+        let stride = if prefetch {
+            self.main_stride(&dda)
+        } else {
+            simd::u_splat(0)
+        };
         loop {
             // The next cells and their records first, then this step's test (see the end of
             // this function's doc).
@@ -1165,6 +1213,9 @@ impl SphereGrid {
             let out = self.dda_advance(&mut dda, &exit);
             let (exit_next, t_exit_next, ids_next) = self.dda_cell(&dda);
             let half_next = simd::load_half_rows8::<0>(rows, ids_next);
+            if prefetch {
+                simd::prefetch_rows8(rows, ids_next + stride);
+            }
             lanes = visit(lanes, t_exit, ids, half);
             // Leaving the grid. A lane whose segment ends in this cell, `tmax ≤ (1 − STOP_SLACK)
             // · t_exit`, is already dropped by `visit`: `occluded8`'s visitor makes that very
@@ -1178,6 +1229,30 @@ impl SphereGrid {
             }
             (exit, t_exit, ids, half) = (exit_next, t_exit_next, ids_next, half_next);
         }
+    }
+
+    /// Each lane's step in cell id along its ray's main axis (the one its direction has the
+    /// largest component on): `ids + stride` is the cell after `ids` when the ray crosses that
+    /// axis's face next, for `walk`'s prefetch (wrapping: a negative step is the two's
+    /// complement).
+    #[inline(always)]
+    fn main_stride(&self, dda: &Dda) -> simd::U8 {
+        let [ax, ay, az] = dda.inv.map(|i| i.abs());
+        // The largest component has the smallest reciprocal.
+        let on_x = simd::and(simd::le(ax, ay), simd::le(ax, az));
+        let on_y = simd::and_not(simd::le(ay, az), on_x);
+        let nx = self.dims[0] as f32;
+        let nxy = (self.dims[0] * self.dims[1]) as f32;
+        let stride = simd::select(
+            on_x,
+            dda.step[0],
+            simd::select(
+                on_y,
+                dda.step[1] * simd::splat(nx),
+                dda.step[2] * simd::splat(nxy),
+            ),
+        );
+        wide::bytemuck::cast::<wide::i32x8, simd::U8>(stride.round_int())
     }
 
     /// Each lane's DDA state where its ray enters the grid (clipped to `(0, tmax)`), and the

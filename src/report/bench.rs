@@ -122,6 +122,8 @@ pub struct BenchReport {
     pub grid_build_ms: Option<f64>,
     /// The grid's `SphereGrid::efficiency`.
     pub grid_efficiency: Option<f64>,
+    /// Whether the grid's reflection and shadow walks prefetch (`SphereGrid::prefetch`).
+    pub grid_prefetch: Option<bool>,
     /// Why there is no grid (`Accel::grid_declined`).
     pub grid_declined: Option<String>,
     pub memory_bytes: usize,
@@ -252,6 +254,7 @@ fn report(name: &str, scene: Scene, a: &BenchArgs) -> BenchReport {
             .as_ref()
             .map(|_| ms(accel.grid_build_time)),
         grid_efficiency: accel.sphere_grid.as_ref().map(|g| g.efficiency()),
+        grid_prefetch: accel.sphere_grid.as_ref().map(|g| g.prefetch),
         grid_declined: accel.grid_declined.clone(),
         memory_bytes: accel.bytes(),
         bytes_per_sphere: accel.bytes() as f64 / spheres.max(1) as f64,
@@ -280,8 +283,15 @@ fn print_report(r: &BenchReport) {
         r.grid_build_ms,
     ) {
         (Some(d), Some(e), Some(eff), Some(rest), Some(ms)) => println!(
-            "sphere grid: {}x{}x{} cells, {e:.2} entries per sphere, efficiency {eff:.2}, {rest} spheres beside it, built in {ms:.1} ms (the packet queries walk it)",
-            d[0], d[1], d[2]
+            "sphere grid: {}x{}x{} cells, {e:.2} entries per sphere, efficiency {eff:.2}, {rest} spheres beside it, built in {ms:.1} ms (the packet queries walk it{})",
+            d[0],
+            d[1],
+            d[2],
+            if r.grid_prefetch == Some(true) {
+                "; reflection and shadow walks prefetch"
+            } else {
+                ""
+            }
         ),
         _ => println!(
             "sphere grid: none (the packet queries walk the BVH){}",

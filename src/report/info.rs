@@ -133,7 +133,7 @@ pub fn run(a: &InfoArgs) -> Result<()> {
     }
     match &accel.sphere_grid {
         Some(g) => println!(
-            "sphere grid: {}x{}x{} cells, {} entries, {:.1}% of the cells occupied, efficiency {:.2}, {} spheres beside it, {} bytes (the packet queries walk it)",
+            "sphere grid: {}x{}x{} cells, {} entries, {:.1}% of the cells occupied, efficiency {:.2}, {} spheres beside it, {} bytes (the packet queries walk it{})",
             g.dims[0],
             g.dims[1],
             g.dims[2],
@@ -141,7 +141,12 @@ pub fn run(a: &InfoArgs) -> Result<()> {
             100.0 * g.occupied as f64 / g.cells.len() as f64,
             g.efficiency(),
             g.rest.len(),
-            g.bytes()
+            g.bytes(),
+            if g.prefetch {
+                "; reflection and shadow walks prefetch"
+            } else {
+                ""
+            }
         ),
         None => println!(
             "sphere grid: none (the packet queries walk the BVH){}",

@@ -662,6 +662,26 @@ pub fn load_rows8(rows: &[[u32; 8]], idx: U8) -> [U8; 8] {
     std::array::from_fn(|k| U8::new(std::array::from_fn(|i| rows[idx[i] as usize][k])))
 }
 
+/// Asks the cache for the 32-byte rows `rows[idx[i]]` (a hint: nothing is read, and an index
+/// outside `rows` is harmless, its address never dereferenced).
+#[inline(always)]
+pub fn prefetch_rows8(rows: &[[u32; 8]], idx: U8) {
+    #[cfg(target_arch = "x86_64")]
+    {
+        use std::arch::x86_64::*;
+        let offsets = (idx << 5u32).to_array();
+        for off in offsets {
+            // SAFETY: `_mm_prefetch` is a hint that never faults; the address is formed by
+            // wrapping arithmetic and never read.
+            unsafe {
+                _mm_prefetch::<_MM_HINT_T0>(rows.as_ptr().cast::<i8>().wrapping_add(off as usize))
+            };
+        }
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    let _ = (rows, idx);
+}
+
 /// The most rows `load_rows8`'s AVX2 path takes (byte offsets below 2³²); more take the plain
 /// path.
 #[cfg(all(target_arch = "x86_64", target_feature = "avx2"))]

@@ -1029,6 +1029,58 @@ fn packet_and_wide_queries_match_scalar_on_dense_field_100k() {
     check_all_ray_sets("dense_field_100k", accel, 0xd3, 2048);
 }
 
+/// The prefetching walk (`SphereGrid::prefetch`: the reflection and shadow walks ask the cache
+/// for the records two cells ahead, on where the records outgrow the caches, as on the dense
+/// field 1M) forced on for the 100k field, whose 3.5 MB of records do not get it by the rule:
+/// every adversarial ray set must match the scalar walk, and the image and ray counts the f32
+/// reference's, bit for bit (no tolerance: a prefetch is a hint, and this guards the walk's
+/// state around it).
+#[test]
+fn prefetching_walks_match_the_scalar_walk_and_the_reference_image() {
+    let scene = crate::common::shipped_scene("dense_field_100k.toml", 192, 108);
+    let mut accel = accel(scene.clone());
+    let grid = accel
+        .sphere_grid
+        .as_mut()
+        .expect("dense_field_100k: no sphere grid");
+    assert!(
+        !grid.prefetch,
+        "the 100k field's {} bytes of records prefetch by the default rule",
+        grid.bytes()
+    );
+    let forced = wavetrace::grid::SphereGrid::build(
+        &scene.spheres,
+        &wavetrace::grid::GridRule {
+            prefetch_min_bytes: 0,
+            ..Default::default()
+        },
+    )
+    .expect("the 100k field's grid");
+    assert!(forced.prefetch, "a rule of 0 bytes does not prefetch");
+    grid.prefetch = true;
+    check_all_ray_sets("dense_field_100k (prefetching)", &accel, 0xd4, 2048);
+    let (fp, sp) = render::render(&accel, Mode::Packet, &|| {});
+    let (fr, sr) = render::render(&accel, Mode::Reference, &|| {});
+    assert!(
+        sp.rays[1] > 0,
+        "no reflection wave: the prefetching walk is not reached"
+    );
+    assert_eq!(sp.rays, sr.rays, "prefetching: rays per bounce differ");
+    assert_eq!(
+        sp.shadow_rays, sr.shadow_rays,
+        "prefetching: shadow rays differ"
+    );
+    assert!(
+        fp.pixels
+            .iter()
+            .flatten()
+            .zip(fr.pixels.iter().flatten())
+            .all(|(a, b)| a.to_bits() == b.to_bits()),
+        "prefetching: packet and f32 reference images differ; {}",
+        first_differing_pixel(&fp, &fr, ("packet", "f32 reference"))
+    );
+}
+
 /// Hard case: **a hit at a sphere's pole with `tmax` a float step from it.** A pole touches its
 /// sphere's box face, so the box's entry distance and the kernel's `t` are the same number up to
 /// rounding, and the kernel's `t` can come out *below* the box's entry. A BVH walk that culled a
