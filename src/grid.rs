@@ -1183,8 +1183,11 @@ impl SphereGrid {
     /// 0.981/0.941/0.952/1.027; the exact cell after the next (the DDA's own choice of axis
     /// from the next cell's exit distances, ten operations more a step) 0.994/0.970/0.951/
     /// 1.039; primary walks prefetching too, primary class 1.025 (their lanes share the
-    /// records' lines and find them in cache). Where the records fit in the caches the
-    /// prefetch only costs (see `GridRule::prefetch_min_bytes`).
+    /// records' lines and find them in cache); and the second cell's record (the neighbour of
+    /// the origin's cell along the main axis) prefetched when a reflection or shadow ray is
+    /// made in shading, long before its walk: frame 1.046 on the dense field 1M (slower in 20
+    /// of 21 pairs, every class 1.05), 1.003 on the 100k field. Where the records fit in the
+    /// caches the prefetch only costs (see `GridRule::prefetch_min_bytes`).
     #[inline(always)]
     fn walk(
         &self,
