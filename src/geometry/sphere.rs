@@ -289,6 +289,12 @@ fn roots8<const EARLY_OUT: bool>(
             let q = simd::select(simd::ge(b, zero), b + s, b - s);
             let t0 = cc / q;
             let t1 = q * pre.inv_a;
+            // (Measured and not kept, 2026-12-24, AMD EPYC, in-process pairs of 21, 2 threads,
+            // the grid walks' copy only: the root taken without ordering the two, `t1` where
+            // the origin is inside or on the sphere (`cc ≤ 0`) and `b ≥ 0`, else `t0`, the same
+            // root but where rounding orders a tangent's two roots the other way: frame 0.998 on
+            // the dense field 1M, 0.993 on million_spheres. Too little for a change of the
+            // reference's kernel and of `surface1`'s entering rule with it.)
             let near0 = simd::lt(t0, t1);
             (
                 s,
