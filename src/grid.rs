@@ -1186,7 +1186,10 @@ impl SphereGrid {
     /// records' lines and find them in cache); and the second cell's record (the neighbour of
     /// the origin's cell along the main axis) prefetched when a reflection or shadow ray is
     /// made in shading, long before its walk: frame 1.046 on the dense field 1M (slower in 20
-    /// of 21 pairs, every class 1.05), 1.003 on the 100k field. Where the records fit in the
+    /// of 21 pairs, every class 1.05), 1.003 on the 100k field; nor at the walk's start, the
+    /// guessed second cell prefetched before the first step: 1.001 on the dense field 1M,
+    /// 1.004 on the 500,000-sphere field (its record is seldom far: the first step's load
+    /// finds it in cache, as the primary walks do theirs). Where the records fit in the
     /// caches the prefetch only costs (see `GridRule::prefetch_min_bytes`).
     #[inline(always)]
     fn walk(
