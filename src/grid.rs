@@ -1189,7 +1189,13 @@ impl SphereGrid {
     /// of 21 pairs, every class 1.05), 1.003 on the 100k field; nor at the walk's start, the
     /// guessed second cell prefetched before the first step: 1.001 on the dense field 1M,
     /// 1.004 on the 500,000-sphere field (its record is seldom far: the first step's load
-    /// finds it in cache, as the primary walks do theirs). Where the records fit in the
+    /// finds it in cache, as the primary walks do theirs). Nor the offsets stored to the stack
+    /// and read back as scalars for the prefetches (one store and eight integer loads instead
+    /// of seven extracts on the FP ports; volatile reads, or LLVM folds them back into
+    /// extracts): 0.997 on the dense field 1M, 0.999 at 500,000 spheres, 0.997 on
+    /// million_spheres (2026-12-24, pairs of 21), within the noise; nor that with the second
+    /// axis's neighbour prefetched too: 1.011, 1.028, 1.026 (shadow class 1.08). Where the
+    /// records fit in the
     /// caches the prefetch only costs (see `GridRule::prefetch_min_bytes`).
     #[inline(always)]
     fn walk(
