@@ -1194,7 +1194,12 @@ impl SphereGrid {
     /// of seven extracts on the FP ports; volatile reads, or LLVM folds them back into
     /// extracts): 0.997 on the dense field 1M, 0.999 at 500,000 spheres, 0.997 on
     /// million_spheres (2026-12-24, pairs of 21), within the noise; nor that with the second
-    /// axis's neighbour prefetched too: 1.011, 1.028, 1.026 (shadow class 1.08). Where the
+    /// axis's neighbour prefetched too: 1.011, 1.028, 1.026 (shadow class 1.08). Nor a done
+    /// lane's cell id held at its last cell (one blend a step), so that the lanes a walk still
+    /// carries load a record already in cache instead of walking on past their hits (57% of a
+    /// reflection step's lanes are done): every walk, frame 0.994 on the dense field 1M
+    /// (bounce 1 0.965, primary 1.012), 1.008 at 500,000 spheres, 1.009 on million_spheres,
+    /// 1.010 on the 100k field; the prefetching walks only, 0.999 and 1.005. Where the
     /// records fit in the
     /// caches the prefetch only costs (see `GridRule::prefetch_min_bytes`).
     #[inline(always)]
