@@ -1059,25 +1059,10 @@ fn prefetching_walks_match_the_scalar_walk_and_the_reference_image() {
     assert!(forced.prefetch, "a rule of 0 bytes does not prefetch");
     grid.prefetch = true;
     check_all_ray_sets("dense_field_100k (prefetching)", &accel, 0xd4, 2048);
-    let (fp, sp) = render::render(&accel, Mode::Packet, &|| {});
-    let (fr, sr) = render::render(&accel, Mode::Reference, &|| {});
+    let (_, stats) = packet_equals_reference_on("dense_field_100k (prefetching)", &accel);
     assert!(
-        sp.rays[1] > 0,
+        stats.rays[1] > 0,
         "no reflection wave: the prefetching walk is not reached"
-    );
-    assert_eq!(sp.rays, sr.rays, "prefetching: rays per bounce differ");
-    assert_eq!(
-        sp.shadow_rays, sr.shadow_rays,
-        "prefetching: shadow rays differ"
-    );
-    assert!(
-        fp.pixels
-            .iter()
-            .flatten()
-            .zip(fr.pixels.iter().flatten())
-            .all(|(a, b)| a.to_bits() == b.to_bits()),
-        "prefetching: packet and f32 reference images differ; {}",
-        first_differing_pixel(&fp, &fr, ("packet", "f32 reference"))
     );
 }
 
@@ -1573,9 +1558,13 @@ fn colour_spheres(s: &mut Scene) {
 /// images and the ray counts per class to be identical (no tolerance: the new features add no
 /// operation that the two paths order differently), and returns the packet image.
 fn packet_equals_reference(name: &str, scene: Scene) -> Framebuffer {
-    let accel = accel(scene);
-    let (fp, sp) = render::render(&accel, Mode::Packet, &|| {});
-    let (fr, sr) = render::render(&accel, Mode::Reference, &|| {});
+    packet_equals_reference_on(name, &accel(scene)).0
+}
+
+/// `packet_equals_reference` on a given `Accel`; returns the packet image and its counters.
+fn packet_equals_reference_on(name: &str, accel: &Accel) -> (Framebuffer, Stats) {
+    let (fp, sp) = render::render(accel, Mode::Packet, &|| {});
+    let (fr, sr) = render::render(accel, Mode::Reference, &|| {});
     assert_eq!(sp.rays, sr.rays, "{name}: rays per bounce differ");
     assert_eq!(sp.shadow_rays, sr.shadow_rays, "{name}: shadow rays differ");
     assert!(
@@ -1587,7 +1576,7 @@ fn packet_equals_reference(name: &str, scene: Scene) -> Framebuffer {
         "{name}: packet and f32 reference images differ; {}",
         first_differing_pixel(&fp, &fr, ("packet", "f32 reference"))
     );
-    fp
+    (fp, sp)
 }
 
 #[test]
