@@ -137,7 +137,9 @@ pub struct GridRule {
     /// 0.964/0.923/0.922 and again 0.954/0.928/0.905; of 500,000 (16.3 MB) 0.984/0.961/0.955;
     /// of 300,000 (9.8 MB) 1.001/0.989/0.983; of 100,000 (3.5 MB) 1.013/1.028/1.020;
     /// sphere_cube (3.5 MB) 1.009/1.008/0.975; million_spheres (33 MB, one layer, whose
-    /// reflections mostly leave it at once) 1.003/1.009/1.000. So 12 MiB, between the tie and
+    /// reflections mostly leave it at once) 1.003/1.009/1.000; and a scene shaped unlike
+    /// these, sphere_cube's lattice grown to 100 × 100 × 100 spheres (32 MB, no ground, seen
+    /// from outside over its mirror floor), 0.974/0.956/0.957. So 12 MiB, between the tie and
     /// the first gain.
     pub prefetch_min_bytes: usize,
 }
