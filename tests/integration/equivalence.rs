@@ -1032,9 +1032,11 @@ fn packet_and_wide_queries_match_scalar_on_dense_field_100k() {
 /// The prefetching walk (`SphereGrid::prefetch`: the reflection and shadow walks ask the cache
 /// for the records two cells ahead, on where the records outgrow the caches, as on the dense
 /// field 1M) forced on for the 100k field, whose 3.5 MB of records do not get it by the rule:
-/// every adversarial ray set must match the scalar walk, and the image and ray counts the f32
-/// reference's, bit for bit (no tolerance: a prefetch is a hint, and this guards the walk's
-/// state around it).
+/// every adversarial ray set must match the scalar walk (its shadow queries take the
+/// prefetching walk; its closest-hit queries do not start on surfaces, so they take the plain
+/// one), and the image and ray counts the f32 reference's, bit for bit, which puts every
+/// reflection wave through the prefetching closest-hit walk (no tolerance: a prefetch is a
+/// hint, and this guards the walk's state around it).
 #[test]
 fn prefetching_walks_match_the_scalar_walk_and_the_reference_image() {
     let scene = crate::common::shipped_scene("dense_field_100k.toml", 192, 108);
