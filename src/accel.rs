@@ -108,6 +108,29 @@ pub struct Accel {
 /// of these terms was −0.49 (direction y). A counting sort of a tile's ~126 bounce-1 rays (ten
 /// words each) costs about what 15% of its ~134 packet steps do, and it breaks up the pixel
 /// order's neighbourhoods as the octant sort did.
+///
+/// Then built, with a better key, and still not kept (2026-12-24, AMD EPYC). The key: the cells
+/// a ray crosses before it leaves the grid, `t_out · Σ |d_k| / cell_k` with `t_out` the far
+/// side of the grid's box (a reciprocal estimate: the key need not be exact), in 16 classes
+/// `⌊log₂ (1 + n)²⌋`. Simulated first on logged walk lengths (one frame, 1 thread), the packet
+/// steps as traced → sorted: dense field 1M bounce 1 1.066 → 0.880 per ray, bounce 2 1.244 →
+/// 1.094; the 100k field 0.991 → 0.862, 1.167 → 1.001; million_spheres 0.432 → 0.377;
+/// sphere_cube's bounce 2 0.655 → 0.531; its shadow rays (sorted with `tmax` as the far end)
+/// 0.288 → 0.232 on the dense field 1M. Built, the renderer's own counts agreed (dense field 1M
+/// bounce 1 1.07 → 0.88 cells per ray, bounce 2 1.24 → 1.09), the images unchanged (each
+/// ray's result does not depend on its packet's other lanes). Timed in in-process pairs of 21
+/// (2 threads, the sort switched per frame, medians of the ratios, sorted / as queued), frame /
+/// bounce 1 / bounces 2–5 on the dense field 1M: the queue permuted in place (ten words a ray
+/// moved) 1.039 / 1.054 / 1.122, the permutation alone with its result thrown away 1.081 /
+/// 1.209 / 1.180 (so the move cost more than the steps saved); the entries' order sorted
+/// instead and each packet loaded from it (ten gathers a packet) 1.003 / 0.968 / 1.057; that
+/// within windows of 128 entries, which keeps the band queues' deeper rays near their
+/// neighbours, 0.992 / 0.980 / 1.039 and again 1.014 / 1.040 / 1.098, 64: 1.014; bounce 1
+/// only, 1.010 / 1.014 / 1.012 (the deeper waves then slower unsorted: shading in the sorted
+/// order fills their queues, and the shadow queue, out of pixel order). Windows of 128 on the
+/// 100k field 1.030 (bounce 1 1.115) and on million_spheres 1.058 (1.241). A packet whose lanes
+/// come from across the wave loses what neighbouring pixels share (records in cache, the
+/// prefetches' lines), and that costs as much as the idle lanes it saves.
 pub const SORT_WAVES: bool = false;
 
 /// The default `single_ray_max_lanes`: 0, packets are always traced as packets.
