@@ -237,7 +237,9 @@ impl ShadowQueue {
         simd::compact_into_u(simd::U8::from(rank), lit, &mut self.record);
     }
 
-    /// The packet of rays `start..start + 8`; past the end lanes are inactive.
+    /// The packet of rays `start..start + 8`; past the end lanes are inactive. Inlined, as
+    /// `load3` is (see there).
+    #[inline(always)]
     pub fn load(&self, start: usize) -> RayPacket8 {
         let (origin, active) = load3(&self.origin, start, 0.0);
         let (dir, _) = load3(&self.dir, start, 1.0);
@@ -263,10 +265,18 @@ impl ShadowQueue {
 /// Entries `start..start + 8` of three component arrays as a `Vec3x8` (past the end: `fill`),
 /// and the mask of the entries that exist.
 ///
-/// (Forced inline, where LLVM keeps it out of line: no faster. 2026-12-23, Intel Xeon, 2
-/// threads, four alternating rounds, frame medians of 7: dense field 1M 68.2/68.2/67.6/71.8 →
-/// 68.8/69.1/68.5/71.5 ms, million_spheres 42.5/42.5 → 42.5/42.4 ms in its quiet rounds.)
-#[inline]
+/// Forced inline, with `ShadowQueue::load`: LLVM kept both out of line (`load3` 1.9% of a
+/// 1-thread profile of the dense field 1M, `ShadowQueue::load` 0.5%), each packet's components
+/// then coming back through memory. Measured 2026-12-24 (AMD EPYC, 2 threads, in-process pairs
+/// of 21, the two forms as separate copies of the wave and shadow loops, medians of the pair
+/// ratios, inlined / out of line), frame, shadow class, bounce 1: dense field 1M 0.994 / 0.980
+/// / 0.992 (faster in 15, 19, 17 of 21), million_spheres 0.999 / 0.977 / 0.991, the 100k field
+/// 0.995 / 0.984 / 0.990, sphere_cube 0.996 / 0.986 / 0.982; the primary class, which loads no
+/// queue, 1.001–1.005. Small, but the same sign on all four scenes. (Before, 2026-12-23, Intel
+/// Xeon, four alternating rounds of separate binaries, frame medians of 7: no faster, dense
+/// field 1M 68.2/68.2/67.6/71.8 → 68.8/69.1/68.5/71.5 ms, million_spheres 42.5/42.5 →
+/// 42.5/42.4 ms; those rounds could not see a change this small.)
+#[inline(always)]
 fn load3(c: &[Vec<f32>; 3], start: usize, fill: f32) -> (Vec3x8, crate::simd::Mask8) {
     let (x, m) = simd::load_packet(&c[0], start, fill);
     let (y, _) = simd::load_packet(&c[1], start, fill);
