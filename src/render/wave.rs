@@ -44,6 +44,15 @@ impl WaveQueue {
     }
 
     /// Appends the lanes in `bits`, lowest lane first (stable compaction).
+    ///
+    /// Forced inline into `shade8`, as are `ShadowQueue::push_records` and `push_rays`: LLVM
+    /// kept the three out of line (4.6% of a 1-thread profile of the dense field 1M between
+    /// them), their vectors passed through memory. Measured 2026-12-24 (AMD EPYC, 2 threads,
+    /// in-process pairs of 21, the two forms as separate copies of `shade8`, medians of the pair
+    /// ratios, inlined / out of line), frame and primary class, two rounds each: dense field 1M
+    /// 0.980 / 0.981 and 0.980 / 0.983; million_spheres 1.002 / 0.992 and 0.986 / 0.985;
+    /// sphere_cube 1.007 / 0.986 and 0.966 / 0.968; the 100k field, one round, 0.991 / 0.979.
+    #[inline(always)]
     pub fn push(
         &mut self,
         bits: u32,
@@ -195,6 +204,7 @@ impl ShadowQueue {
 
     /// Opens one record per lane of `bits` (lowest lane first) with a zero sum; returns the
     /// index of the first, so that lane `k`'s record is `first + rank of k in bits`.
+    #[inline(always)]
     pub fn push_records(
         &mut self,
         bits: u32,
@@ -216,6 +226,7 @@ impl ShadowQueue {
 
     /// Queues the shadow rays of the lanes in `lit`, a subset of `records` (the lanes whose
     /// records start at `first`, as `push_records` returned).
+    #[inline(always)]
     #[allow(clippy::too_many_arguments)]
     pub fn push_rays(
         &mut self,
