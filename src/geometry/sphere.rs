@@ -650,16 +650,20 @@ fn max_abs8(v: Vec3x8) -> F8 {
 /// The 8-wide `surface1::<f32>` for lanes whose sphere centres and radii were gathered into `c`
 /// and `r`, with the same operations in the same order. Lanes that hit no sphere get garbage.
 ///
-/// Plain `#[inline]`: LLVM keeps it out of line since it has two callers. Forcing it inline
-/// measured no clear difference: dense field 1M, 1 thread, three rounds, frame medians
-/// 171/159/158 → 158/160/153 ms; dense field 100k and million_spheres moved by more than that
-/// either way between rounds.
+/// Forced inline: LLVM kept it out of line (4.8% of a 1-thread profile of the dense field 1M),
+/// since it has two callers, and its point and normal came back through memory. Measured
+/// 2026-12-24 (AMD EPYC, 2 threads, in-process pairs of 21, the two forms as separate copies of
+/// the shading, medians of the pair ratios, inlined / out of line), frame and primary class:
+/// dense field 1M 0.982 / 0.981 and again 0.979 / 0.981, million_spheres 0.974 / 0.971,
+/// sphere_cube 0.970 / 0.963, the 100k field 1.008 / 0.991. (Before, in separate binaries'
+/// rounds, 1 thread, frame medians 171/159/158 → 158/160/153 ms on the dense field 1M: no
+/// clear difference, the rounds' noise larger than this.)
 ///
 /// Measured and not kept (2026-12-23, AMD EPYC, 2 threads, in-process pairs, 21 each): the
 /// fallback's normal (three divisions) formed only when a lane the caller uses (a mask passed
 /// in) is not `valid`: frame 0.987 on the dense field 1M (12 of 21 faster), 1.000 on
 /// million_spheres (10 of 21), within the pairs' noise.
-#[inline]
+#[inline(always)]
 pub fn surface8(
     p: &RayPacket8,
     c: Vec3x8,
