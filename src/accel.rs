@@ -515,7 +515,16 @@ impl Accel {
     /// `SphereRecord8`; measured in `render::packet::Ctx::surface`). `from_surfaces`: the rays
     /// start on surfaces, as reflection rays do (a hint for the grid walk's first step, see
     /// `grid::SphereGrid::closest8`; the hits are the same either way).
-    #[inline]
+    ///
+    /// Forced inline, with `closest8_adaptive_with_record` and the shading (`render::packet::
+    /// Ctx::shade8`), so that the render loops hold the hits and records in registers between
+    /// the query and the shading instead of passing them through memory (each caller gets its
+    /// own copy of the walk). Measured 2026-12-24 (AMD EPYC, 2 threads, in-process pairs of 21,
+    /// the loops as separate copies, medians of the pair ratios, inlined / out of line), frame
+    /// and bounce 1: dense field 1M 0.986 / 0.969 and again 0.987 / 0.971, million_spheres
+    /// 0.986 / 0.971. The query inlined alone: dense field 1M 0.991 / 1.009; the shading alone:
+    /// 1.006 / 1.011.
+    #[inline(always)]
     pub fn closest8_with_record(
         &self,
         p: &RayPacket8,
@@ -652,8 +661,8 @@ impl Accel {
     }
 
     /// `closest8_adaptive` with the records of `closest8_with_record` (none for a packet traced
-    /// lane by lane).
-    #[inline]
+    /// lane by lane). Forced inline: see `closest8_with_record`.
+    #[inline(always)]
     pub fn closest8_adaptive_with_record(
         &self,
         p: &RayPacket8,

@@ -424,7 +424,9 @@ impl Ctx<'_> {
 
     /// Shades one traced packet of wave `depth`: writes the background into `band` for missed
     /// lanes, queues the diffuse lanes' shadow rays on `shadows` (their radiance is written by
-    /// `trace_shadows`) and pushes the mirror lanes' reflection rays onto `next`.
+    /// `trace_shadows`) and pushes the mirror lanes' reflection rays onto `next`. Forced
+    /// inline into the wave loops, with the query before it (see `Accel::closest8_with_record`).
+    #[inline(always)]
     #[allow(clippy::too_many_arguments)]
     fn shade8(
         &self,
