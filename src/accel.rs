@@ -523,7 +523,12 @@ impl Accel {
     /// the loops as separate copies, medians of the pair ratios, inlined / out of line), frame
     /// and bounce 1: dense field 1M 0.986 / 0.969 and again 0.987 / 0.971, million_spheres
     /// 0.986 / 0.971. The query inlined alone: dense field 1M 0.991 / 1.009; the shading alone:
-    /// 1.006 / 1.011.
+    /// 1.006 / 1.011. Not kept: the grid's walk (`SphereGrid::closest8`, which LLVM then keeps
+    /// out of line) and `Ctx::surface` forced inline too, frame / primary / bounce 1: dense
+    /// field 1M 0.999 / 0.972 / 1.017, million_spheres 0.973 / 0.956 / 1.008 (LLVM then
+    /// outlined other parts of the walk); in the primary loop only, 1.001 / 0.989 / 1.014 and
+    /// 0.978 / 0.960 / 1.010: faster primary packets on million_spheres, no gain on the dense
+    /// field.
     #[inline(always)]
     pub fn closest8_with_record(
         &self,
