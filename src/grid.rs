@@ -581,6 +581,16 @@ impl SphereGrid {
     /// by `reach(hit.t)` has no candidate there that could count, and the final hit, when it is
     /// admitted, is still the nearest admitted one. (Tested before the walk, the ground bounds
     /// it, but under the dense field the walk leaves the grid's box before it meets the ground.)
+    ///
+    /// The hit and the record are worked on as local copies and written back once, before the
+    /// recheck: through the `&mut` references (this function is out of line, LLVM's choice),
+    /// the walk stored the hit's `t` to the caller's memory at every step, and the record's
+    /// lane-masked updates became four `vmaskmovps` stores, which the caller's shading then
+    /// read back. Measured 2026-12-24 (AMD EPYC, 2 threads, in-process pairs of 21, the two
+    /// forms as separate copies of this function, medians of the pair ratios, copies /
+    /// references), frame and primary class: dense field 1M 0.993 / 0.971 and again 0.966 /
+    /// 0.958, million_spheres 0.994 / 0.995, the 100k field 0.983 / 0.974, sphere_cube
+    /// 0.976 / 0.969 (primary faster in 21 of 21 pairs).
     #[allow(clippy::too_many_arguments)]
     #[inline]
     pub fn closest8(
@@ -594,12 +604,15 @@ impl SphereGrid {
         rec: &mut SphereRecord8,
     ) -> u64 {
         let start = *hit;
-        self.closest8_rest::<false>(p, pre, s, formula, hit, rec);
-        let mut cells = self.closest8_walk_unchecked(p, pre, formula, from_surfaces, hit, rec);
-        self.closest8_grounds_reached(p, pre, s, formula, hit, rec);
-        let changed = simd::and_not(p.active, simd::u_eq(hit.prim, start.prim));
-        let counted = sphere::admits8(p.origin, pre, rec.center, rec.radius, hit.t);
+        let (mut h, mut r) = (*hit, *rec);
+        self.closest8_rest::<false>(p, pre, s, formula, &mut h, &mut r);
+        let mut cells =
+            self.closest8_walk_unchecked(p, pre, formula, from_surfaces, &mut h, &mut r);
+        self.closest8_grounds_reached(p, pre, s, formula, &mut h, &mut r);
+        let changed = simd::and_not(p.active, simd::u_eq(h.prim, start.prim));
+        let counted = sphere::admits8(p.origin, pre, r.center, r.radius, h.t);
         let recheck = simd::and_not(changed, counted);
+        (*hit, *rec) = (h, r);
         if simd::any(recheck) {
             cells += self.closest8_recheck(p, recheck, start, pre, s, formula, hit, rec);
         }
