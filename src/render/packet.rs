@@ -540,9 +540,19 @@ impl Ctx<'_> {
         // (the queue's vectors loaded as packets, the lanes stored one by one): in-process pair
         // ratios, new / old, 15 pairs each, million_spheres 1.010 (1 thread) and 1.007 (2
         // threads), dense field 1M 1.013 (2 threads).
+        //
+        // The nine component arrays are cut to the records' count first, so that the loop has
+        // no bounds check but the pixel's: indexed whole, each array was checked per record
+        // and their nine lengths and pointers did not fit in registers (38 instructions a
+        // record, against 19). Measured 2026-12-24 (AMD EPYC, 2 threads, in-process pairs of
+        // 21, both loops in one build, medians of the pair ratios, cut / whole): frame 0.984
+        // and 0.990 on the dense field 1M, 0.978 on million_spheres, 0.974 on the 100k field,
+        // 0.986 on sphere_cube.
+        let records = q.pixel.len();
+        let [weight, color, sum] =
+            [&q.weight, &q.color, &q.sum].map(|v| v.each_ref().map(|v| &v[..records]));
         for (i, &p) in q.pixel.iter().enumerate() {
-            band[p as usize] =
-                std::array::from_fn(|k| q.weight[k][i] * (q.color[k][i] * q.sum[k][i]));
+            band[p as usize] = std::array::from_fn(|k| weight[k][i] * (color[k][i] * sum[k][i]));
         }
         q.clear();
     }
