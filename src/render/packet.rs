@@ -190,6 +190,13 @@ impl Ctx<'_> {
     /// Measured, 2 threads, three alternating rounds, frame medians: dense field 1M
     /// 111.2/115.5/131.4 → 102.2/104.2/124.9 ms; million_spheres 90.8/88.7/83.7 → 72.4/85.3/
     /// 83.9 ms.
+    ///
+    /// LLVM keeps this function out of line (6% of a 1-thread profile of the dense field 1M).
+    /// Measured and not kept (2026-12-24, AMD EPYC, 2 threads, in-process pairs of 21, both
+    /// forms in one build, medians of the pair ratios): its records path
+    /// (`surface_of_records`) forced inline into `shade8` and the general path left out of
+    /// line, frame / primary class 1.000 / 0.975 on the dense field 1M and 0.996 / 0.985 on
+    /// million_spheres.
     #[inline]
     fn surface(
         &self,
