@@ -617,17 +617,14 @@ pub fn load_rows8(rows: &[[u32; 8]], idx: U8) -> [U8; 8] {
     if rows.len() <= ROWS8_MAX {
         use std::arch::x86_64::*;
         // The rows' byte offsets, formed in the vector (one shift instead of one per lane).
-        let offsets = (clamped_rows(rows.len(), idx) << 5u32).to_array();
+        let offsets = lane_offsets(clamped_rows(rows.len(), idx) << 5u32);
         // SAFETY: every index is clamped into `rows` above (and below 2²⁷, so its byte offset
         // fits in a `u32`), each row is 32 readable bytes (`loadu` needs no alignment), and
         // AVX2 is enabled for this build.
         return unsafe {
             let row = |i: usize| {
                 _mm256_castsi256_ps(_mm256_loadu_si256(
-                    rows.as_ptr()
-                        .cast::<u8>()
-                        .add(offsets[i] as usize)
-                        .cast::<__m256i>(),
+                    rows.as_ptr().cast::<u8>().add(offsets[i]).cast::<__m256i>(),
                 ))
             };
             let (r0, r1, r2, r3) = (row(0), row(1), row(2), row(3));
@@ -669,17 +666,50 @@ pub fn prefetch_rows8(rows: &[[u32; 8]], idx: U8) {
     #[cfg(target_arch = "x86_64")]
     {
         use std::arch::x86_64::*;
-        let offsets = (idx << 5u32).to_array();
+        #[cfg(target_feature = "avx2")]
+        let offsets = lane_offsets(idx << 5u32);
+        #[cfg(not(target_feature = "avx2"))]
+        let offsets = (idx << 5u32).to_array().map(|off| off as usize);
         for off in offsets {
             // SAFETY: `_mm_prefetch` is a hint that never faults; the address is formed by
             // wrapping arithmetic and never read.
-            unsafe {
-                _mm_prefetch::<_MM_HINT_T0>(rows.as_ptr().cast::<i8>().wrapping_add(off as usize))
-            };
+            unsafe { _mm_prefetch::<_MM_HINT_T0>(rows.as_ptr().cast::<i8>().wrapping_add(off)) };
         }
     }
     #[cfg(not(target_arch = "x86_64"))]
     let _ = (rows, idx);
+}
+
+/// The eight lanes of `v` as `usize`s (the row offsets of `load_rows8`, `load_half_rows8`,
+/// `load_rows4` and `prefetch_rows8`), moved to the integer registers two at a time: two
+/// `vmovq`, two `vpextrq` and an extract of the upper half, then a shift and a move for each
+/// pair on the integer side, which the grid's step leaves idle. Seven vector macro-ops
+/// instead of the fifteen of one `vmovd`/`vpextrd` per lane (two each on Zen 3).
+///
+/// Measured 2026-12-24 (AMD EPYC, 2 threads, in-process pairs of 21, the two forms as separate
+/// copies of the grid's queries, medians of the pair ratios, this / per lane), the walks' half
+/// rows only, frame and primary class: dense field 1M 0.982 / 0.986 and again 0.986 / 0.984
+/// (primary faster in 21 of 21), million_spheres 0.993 / 0.988, the 100k field 0.987 / 0.992,
+/// sphere_cube 0.997 / 0.996; the prefetch too, dense field 1M 1.003 and 0.984.
+#[cfg(all(target_arch = "x86_64", target_feature = "avx2"))]
+#[inline(always)]
+fn lane_offsets(v: U8) -> [usize; 8] {
+    use std::arch::x86_64::*;
+    // SAFETY: register-only moves; AVX2 is enabled for this build.
+    unsafe {
+        let v: __m256i = wide::bytemuck::cast(v);
+        let lo = _mm256_castsi256_si128(v);
+        let hi = _mm256_extracti128_si256::<1>(v);
+        let pairs = [
+            _mm_cvtsi128_si64(lo),
+            _mm_extract_epi64::<1>(lo),
+            _mm_cvtsi128_si64(hi),
+            _mm_extract_epi64::<1>(hi),
+        ]
+        .map(|pair| pair as u64);
+        // Lane 2k is the low half of pair k, lane 2k + 1 its high half.
+        std::array::from_fn(|i| ((pairs[i / 2] >> (32 * (i % 2))) & 0xFFFF_FFFF) as usize)
+    }
 }
 
 /// The most rows `load_rows8`'s AVX2 path takes (byte offsets below 2³²); more take the plain
@@ -703,7 +733,8 @@ const ROWS8_MAX: usize = 1 << 27;
 ///
 /// Also measured and not kept there (same day and form): four `vpgatherdd` (one per word of
 /// the half row) instead of the loads and the transpose: dense field 1M 1.220, million_spheres
-/// 1.218 (slower in every pair).
+/// 1.218 (slower in every pair). What was kept instead: the offsets moved out two lanes at a
+/// time (`lane_offsets`).
 #[inline(always)]
 pub fn load_half_rows8<const HALF: usize>(rows: &[[u32; 8]], idx: U8) -> [U8; 4] {
     const { assert!(HALF < 2) };
@@ -711,16 +742,11 @@ pub fn load_half_rows8<const HALF: usize>(rows: &[[u32; 8]], idx: U8) -> [U8; 4]
     if rows.len() <= ROWS8_MAX {
         use std::arch::x86_64::*;
         let offsets =
-            ((clamped_rows(rows.len(), idx) << 5u32) + u_splat(16 * HALF as u32)).to_array();
+            lane_offsets((clamped_rows(rows.len(), idx) << 5u32) + u_splat(16 * HALF as u32));
         // SAFETY: as in `load_rows8`; each half row is 16 readable bytes within its row.
         return unsafe {
             transpose_rows4(|i| {
-                _mm_loadu_ps(
-                    rows.as_ptr()
-                        .cast::<u8>()
-                        .add(offsets[i] as usize)
-                        .cast::<f32>(),
-                )
+                _mm_loadu_ps(rows.as_ptr().cast::<u8>().add(offsets[i]).cast::<f32>())
             })
             .map(|v| U8::from(_mm256_castps_si256(v)))
         };
@@ -758,18 +784,18 @@ fn transpose_rows4(
 /// (eight 128-bit loads and a 4×4 transpose in each half where AVX2 is enabled).
 #[inline(always)]
 pub fn load_rows4(rows: &[[f32; 4]], idx: U8) -> [F8; 4] {
-    let idx = clamped_rows(rows.len(), idx).to_array();
     #[cfg(all(target_arch = "x86_64", target_feature = "avx2"))]
     {
         use std::arch::x86_64::*;
+        let idx = lane_offsets(clamped_rows(rows.len(), idx));
         // SAFETY: as in `load_rows8`; each row is 16 readable bytes.
         unsafe {
-            transpose_rows4(|i| _mm_loadu_ps(rows.as_ptr().add(idx[i] as usize).cast::<f32>()))
-                .map(F8::from)
+            transpose_rows4(|i| _mm_loadu_ps(rows.as_ptr().add(idx[i]).cast::<f32>())).map(F8::from)
         }
     }
     #[cfg(not(all(target_arch = "x86_64", target_feature = "avx2")))]
     {
+        let idx = clamped_rows(rows.len(), idx).to_array();
         std::array::from_fn(|k| F8::new(std::array::from_fn(|i| rows[idx[i] as usize][k])))
     }
 }
