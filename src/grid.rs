@@ -536,6 +536,12 @@ impl SphereGrid {
     }
 
     /// The cell records as rows of words (what the walk loads from).
+    ///
+    /// (Measured and not kept, 2026-12-24, AMD EPYC, 2 threads, in-process pairs of 21: the
+    /// grid's bound asserted here, `0 < n ≤ 2²³`, so that LLVM drops the row loads' per-step
+    /// `ROWS8_MAX` test and their fallback path from the walks, 275 instructions fewer in
+    /// `closest8`: frame 1.012 and 1.007 on the dense field 1M, 1.010 on million_spheres, the
+    /// shadow class 1.025 (slower in 21 of 21).)
     #[inline]
     fn rows(&self) -> &[[u32; 8]] {
         // SAFETY: `CellRecord` is `repr(C)` around `[u32; 8]`, 32 bytes with no padding (its
