@@ -287,6 +287,14 @@ pub struct SphereGrid {
     pub occupied: usize,
     /// Spheres tested by brute force beside the grid (too large for it).
     pub rest: Vec<u32>,
+    /// `rest` split by `is_ground`, each in `rest`'s order: the grounds, and the others. The
+    /// per-packet loops over `rest` take these lists instead of reading each sphere's radius
+    /// to ask. (Measured 2026-12-24, AMD EPYC, 2 threads, in-process pairs of 21, against the
+    /// radius read in each loop: frame 1.005 and 0.969 on the dense field 1M, primary class
+    /// 0.988 and 0.959; within the noise, which on million_spheres, where `rest` is empty and
+    /// nothing changed, read 0.984. Kept as the simpler loops.)
+    pub rest_grounds: Vec<u32>,
+    pub rest_others: Vec<u32>,
     /// Rays whose origin has a coordinate beyond this magnitude take the BVH.
     pub safe_radius: f32,
     /// A `rest` sphere of a larger radius is a ground under the grid (larger than the grid's
@@ -505,6 +513,10 @@ impl SphereGrid {
             .par_iter()
             .map(|&i| s.material[i as usize])
             .collect();
+        let ground_radius = (0..3).map(|k| bounds.max[k] - bounds.min[k]).sum();
+        let (rest_grounds, rest_others) = rest
+            .iter()
+            .partition(|&&i| is_ground(s, i as usize, ground_radius));
         Ok(SphereGrid {
             bounds,
             dims,
@@ -517,8 +529,10 @@ impl SphereGrid {
             entries,
             occupied,
             rest,
+            rest_grounds,
+            rest_others,
             safe_radius,
-            ground_radius: (0..3).map(|k| bounds.max[k] - bounds.min[k]).sum(),
+            ground_radius,
             prefetch: size_of::<CellRecord>() * cells >= rule.prefetch_min_bytes,
         })
     }
@@ -532,7 +546,8 @@ impl SphereGrid {
     pub fn bytes(&self) -> usize {
         size_of::<CellRecord>() * self.cells.len()
             + 16 * self.more_spheres.len()
-            + 4 * (self.more_ids.len() + self.more_materials.len() + self.rest.len())
+            + 4 * (self.more_ids.len() + self.more_materials.len())
+            + 8 * self.rest.len()
     }
 
     /// The cell records as rows of words (what the walk loads from).
@@ -1455,19 +1470,15 @@ impl SphereGrid {
         hit: &mut Hit8,
         rec: &mut SphereRecord8,
     ) {
-        for &i in &self.rest {
-            let i = i as usize;
-            if !CHECKED && self.is_ground(s, i) {
-                continue;
-            }
-            rest_sphere8::<CHECKED>(p, pre, s, i, formula, hit, rec);
+        // The checked walk (`closest8_recheck`) takes the grounds in order with the others.
+        let spheres = if CHECKED {
+            &self.rest
+        } else {
+            &self.rest_others
+        };
+        for &i in spheres {
+            rest_sphere8::<CHECKED>(p, pre, s, i as usize, formula, hit, rec);
         }
-    }
-
-    /// Whether `rest` sphere `i` is a ground: larger than the grid's box (`ground_radius`).
-    #[inline]
-    fn is_ground(&self, s: &Spheres, i: usize) -> bool {
-        s.r[i] > self.ground_radius
     }
 
     /// The grounds' closest hits after `closest8`'s walk, with their records, on the lanes whose
@@ -1497,11 +1508,8 @@ impl SphereGrid {
         hit: &mut Hit8,
         rec: &mut SphereRecord8,
     ) {
-        for &i in &self.rest {
+        for &i in &self.rest_grounds {
             let i = i as usize;
-            if !self.is_ground(s, i) {
-                continue;
-            }
             let (c, r) = (Vec3x8::splat(s.center(i)), simd::splat(s.r[i]));
             let reach = simd::and(p.active, sphere::admits8(p.origin, pre, c, r, hit.t));
             if simd::none(reach) {
@@ -1538,24 +1546,29 @@ impl SphereGrid {
         s: &Spheres,
         formula: SphereFormula,
     ) -> Mask8 {
+        // The others first, then the grounds: the blocked lanes are the union either way.
         let mut blocked = simd::mask_none();
-        for &i in &self.rest {
+        let others = self.rest_others.iter().map(|&i| (i as usize, false));
+        let grounds = self.rest_grounds.iter().map(|&i| (i as usize, true));
+        for (i, ground) in others.chain(grounds) {
             let q = RayPacket8 {
                 active: simd::and_not(p.active, blocked),
                 ..*p
             };
-            let (c, r) = (Vec3x8::splat(s.center(i as usize)), s.r[i as usize]);
-            if self.is_ground(s, i as usize) && leave_their_spheres(&q, q.active, c, simd::splat(r))
-            {
+            let (c, r) = (Vec3x8::splat(s.center(i)), s.r[i]);
+            if ground && leave_their_spheres(&q, q.active, c, simd::splat(r)) {
                 continue;
             }
-            blocked = simd::or(
-                blocked,
-                sphere::occluded8_pre(&q, pre, s, i as usize, formula),
-            );
+            blocked = simd::or(blocked, sphere::occluded8_pre(&q, pre, s, i, formula));
         }
         blocked
     }
+}
+
+/// Whether `rest` sphere `i` is a ground: larger than the grid's box (`ground_radius`, see
+/// there).
+fn is_ground(s: &Spheres, i: usize, ground_radius: f32) -> bool {
+    s.r[i] > ground_radius
 }
 
 /// Sphere `i`'s (a `rest` sphere's) closest hit for the packet's active lanes, and its record on
