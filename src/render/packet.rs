@@ -537,9 +537,9 @@ impl Ctx<'_> {
             let packet = q.load(start);
             stats.shadow_packets[depth] += 1;
             let blocked = self.accel.occluded8_adaptive(&packet, &mut stats.queries);
-            let open = simd::mask_bits(simd::and_not(packet.active, blocked));
-            simd::for_each_lane(open, |lane| q.add_visible(start + lane));
+            q.mark_open(simd::mask_bits(simd::and_not(packet.active, blocked)));
         }
+        q.add_open();
         if let Some(t) = timer {
             stats.shadow_nanos[depth] += t.elapsed().as_nanos() as u64;
         }
