@@ -99,6 +99,8 @@ struct Ctx<'a> {
     materials8: Option<MaterialTable8>,
     /// The scene's planes likewise.
     planes8: Option<PlaneTable8>,
+    /// One light: the shadow queue holds no records (`ShadowQueue::push_direct`).
+    direct_shadows: bool,
 }
 
 /// A scene's planes (at most 8) as lookup tables of one vector per word, as `MaterialTable8`:
@@ -473,7 +475,27 @@ impl Ctx<'_> {
 
         if diffuse_bits != 0 {
             // The radiance is written when the wave's shadow rays are traced (`trace_shadows`).
-            let first = shadows.push_records(diffuse_bits, weight, &surf.color, pixel);
+            let first = if self.direct_shadows {
+                // A lane whose ray is blocked or unlit writes nothing, leaving the band's zero:
+                // its record's `weight · (colour · 0)` is +0 wherever the weight and colour are
+                // finite (both are ≥ 0). Where not (an overflowed weight), that value (NaN) is
+                // written now, and an open ray's radiance later overwrites it.
+                let finite = |v: &Vec3x8| {
+                    let inf = simd::splat(f32::INFINITY);
+                    simd::and(
+                        simd::and(simd::lt(v.x, inf), simd::lt(v.y, inf)),
+                        simd::lt(v.z, inf),
+                    )
+                };
+                let finite = simd::and(finite(weight), finite(&surf.color));
+                if simd::any(simd::and_not(diffuse, finite)) {
+                    let dark = weight.mul_v(surf.color * zero);
+                    write_lanes(band, diffuse_bits, pixel, &dark);
+                }
+                0
+            } else {
+                shadows.push_records(diffuse_bits, weight, &surf.color, pixel)
+            };
             for light in &scene.lights {
                 let to_light = Vec3x8::splat(light.position) - point;
                 let d2 = to_light.dot(to_light);
@@ -492,7 +514,14 @@ impl Ctx<'_> {
                 let origin = kernels.offset8(point, out, surf.scale);
                 let e = Vec3x8::splat(light.emission()) * (ndl / d2);
                 let tmax = offset::shadow_tmax8(origin, l, d);
-                shadows.push_rays(lit_bits, diffuse_bits, first, &origin, &l, tmax, &e);
+                if self.direct_shadows {
+                    // The record's `weight · (colour · sum)` with `sum = 0 + e = e` exactly
+                    // (`e ≥ 0`, never −0).
+                    let radiance = weight.mul_v(surf.color.mul_v(e));
+                    shadows.push_direct(lit_bits, &origin, &l, tmax, &radiance, pixel);
+                } else {
+                    shadows.push_rays(lit_bits, diffuse_bits, first, &origin, &l, tmax, &e);
+                }
             }
         } else {
             // Diffuse lanes without lights stay black; nothing to write over the cleared band.
@@ -524,7 +553,8 @@ impl Ctx<'_> {
     /// rays took 48.4–50.0 → 32.9–36.7 ms per frame, 2 threads, 1280×720, and 7.72 → 5.30 node
     /// visits per ray), adds each unblocked ray's light to
     /// its diffuse record, and writes every record's radiance, `weight · (colour · sum)` as the
-    /// reference forms it, into `band`.
+    /// reference forms it, into `band`; with one light (`direct_shadows`), writes each unblocked
+    /// ray's radiance, formed in shading (`ShadowQueue::push_direct`).
     fn trace_shadows(
         &self,
         depth: usize,
@@ -539,9 +569,17 @@ impl Ctx<'_> {
             let blocked = self.accel.occluded8_adaptive(&packet, &mut stats.queries);
             q.mark_open(simd::mask_bits(simd::and_not(packet.active, blocked)));
         }
-        q.add_open();
+        if self.direct_shadows {
+            q.write_open(band);
+        } else {
+            q.add_open();
+        }
         if let Some(t) = timer {
             stats.shadow_nanos[depth] += t.elapsed().as_nanos() as u64;
+        }
+        if self.direct_shadows {
+            q.clear();
+            return;
         }
         // Measured and not kept (2026-12-21): these products formed eight records at a time
         // (the queue's vectors loaded as packets, the lanes stored one by one): in-process pair
@@ -784,6 +822,7 @@ pub fn render_with(
         timing,
         materials8: MaterialTable8::new(&accel.scene.materials),
         planes8: PlaneTable8::new(&accel.scene.planes),
+        direct_shadows: accel.scene.lights.len() == 1,
     };
     debug_assert!(ctx.height > 0);
     Framebuffer::render_bands(cam.width, cam.height, Buffers::new, |buf, index, band| {

@@ -153,15 +153,17 @@ pub struct ShadowQueue {
     pub origin: [Vec<f32>; 3],
     pub dir: [Vec<f32>; 3],
     pub tmax: Vec<f32>,
-    /// The light's radiance at the surface, `emission · N·L / d²`, added if the ray is open.
+    /// The light's radiance at the surface, `emission · N·L / d²`, added if the ray is open;
+    /// for rays queued by `push_direct`, the radiance their pixel takes if open.
     pub energy: [Vec<f32>; 3],
-    /// The index of the ray's diffuse record.
+    /// The index of the ray's diffuse record (empty for rays queued by `push_direct`).
     pub record: Vec<u32>,
     /// Per diffuse lane (a record): path weight, surface colour, the sum of visible lights,
     /// target pixel; components in separate arrays, appended 8 lanes at a time like the rays.
     pub weight: [Vec<f32>; 3],
     pub color: [Vec<f32>; 3],
     pub sum: [Vec<f32>; 3],
+    /// The record's pixel; for rays queued by `push_direct`, the ray's.
     pub pixel: Vec<u32>,
     /// Per traced packet of rays (`8·k .. 8·k + 8`), the lanes found unblocked
     /// (`mark_open`), whose light `add_open` adds to their records.
@@ -251,6 +253,51 @@ impl ShadowQueue {
         let rank: [u32; LANES] =
             std::array::from_fn(|lane| first + (records & ((1u32 << lane) - 1)).count_ones());
         simd::compact_into_u(simd::U8::from(rank), lit, &mut self.record);
+    }
+
+    /// A scene with one light: queues the shadow rays of the lanes in `lit` without records,
+    /// each with the radiance its pixel takes when the ray is open (in `energy`: the record's
+    /// `weight · (colour · e)`) and that pixel (in `pixel`, one per ray); `write_open` writes
+    /// them. A queue holds either such rays or records (`push_records`), not both.
+    ///
+    /// With one light a record has at most one ray, and its sum is that ray's light or
+    /// nothing: the records (ten compacting stores a packet, a scalar sum per open ray and a
+    /// write-back per record) only carried the product to the pixel. Measured 2026-12-24 (AMD
+    /// EPYC, in-process pairs, both forms in one build, medians of the pair ratios, new /
+    /// records; 21 pairs, 2 threads, unless said), frame: dense field 1M 0.975 and 0.967 (18
+    /// of 21 faster), 0.969 with 1 thread (15 pairs), primary class 0.954, 0.934, 0.953;
+    /// million_spheres 0.985, the 100k field 0.960 (21 of 21), sphere_cube 0.991; mirror_hall
+    /// (two lights, unchanged) 1.004. The shadow class reads 1.02–1.04 only because the pixels'
+    /// writes (`write_open`) are now timed with it, where the records' write-back was not.
+    #[inline(always)]
+    pub fn push_direct(
+        &mut self,
+        lit: u32,
+        origin: &Vec3x8,
+        dir: &Vec3x8,
+        tmax: F8,
+        radiance: &Vec3x8,
+        pixel: &[u32; LANES],
+    ) {
+        compact3(origin, lit, &mut self.origin);
+        compact3(dir, lit, &mut self.dir);
+        compact3(radiance, lit, &mut self.energy);
+        simd::compact_into(tmax, lit, &mut self.tmax);
+        simd::compact_into_u(simd::U8::from(*pixel), lit, &mut self.pixel);
+    }
+
+    /// Writes the radiance of every open ray queued by `push_direct` (`mark_open`) to its
+    /// pixel in `band`.
+    pub fn write_open(&self, band: &mut [[f32; 3]]) {
+        let rays = self.tmax.len();
+        let pixel = &self.pixel[..rays];
+        let radiance = self.energy.each_ref().map(|v| &v[..rays]);
+        for (packet, &bits) in self.open.iter().enumerate() {
+            simd::for_each_lane(bits as u32, |lane| {
+                let i = packet * LANES + lane;
+                band[pixel[i] as usize] = [radiance[0][i], radiance[1][i], radiance[2][i]];
+            });
+        }
     }
 
     /// The packet of rays `start..start + 8`; past the end lanes are inactive. Inlined, as
@@ -388,5 +435,32 @@ mod tests {
         let p = q.load(0);
         assert_eq!(simd::mask_bits(p.active), 0b1111);
         assert_eq!(simd::to_array(p.origin.x)[..4], [2.0, 5.0, 1.0, 7.0]);
+    }
+
+    /// One light: each lit lane's ray carries its pixel and radiance, and only the open rays'
+    /// pixels are written, over two packets of rays.
+    #[test]
+    fn direct_shadow_rays_write_only_their_open_pixels() {
+        let mut q = ShadowQueue::with_capacity(16);
+        let lanes = simd::from_array(std::array::from_fn(|i| i as f32));
+        let radiance = Vec3x8::new(lanes, lanes + simd::splat(10.0), simd::splat(-1.0));
+        let pixel: [u32; LANES] = std::array::from_fn(|i| 2 * i as u32);
+        let tmax = simd::splat(1.0);
+        q.push_direct(0b1111_1011, &radiance, &radiance, tmax, &radiance, &pixel);
+        q.push_direct(0b0000_0110, &radiance, &radiance, tmax, &radiance, &pixel);
+        // Rays: lanes 0, 1, 3, 4, 5, 6, 7 of the first push, then lanes 1, 2 of the second.
+        assert_eq!(q.rays(), 9);
+        assert_eq!(q.pixel, [0, 2, 6, 8, 10, 12, 14, 2, 4]);
+        assert!(q.record.is_empty());
+        // Packet 0 (rays 0..8): rays 1 and 3 open; packet 1 (ray 8): open.
+        q.mark_open(0b0000_1010);
+        q.mark_open(0b0000_0001);
+        let mut band = vec![[0.0f32; 3]; 16];
+        q.write_open(&mut band);
+        let mut want = vec![[0.0f32; 3]; 16];
+        want[2] = [1.0, 11.0, -1.0];
+        want[8] = [4.0, 14.0, -1.0];
+        want[4] = [2.0, 12.0, -1.0];
+        assert_eq!(band, want);
     }
 }

@@ -841,6 +841,47 @@ fn packet_image_matches_reference_with_eight_materials_and_planes_and_with_more(
     }
 }
 
+/// With one light the packet path queues shadow rays without records and writes an open ray's
+/// radiance straight to its pixel, leaving a blocked or unlit diffuse pixel at the band's zero
+/// (`ShadowQueue::push_direct`); with more lights it keeps records. Hard case: a mirror colour
+/// of 1e20, so that a path's weight overflows to infinity after two mirrors and the
+/// reference's `weight · (colour · 0)` for a dark pixel is NaN, not zero (the packet path must
+/// write that NaN itself). Both scenes, one light and two: the packet image must be the f32
+/// reference's bit for bit, NaNs included.
+#[test]
+fn packet_image_matches_reference_with_one_light_and_overflowing_weights() {
+    for (lights, mirror) in [(1usize, 0.92f32), (1, 1e20), (2, 1e20)] {
+        let mut scene = random_sphere_scene(1500, 0x11_9e7e, true);
+        scene.lights.truncate(lights);
+        scene.materials[2].color = [mirror; 3];
+        let a = accel(scene);
+        let (fp, sp) = render::render(&a, Mode::Packet, &|| {});
+        let (fr, _) = render::render(&a, Mode::Reference, &|| {});
+        let what = format!("{lights} lights, mirror colour {mirror:e}");
+        let same = |x: f32, y: f32| x.to_bits() == y.to_bits();
+        assert!(
+            fp.pixels
+                .iter()
+                .zip(&fr.pixels)
+                .all(|(p, r)| (0..3).all(|c| same(p[c], r[c]))),
+            "{what}: {}",
+            first_differing_pixel(&fp, &fr, ("packet", "f32 reference"))
+        );
+        // Not vacuous: shadow rays were cast, and with the huge colour some pixel is NaN.
+        assert!(
+            sp.total_shadow_rays() > 1000,
+            "{what}: {} shadow rays",
+            sp.total_shadow_rays()
+        );
+        let nan = fr
+            .pixels
+            .iter()
+            .filter(|p| p.iter().any(|c| c.is_nan()))
+            .count();
+        assert_eq!(nan > 0, mirror > 1e10, "{what}: {nan} NaN pixels");
+    }
+}
+
 /// `scenes/stability/` holds the hard numerical cases, which exist to show f32 error (and one
 /// known bug); they take part in every packet-versus-f32 and BVH test, but not in the f32-versus-
 /// f64 bounds, which `tests/integration/stability.rs` checks case by case.
