@@ -101,6 +101,25 @@ struct Ctx<'a> {
     planes8: Option<PlaneTable8>,
     /// One light: the shadow queue holds no records (`ShadowQueue::push_direct`).
     direct_shadows: bool,
+    /// The background is black (+0 in every channel): a missed lane writes nothing where its
+    /// weight is finite, leaving the band's zero (`weight · 0` is +0 for a weight ≥ 0); a
+    /// packet with a non-finite weight on a missed lane writes its misses (NaN there) as any
+    /// background. The dense field's sky is black, and most of its reflection rays end there.
+    /// Measured 2026-12-24 (AMD EPYC, 2 threads, in-process pairs of 21, both forms in one
+    /// build, medians of the pair ratios, new / every miss written), frame: dense field 1M
+    /// 0.973 and 0.975 (bounce 1 0.980 and 0.961, bounces 2–5 0.961 and 0.943), the 100k field
+    /// 0.980; million_spheres 1.004 and sphere_cube 1.000, whose skies are not black (unchanged).
+    black_background: bool,
+}
+
+/// The lanes whose three components are all finite (below +∞, and not NaN).
+#[inline(always)]
+fn finite_lanes(v: &Vec3x8) -> Mask8 {
+    let inf = simd::splat(f32::INFINITY);
+    simd::and(
+        simd::and(simd::lt(v.x, inf), simd::lt(v.y, inf)),
+        simd::lt(v.z, inf),
+    )
 }
 
 /// A scene's planes (at most 8) as lookup tables of one vector per word, as `MaterialTable8`:
@@ -460,7 +479,10 @@ impl Ctx<'_> {
         let hit_bits =
             active_bits & !simd::mask_bits(simd::u_eq(hit.prim, simd::u_splat(prim_id::MISS)));
         let miss_bits = active_bits & !hit_bits;
-        if miss_bits != 0 {
+        let misses = simd::mask_from_bits(miss_bits);
+        if miss_bits != 0
+            && !(self.black_background && simd::none(simd::and_not(misses, finite_lanes(weight))))
+        {
             let bg = Vec3x8::splat(settings.background).mul_v(*weight);
             write_lanes(band, miss_bits, pixel, &bg);
         }
@@ -480,14 +502,7 @@ impl Ctx<'_> {
                 // its record's `weight · (colour · 0)` is +0 wherever the weight and colour are
                 // finite (both are ≥ 0). Where not (an overflowed weight), that value (NaN) is
                 // written now, and an open ray's radiance later overwrites it.
-                let finite = |v: &Vec3x8| {
-                    let inf = simd::splat(f32::INFINITY);
-                    simd::and(
-                        simd::and(simd::lt(v.x, inf), simd::lt(v.y, inf)),
-                        simd::lt(v.z, inf),
-                    )
-                };
-                let finite = simd::and(finite(weight), finite(&surf.color));
+                let finite = simd::and(finite_lanes(weight), finite_lanes(&surf.color));
                 if simd::any(simd::and_not(diffuse, finite)) {
                     let dark = weight.mul_v(surf.color * zero);
                     write_lanes(band, diffuse_bits, pixel, &dark);
@@ -823,6 +838,7 @@ pub fn render_with(
         materials8: MaterialTable8::new(&accel.scene.materials),
         planes8: PlaneTable8::new(&accel.scene.planes),
         direct_shadows: accel.scene.lights.len() == 1,
+        black_background: accel.scene.settings.background.map(f32::to_bits) == [0; 3],
     };
     debug_assert!(ctx.height > 0);
     Framebuffer::render_bands(cam.width, cam.height, Buffers::new, |buf, index, band| {

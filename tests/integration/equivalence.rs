@@ -846,8 +846,9 @@ fn packet_image_matches_reference_with_eight_materials_and_planes_and_with_more(
 /// (`ShadowQueue::push_direct`); with more lights it keeps records. Hard case: a mirror colour
 /// of 1e20, so that a path's weight overflows to infinity after two mirrors and the
 /// reference's `weight · (colour · 0)` for a dark pixel is NaN, not zero (the packet path must
-/// write that NaN itself). Both scenes, one light and two: the packet image must be the f32
-/// reference's bit for bit, NaNs included.
+/// write that NaN itself), and so is a missed ray's `weight · background` under the black sky,
+/// which the packet path otherwise leaves unwritten. Both scenes, one light and two: the packet
+/// image must be the f32 reference's bit for bit, NaNs included.
 #[test]
 fn packet_image_matches_reference_with_one_light_and_overflowing_weights() {
     for (lights, mirror) in [(1usize, 0.92f32), (1, 1e20), (2, 1e20)] {
