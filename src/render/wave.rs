@@ -166,7 +166,8 @@ pub struct ShadowQueue {
     /// The record's pixel; for rays queued by `push_direct`, the ray's.
     pub pixel: Vec<u32>,
     /// Per traced packet of rays (`8·k .. 8·k + 8`), the lanes found unblocked
-    /// (`mark_open`), whose light `add_open` adds to their records.
+    /// (`mark_open`), whose light `add_open` adds to their records (or whose radiance
+    /// `write_open` writes to their pixels).
     pub open: Vec<u8>,
 }
 
