@@ -287,11 +287,7 @@ fn print_report(r: &BenchReport) {
             d[0],
             d[1],
             d[2],
-            if r.grid_prefetch == Some(true) {
-                "; reflection and shadow walks prefetch"
-            } else {
-                ""
-            }
+            crate::report::info::prefetch_note(r.grid_prefetch == Some(true))
         ),
         _ => println!(
             "sphere grid: none (the packet queries walk the BVH){}",

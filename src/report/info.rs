@@ -142,11 +142,7 @@ pub fn run(a: &InfoArgs) -> Result<()> {
             g.efficiency(),
             g.rest.len(),
             g.bytes(),
-            if g.prefetch {
-                "; reflection and shadow walks prefetch"
-            } else {
-                ""
-            }
+            prefetch_note(g.prefetch)
         ),
         None => println!(
             "sphere grid: none (the packet queries walk the BVH){}",
@@ -175,4 +171,14 @@ pub fn run(a: &InfoArgs) -> Result<()> {
 /// sphere BVH to grid).
 pub fn declined_note(why: Option<&str>) -> String {
     why.map_or(String::new(), |w| format!(": {w}"))
+}
+
+/// What the sphere grid line adds inside its parentheses when the grid's reflection and shadow
+/// walks prefetch (`SphereGrid::prefetch`).
+pub fn prefetch_note(prefetch: bool) -> &'static str {
+    if prefetch {
+        "; reflection and shadow walks prefetch"
+    } else {
+        ""
+    }
 }
