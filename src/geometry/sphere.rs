@@ -274,6 +274,16 @@ fn roots8<const EARLY_OUT: bool>(
             // faster: dense field 1M, 2 threads, three alternating rounds, frame medians
             // 80.3/87.5/87.9 → 83.8/86.9/86.7 ms, primary class 33.4/34.2/33.7 → 30.3/33.8/33.7
             // ms. Not kept.
+            //
+            // Nor (2026-12-24, AMD EPYC, 2 threads, in-process pairs of 21, the two forms as
+            // separate copies of `SphereGrid::closest8`, medians of the pair ratios, new / old):
+            // Hearn & Baker's form left out of the grid walk's step when every busy lane takes
+            // `b² − a·c` or clearly misses with it (`b² − a·c < −2⁻¹⁶·a·f·f`, far beyond both
+            // forms' errors, so both are negative and the lane invalid either way), about 14
+            // operations of a step: frame 1.042 on the dense field 1M (faster in 7 of 21),
+            // 0.991 on million_spheres. A hit in the outer half of a sphere's disk takes Hearn &
+            // Baker's form, so the step's branch goes either way and its mispredictions cost
+            // more than the operations.
             let l = f + d * (b * pre.inv_a);
             let hearn_baker = pre.a * (rr - l.dot(l));
             let plain = simd::lt(ac, simd::splat(DISC_CANCELLATION) * bb);
