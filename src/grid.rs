@@ -743,7 +743,7 @@ impl SphereGrid {
         let rows = self.rows();
         let as_f = |u: simd::U8| wide::bytemuck::cast::<simd::U8, F8>(u);
         let prefetch = from_surfaces && self.prefetch;
-        self.walk(p, hit.t, prefetch, |lanes, t_exit, cell_ids, half| {
+        self.walk(p, pre, hit.t, prefetch, |lanes, t_exit, cell_ids, half| {
             let [x, y, z, r_more] = half;
             cells += 1;
             let c = Vec3x8::new(as_f(x), as_f(y), as_f(z));
@@ -884,7 +884,7 @@ impl SphereGrid {
         rec: &mut SphereRecord8,
     ) -> u64 {
         let mut cells = 0u64;
-        self.walk(p, hit.t, false, |lanes, t_exit, cell_ids, half| {
+        self.walk(p, pre, hit.t, false, |lanes, t_exit, cell_ids, half| {
             cells += 1;
             self.test_cells(
                 p,
@@ -945,30 +945,36 @@ impl SphereGrid {
         }
         // Shadow rays start on surfaces, as reflection rays do (see `walk`).
         let prefetch = self.prefetch;
-        self.walk(&q, p.tmax, prefetch, |lanes, t_exit, cell_ids, half| {
-            cells += 1;
-            let tmax = p.tmax;
-            self.test_cells(
-                &q,
-                pre,
-                formula,
-                lanes,
-                cells == 1,
-                cell_ids,
-                half,
-                |t, _, cand, sphere| {
-                    let hits = simd::and(cand, simd::lt(t, tmax));
-                    if simd::any(hits) {
-                        let (c, r, _) = sphere();
-                        let counted = sphere::admits8(q.origin, pre, c, r, t);
-                        blocked = simd::or(blocked, simd::and(hits, counted));
-                    }
-                },
-            );
-            // Done: blocked, or the segment ends within this cell.
-            let ends = simd::le(tmax, t_exit * simd::splat(1.0 - STOP_SLACK));
-            simd::and_not(simd::and_not(lanes, blocked), ends)
-        });
+        self.walk(
+            &q,
+            pre,
+            p.tmax,
+            prefetch,
+            |lanes, t_exit, cell_ids, half| {
+                cells += 1;
+                let tmax = p.tmax;
+                self.test_cells(
+                    &q,
+                    pre,
+                    formula,
+                    lanes,
+                    cells == 1,
+                    cell_ids,
+                    half,
+                    |t, _, cand, sphere| {
+                        let hits = simd::and(cand, simd::lt(t, tmax));
+                        if simd::any(hits) {
+                            let (c, r, _) = sphere();
+                            let counted = sphere::admits8(q.origin, pre, c, r, t);
+                            blocked = simd::or(blocked, simd::and(hits, counted));
+                        }
+                    },
+                );
+                // Done: blocked, or the segment ends within this cell.
+                let ends = simd::le(tmax, t_exit * simd::splat(1.0 - STOP_SLACK));
+                simd::and_not(simd::and_not(lanes, blocked), ends)
+            },
+        );
         (simd::and(blocked, p.active), cells)
     }
 
@@ -1045,7 +1051,8 @@ impl SphereGrid {
         }
     }
 
-    /// The lockstep DDA: clips each active lane to the grid and `(0, tmax)`, then calls
+    /// The lockstep DDA (`pre`: the packet's `SphereRay8`, for the direction's reciprocals): clips
+    /// each active lane to the grid and `(0, tmax)`, then calls
     /// `visit(lanes, t_exit, cell_ids, half)` for the lanes' current cells until it returns no
     /// lane, `half` being the first halves of the cells' records (`Half8`), loaded a step ahead
     /// (see the end of this doc); lanes that leave the grid drop out. `visit` must drop every
@@ -1242,11 +1249,12 @@ impl SphereGrid {
     fn walk(
         &self,
         p: &RayPacket8,
+        pre: &SphereRay8,
         tmax: F8,
         prefetch: bool,
         mut visit: impl FnMut(Mask8, F8, simd::U8, Half8) -> Mask8,
     ) {
-        let (mut dda, enters) = self.dda_start(p.origin, p.dir, tmax);
+        let (mut dda, enters) = self.dda_start(p.origin, p.dir, pre.inv_dir, tmax);
         let mut lanes = simd::and(p.active, enters);
         if simd::none(lanes) {
             return;
@@ -1309,14 +1317,16 @@ impl SphereGrid {
     }
 
     /// Each lane's DDA state where its ray enters the grid (clipped to `(0, tmax)`), and the
-    /// lanes whose ray enters at all.
+    /// lanes whose ray enters at all. `inv`: the direction's safe reciprocals
+    /// (`simd::safe_rcp`), taken from the packet's `SphereRay8`, which holds them already.
+    ///
+    /// (They were formed again here, three divisions a walk. Taken from `SphereRay8`, measured
+    /// 2026-12-24 (AMD EPYC, 2 threads, in-process pairs of 21, the two forms as separate
+    /// copies of `closest8` and `occluded8`, medians of the pair ratios, new / old), frame:
+    /// dense field 1M 0.985 and 1.016 (0.980 with 1 thread, 15 pairs), million_spheres 0.979
+    /// and 0.981 (primary class 0.976, 0.965), the 100k field 0.992, sphere_cube 0.982.)
     #[inline(always)]
-    fn dda_start(&self, o: Vec3x8, d: Vec3x8, tmax: F8) -> (Dda, Mask8) {
-        let inv = Vec3x8::new(
-            simd::safe_rcp(d.x),
-            simd::safe_rcp(d.y),
-            simd::safe_rcp(d.z),
-        );
+    fn dda_start(&self, o: Vec3x8, d: Vec3x8, inv: Vec3x8, tmax: F8) -> (Dda, Mask8) {
         let slab = crate::geometry::aabb::SlabRay8 {
             origin: o,
             inv_dir: inv,
