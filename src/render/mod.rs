@@ -68,6 +68,12 @@ impl Framebuffer {
     /// 21) and 0.983 (17), dense field 1M 0.979 (15) and 0.990 (15), dense_field_100k 0.977
     /// (18), sphere_cube 0.981 (19), mirror_hall 0.995 (16); 1 thread, million_spheres 0.990
     /// (15 of 15).
+    ///
+    /// What the threads leave idle, measured 2026-12-24 (AMD EPYC, 2 threads, a throwaway build
+    /// timing each band: one minus the bands' summed time over wall time × threads, 15 frames
+    /// each, medians): 1.0% of the frame on the dense field 1M, 0.4% on million_spheres, 1.2% on
+    /// the 100k field, 2.0% on sphere_cube. That bounds what finer tasks at the frame's end
+    /// (a last band split in two, say) could recover.
     pub fn render_bands<T: Send>(
         width: u32,
         height: u32,
