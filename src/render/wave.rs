@@ -52,6 +52,15 @@ impl WaveQueue {
     /// ratios, inlined / out of line), frame and primary class, two rounds each: dense field 1M
     /// 0.980 / 0.981 and 0.980 / 0.983; million_spheres 1.002 / 0.992 and 0.986 / 0.985;
     /// sphere_cube 1.007 / 0.986 and 0.966 / 0.968; the 100k field, one round, 0.991 / 0.979.
+    ///
+    /// Measured and not kept (2026-12-24, AMD EPYC, the same kind of pairs, 2 threads, the
+    /// shading loops as separate copies): this push and `ShadowQueue::push_direct` with one
+    /// capacity bound per queue (the minimum of its arrays' capacities, kept beside them) and
+    /// each array's left-packed lanes stored at the shared length, instead of a `reserve` and a
+    /// length load per array (`simd::compact_into`): four instructions an array instead of ten.
+    /// Frame: dense field 1M 0.988 and 1.010, million_spheres 0.994 and 1.007, the 100k field
+    /// 0.998, sphere_cube 0.981. Within the noise: the per-array checks are scalar work beside
+    /// the shading's vector work, and it needed an unchecked store.
     #[inline(always)]
     pub fn push(
         &mut self,
