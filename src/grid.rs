@@ -275,6 +275,15 @@ pub struct SphereGrid {
     pub cell: [f32; 3],
     pub inv_cell: [f32; 3],
     /// One record per cell (`x + dims[0]·(y + dims[1]·z)`).
+    ///
+    /// Measured and not kept (2026-12-24, AMD EPYC, 2 threads, in-process pairs of 21, two
+    /// grids in one process, one per order, the same code with the cell id's three strides
+    /// read from the grid, medians of the pair ratios, new / this): the records stored y
+    /// first (`y + dims[1]·(x + dims[0]·z)`, so that a column of the dense field's 12 layers
+    /// is contiguous and a ray climbing through them shares lines): frame 1.006 on the dense
+    /// field 1M (primary class 1.018, its x-neighbouring lanes then sharing fewer lines;
+    /// bounce 1 0.995), 0.991 on the 100k field, 0.983 on sphere_cube; million_spheres, one
+    /// layer, 0.996.
     pub cells: Vec<CellRecord>,
     /// The second and later spheres of each cell (centre, radius), cell after cell, in
     /// increasing sphere index within a cell, and their primitive ids.
