@@ -640,8 +640,18 @@ impl SphereGrid {
             self.closest8_walk_unchecked(p, pre, formula, from_surfaces, &mut h, &mut r);
         self.closest8_grounds_reached(p, pre, s, formula, &mut h, &mut r);
         let changed = simd::and_not(p.active, simd::u_eq(h.prim, start.prim));
-        let counted = sphere::admits8(p.origin, pre, r.center, r.radius, h.t);
-        let recheck = simd::and_not(changed, counted);
+        // The box check only where some lane has a new hit: a packet that found nothing (the
+        // sky) skips its ~45 operations. Measured 2026-12-24 (AMD EPYC, 2 threads, in-process
+        // pairs of 21, the two forms as separate copies of this function, medians of the pair
+        // ratios, new / old), frame and primary class: dense field 1M 0.968 / 0.958 and 0.994 /
+        // 0.990 (1 thread, 15 pairs: 0.975 / 0.972), million_spheres 0.976 / 0.983 and 0.993 /
+        // 0.987, the 100k field 1.006 / 1.000 and 0.988 / 0.970, sphere_cube 0.978 / 0.981.
+        let recheck = if simd::none(changed) {
+            changed
+        } else {
+            let counted = sphere::admits8(p.origin, pre, r.center, r.radius, h.t);
+            simd::and_not(changed, counted)
+        };
         (*hit, *rec) = (h, r);
         if simd::any(recheck) {
             cells += self.closest8_recheck(p, recheck, start, pre, s, formula, hit, rec);
