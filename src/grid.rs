@@ -303,6 +303,13 @@ pub struct SphereGrid {
     /// 0.988 and 0.959; within the noise, which on million_spheres, where `rest` is empty and
     /// nothing changed, read 0.984. Kept as the simpler loops.)
     pub rest_grounds: Vec<u32>,
+    /// The grounds' boxes (`Aabb::of_sphere`, the box `sphere::admits8` forms, bit for bit), for
+    /// `closest8_grounds_reached`'s check of every packet, which formed them from the centre and
+    /// radius each time (~36 vector operations). Measured 2026-12-24 (AMD EPYC, 2 threads,
+    /// in-process pairs of 21, separate copies of `closest8`, medians of the pair ratios, new /
+    /// old), frame: dense field 1M 0.984 and 0.981 (primary class 0.981, 0.986), the 100k field
+    /// 0.984; million_spheres, which has no ground and runs the same code, 0.990: the noise.
+    pub rest_ground_boxes: Vec<Aabb>,
     pub rest_others: Vec<u32>,
     /// Rays whose origin has a coordinate beyond this magnitude take the BVH.
     pub safe_radius: f32,
@@ -523,9 +530,13 @@ impl SphereGrid {
             .map(|&i| s.material[i as usize])
             .collect();
         let ground_radius = (0..3).map(|k| bounds.max[k] - bounds.min[k]).sum();
-        let (rest_grounds, rest_others) = rest
+        let (rest_grounds, rest_others): (Vec<u32>, Vec<u32>) = rest
             .iter()
             .partition(|&&i| is_ground(s, i as usize, ground_radius));
+        let rest_ground_boxes = rest_grounds
+            .iter()
+            .map(|&i| Aabb::of_sphere(s.center(i as usize), s.r[i as usize]))
+            .collect();
         Ok(SphereGrid {
             bounds,
             dims,
@@ -539,6 +550,7 @@ impl SphereGrid {
             occupied,
             rest,
             rest_grounds,
+            rest_ground_boxes,
             rest_others,
             safe_radius,
             ground_radius,
@@ -1537,10 +1549,14 @@ impl SphereGrid {
         hit: &mut Hit8,
         rec: &mut SphereRecord8,
     ) {
-        for &i in &self.rest_grounds {
+        let ray = crate::geometry::aabb::SlabRay8 {
+            origin: p.origin,
+            inv_dir: pre.inv_dir,
+        };
+        for (&i, b) in self.rest_grounds.iter().zip(&self.rest_ground_boxes) {
             let i = i as usize;
-            let (c, r) = (Vec3x8::splat(s.center(i)), simd::splat(s.r[i]));
-            let reach = simd::and(p.active, sphere::admits8(p.origin, pre, c, r, hit.t));
+            // `sphere::admits8` on the ground's box, taken from the build.
+            let reach = simd::and(p.active, crate::geometry::aabb::slab8(&ray, b, hit.t).1);
             if simd::none(reach) {
                 continue;
             }

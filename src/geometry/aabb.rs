@@ -257,3 +257,52 @@ pub fn slab8_boxes(ray: &SlabRay8, min: Vec3x8, max: Vec3x8, tmax: F8) -> (F8, M
     );
     (tnear, simd::le(tnear, tfar))
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// `sphere_boxes8` must give `Aabb::of_sphere`'s bits in every lane: the packet box checks
+    /// (`sphere::admits8`) and the grid's precomputed ground boxes (`grid::SphereGrid::
+    /// rest_ground_boxes`) stand in for each other and for the reference's `admits1`. Hard
+    /// cases: a huge ground sphere far below the origin, a tiny sphere at large coordinates
+    /// (the pad dominated by `|x|`), a zero centre and radius (the pad's `MIN_POSITIVE`),
+    /// negative centres, and a radius in the subnormal range.
+    #[test]
+    fn sphere_boxes8_match_the_scalar_box_bit_for_bit() {
+        let spheres: [([f32; 3], f32); simd::LANES] = [
+            ([0.0, -1.0e4, 0.0], 1.0e4),
+            ([12345.678, -9876.5, 3.0e7], 1.0e-3),
+            ([0.0, 0.0, 0.0], 0.0),
+            ([-1.5, -2.25, -3.125], 0.5),
+            ([1.0e-30, -1.0e-30, 7.0], 1.0e-40),
+            ([100.0, 8.0, -100.0], 0.3),
+            ([-4.0e5, 2.5e5, 1.0], 2.0e5),
+            ([f32::MIN_POSITIVE, 1.0, -1.0], 3.0),
+        ];
+        let c = Vec3x8::new(
+            simd::from_array(spheres.map(|s| s.0[0])),
+            simd::from_array(spheres.map(|s| s.0[1])),
+            simd::from_array(spheres.map(|s| s.0[2])),
+        );
+        let r = simd::from_array(spheres.map(|s| s.1));
+        let (min, max) = sphere_boxes8(c, r);
+        let lanes = |v: Vec3x8| [v.x, v.y, v.z].map(simd::to_array);
+        let (min, max) = (lanes(min), lanes(max));
+        for (lane, &(centre, radius)) in spheres.iter().enumerate() {
+            let b = Aabb::of_sphere(centre, radius);
+            for k in 0..3 {
+                assert_eq!(
+                    min[k][lane].to_bits(),
+                    b.min[k].to_bits(),
+                    "lane {lane} min {k}"
+                );
+                assert_eq!(
+                    max[k][lane].to_bits(),
+                    b.max[k].to_bits(),
+                    "lane {lane} max {k}"
+                );
+            }
+        }
+    }
+}
