@@ -569,6 +569,7 @@ impl SphereGrid {
             + 16 * self.more_spheres.len()
             + 4 * (self.more_ids.len() + self.more_materials.len())
             + 8 * self.rest.len()
+            + size_of::<Aabb>() * self.rest_ground_boxes.len()
     }
 
     /// The cell records as rows of words (what the walk loads from).
