@@ -1550,14 +1550,9 @@ impl SphereGrid {
         hit: &mut Hit8,
         rec: &mut SphereRecord8,
     ) {
-        let ray = crate::geometry::aabb::SlabRay8 {
-            origin: p.origin,
-            inv_dir: pre.inv_dir,
-        };
         for (&i, b) in self.rest_grounds.iter().zip(&self.rest_ground_boxes) {
             let i = i as usize;
-            // `sphere::admits8` on the ground's box, taken from the build.
-            let reach = simd::and(p.active, crate::geometry::aabb::slab8(&ray, b, hit.t).1);
+            let reach = simd::and(p.active, sphere::admits8_box(p.origin, pre, b, hit.t));
             if simd::none(reach) {
                 continue;
             }

@@ -114,6 +114,18 @@ pub fn admits8(origin: Vec3x8, pre: &SphereRay8, c: Vec3x8, r: F8, t: F8) -> Mas
     slab8_boxes(&ray, min, max, t).1
 }
 
+/// `admits8` for one sphere whose box is already formed (`b`, its `Aabb::of_sphere`, which
+/// `sphere_boxes8` equals bit for bit): the same check, without forming the box again. For a
+/// sphere every packet tests, such as the grid's grounds (`grid::SphereGrid::rest_ground_boxes`).
+#[inline(always)]
+pub fn admits8_box(origin: Vec3x8, pre: &SphereRay8, b: &Aabb, t: F8) -> Mask8 {
+    let ray = SlabRay8 {
+        origin,
+        inv_dir: pre.inv_dir,
+    };
+    slab8_boxes(&ray, Vec3x8::splat(b.min), Vec3x8::splat(b.max), t).1
+}
+
 /// The two roots (near, far) of the ray/sphere quadratic and the terms shading reuses
 /// (`f = O − C`, `b`, `s = √disc`), or `None` when the ray's line misses. One function for the
 /// hit test and the shading, so that shading takes the very root the hit test took.
