@@ -89,6 +89,12 @@ pub struct Accel {
     pub sort_waves: bool,
 }
 
+/// `Accel::overlap_warning`'s bound on the sphere BVH's SAH cost. The shipped scenes are at 1
+/// to 463 (SCENE.md's field 9.0, million_spheres' flat layer 159, sphere_cube 463). The cost of
+/// a lattice grows with its side, so a cube of 10⁹ spheres would be near 5,000; one sphere
+/// repeated 1,000,000 times is at 2.0·10⁶.
+pub const OVERLAP_SAH_COST: f64 = 1e5;
+
 /// The default `sort_waves`: off. Regrouping each tile's wave by direction octant (a stable
 /// counting sort, pixel order kept within an octant) measured slower on million_spheres, 2 threads,
 /// same run: frame 56.4 → 60.3 ms, bounce1 25.4 → 21.9 Mrays/s. Within one 16×16 tile the
@@ -289,6 +295,23 @@ impl Accel {
             + self.sphere_wide.as_ref().map_or(0, WideBvh::bytes)
             + self.sphere_grid.as_ref().map_or(0, SphereGrid::bytes)
             + self.triangle_bvh.as_ref().map_or(0, Bvh::bytes)
+    }
+
+    /// A warning when the sphere BVH cannot separate its spheres: its SAH cost (box and sphere
+    /// tests per ray that enters the root, `Bvh::sah_cost`) above `OVERLAP_SAH_COST`. Then the
+    /// spheres overlap heavily (coincident copies, or a lattice whose spacing is far below its
+    /// radius; the grid declines them too), and every ray into their box makes about that many
+    /// tests: a frame can take minutes where the sphere count suggests milliseconds.
+    pub fn overlap_warning(&self, params: BuildParams) -> Option<String> {
+        let cost = self.sphere_bvh.as_ref()?.sah_cost(params);
+        (cost > OVERLAP_SAH_COST).then(|| {
+            format!(
+                "the sphere BVH's SAH cost is {cost:.3e} (box and sphere tests per ray that \
+                 enters the spheres' box; the shipped scenes are at 1 to 463): the spheres \
+                 overlap heavily (copies of one sphere, or a spacing far below the radius), so \
+                 every ray into them makes about that many tests and frames will be slow"
+            )
+        })
     }
 
     /// The closest hit of `ray` in `(0, ray.tmax)`.

@@ -443,14 +443,22 @@ impl SphereGrid {
         // Each sphere's cell range, computed once (in parallel) for the count and the fill.
         let spans: Vec<([u32; 3], [u32; 3])> =
             small.par_iter().map(|&i| span(i as usize)).collect();
+        // The entries the spans make, summed before anything is counted per cell: the count
+        // visits every entry, so spheres that each span many cells (coincident ones, or a
+        // lattice of spacing far below its radius) took it tens of seconds to reach the bound
+        // (1,000,000 copies of one sphere: 55 s before the grid was declined).
+        let entries: f64 = spans
+            .par_iter()
+            .map(|(lo, hi)| (0..3).map(|k| (hi[k] - lo[k] + 1) as f64).product::<f64>())
+            .sum();
+        if entries > rule.max_entries_per_sphere as f64 * small.len() as f64 {
+            return Err(format!(
+                "more than {} cell entries per sphere",
+                rule.max_entries_per_sphere
+            ));
+        }
         let cells = (dims[0] * dims[1] * dims[2]) as usize;
-        let (start, items, more_start, entries) =
-            sort_by_cell(&small, &spans, dims, rule.max_entries_per_sphere).ok_or_else(|| {
-                format!(
-                    "more than {} cell entries per sphere",
-                    rule.max_entries_per_sphere
-                )
-            })?;
+        let (start, items, more_start, entries) = sort_by_cell(&small, &spans, dims);
         let occupied = (0..cells.div_ceil(SORT_BLOCK))
             .into_par_iter()
             .map(|b| {
@@ -1646,8 +1654,7 @@ struct SharedOut(*mut u32);
 unsafe impl Sync for SharedOut {}
 
 /// Counting sort of the spheres `small` (in increasing index order) into the cells their spans
-/// (`lo..=hi` per axis) cover, or `None` when they make more than `max_entries_per_sphere`
-/// entries per sphere. In parallel over chunks of spheres: each chunk counts its entries per
+/// (`lo..=hi` per axis) cover (the caller has bounded their entries). In parallel over chunks of spheres: each chunk counts its entries per
 /// cell into its own array; a prefix over cells (and within a cell over the chunks, in chunk
 /// order) turns the counts into each chunk's write offsets; each chunk then fills its entries.
 /// Chunks are consecutive runs of `small`, so a cell's spheres come out in increasing index
@@ -1660,12 +1667,7 @@ unsafe impl Sync for SharedOut {}
 /// and 88.8/61.1/63.4 → 67.8/55.3/53.9 ms; dense field 100k 8.6/12.7/9.2 → 6.7/6.9/5.6 ms;
 /// million_spheres 85.6/97.4/71.8 → 112.7/73.3/76.1 ms (noise; median 85.6 → 76.1). Costs a
 /// count array of 4 bytes per cell per thread while it runs.
-fn sort_by_cell(
-    small: &[u32],
-    spans: &[([u32; 3], [u32; 3])],
-    dims: [u32; 3],
-    max_entries_per_sphere: f32,
-) -> Option<CellEntries> {
+fn sort_by_cell(small: &[u32], spans: &[([u32; 3], [u32; 3])], dims: [u32; 3]) -> CellEntries {
     let cells = (dims[0] * dims[1] * dims[2]) as usize;
     let id = |x: u32, y: u32, z: u32| (x + dims[0] * (y + dims[1] * z)) as usize;
     // One chunk per thread: each costs a count array of 4 bytes per cell.
@@ -1692,9 +1694,6 @@ fn sort_by_cell(
         })
         .collect();
     let entries: usize = counts.iter().map(|c| c.1).sum();
-    if entries as f32 > max_entries_per_sphere * small.len() as f32 {
-        return None;
-    }
     // The prefix in blocks of cells: each block's totals (entries, and entries beyond a cell's
     // first), a scan of those for each block's base, then each block's prefix from its base.
     let block_totals: Vec<(u32, u32)> = (0..cells.div_ceil(SORT_BLOCK))
@@ -1769,7 +1768,7 @@ fn sort_by_cell(
                 }
             }
         });
-    Some((start, items, more_start, entries))
+    (start, items, more_start, entries)
 }
 
 /// Eight lanes' DDA state: per axis the cell index (as `f32`, exact below 2²⁴), the step (±1),

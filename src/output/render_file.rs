@@ -61,6 +61,11 @@ pub fn run(a: &RenderArgs) -> Result<()> {
         threads_in_use()
     ));
     let accel = a.overrides.accel(scene);
+    if !a.quiet
+        && let Some(w) = accel.overlap_warning(a.overrides.build_params())
+    {
+        eprintln!("warning: {w}");
+    }
     let bar = progress_bar(h, a.quiet);
     let start = Instant::now();
     let (fb, stats) = render::render(&accel, a.mode, &|| bar.inc(1));

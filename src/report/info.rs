@@ -111,6 +111,9 @@ pub fn run(a: &InfoArgs) -> Result<()> {
     let scene_bytes = scene.bytes();
     let n = scene.spheres.len();
     let accel = a.overrides.accel(scene);
+    if let Some(w) = accel.overlap_warning(a.overrides.build_params()) {
+        eprintln!("warning: {w}");
+    }
     let bvh_bytes = accel.sphere_bvh.as_ref().map_or(0, |b| b.bytes());
     println!(
         "memory: scene {} bytes, BVH {} bytes ({} nodes, depth {}), total {} bytes{}",

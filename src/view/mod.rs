@@ -120,6 +120,9 @@ pub fn run(a: &ViewArgs) -> Result<()> {
     let scene = a.overrides.load(&a.scene)?;
     let load_time = start.elapsed();
     let accel = a.overrides.accel(scene);
+    if let Some(w) = accel.overlap_warning(a.overrides.build_params()) {
+        eprintln!("warning: {w}");
+    }
     let name = a
         .scene
         .file_name()

@@ -1369,6 +1369,14 @@ fn the_grid_is_built_where_it_suits_and_walked_there() {
         ([1e5 + 1e-3 * x, 1e-3 * y, 1e-3 * z], 1e-4)
     });
     assert!(why.contains("below the DDA's rounding"), "far: {why:?}");
+    // 6000 copies of one sphere: each spans every cell of their grid (`GridRule::
+    // max_entries_per_sphere` declines it, from the spans' sum before any cell is counted,
+    // which at a million copies had taken the count 55 s).
+    let why = declined("coincident", 0xc0_1c, &mut |_, _| ([0.5, 0.5, 0.5], 1.0));
+    assert!(
+        why.starts_with("more than 8 cell entries per sphere"),
+        "coincident: {why:?}"
+    );
     // The shipped hollow shell: its grid would cross the empty inside.
     let why = shipped("sphere_shell.toml").grid_declined.as_deref();
     assert!(
