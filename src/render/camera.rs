@@ -52,11 +52,29 @@ pub fn sample_offset(s: u32, n: u32) -> [f32; 2] {
 /// The pixel centre, the one sample of `samples = 1`.
 pub const CENTER: [f32; 2] = [0.5, 0.5];
 
+/// `look_at − position` as a unit vector, normalized in `R` as the rays are; where its squared
+/// length underflows in f32 (a look-at point within ~1e-19 of the camera, which the scene may
+/// place anywhere ahead) normalized in f64 and rounded to `R` instead: normalized in f32 it was
+/// NaN, and the frame blank. (Coordinates are within `check::MAX_COORDINATE`, so the square
+/// cannot overflow.) Every other camera keeps the bits it had.
+fn view_direction<R: Real>(cam: &Camera) -> R::V {
+    let d = R::v_f32(cam.look_at) - R::v_f32(cam.position);
+    if R::dot(d, d).to_f64() >= f32::MIN_POSITIVE as f64 {
+        return R::normalize(d);
+    }
+    let d64 = glam::DVec3::from_array(cam.look_at.map(f64::from))
+        - glam::DVec3::from_array(cam.position.map(f64::from));
+    // Scaled first, so that the f64 square cannot underflow either (f32 differences are at
+    // least 1e-45, whose square is 1e-90).
+    let u = (d64 / d64.abs().max_element()).normalize();
+    R::v(R::from_f64(u.x), R::from_f64(u.y), R::from_f64(u.z))
+}
+
 impl<R: Real> CameraBasis<R> {
     pub fn new(cam: &Camera) -> Self {
         let v = |a: [f32; 3]| R::v_f32(a);
         let origin = v(cam.position);
-        let forward = R::normalize(v(cam.look_at) - origin);
+        let forward = view_direction::<R>(cam);
         let right = R::normalize(R::cross(forward, v(cam.up)));
         let up = R::cross(right, forward);
         let aspect = cam.width as f64 / cam.height as f64;
@@ -223,13 +241,10 @@ pub fn fit(scene: &mut Scene) -> Result<(), String> {
     // where the coordinates are large.
     let ahead = world.abs().max_element().max(1.0);
     let look_at = world + forward * ahead;
+    // Within the scene's coordinate limit (`check::MAX_COORDINATE`), as a camera in the file is.
     let to_f32 = |v: glam::DVec3, what: &str| -> Result<[f32; 3], String> {
-        let out = [v.x as f32, v.y as f32, v.z as f32];
-        if out.iter().all(|c| c.is_finite()) {
-            Ok(out)
-        } else {
-            Err(format!("fit: the {what} is too large for f32"))
-        }
+        crate::scene::check::point3(what, v.to_array())
+            .map_err(|e| format!("fit: the {e} (is the field of view too narrow?)"))
     };
     let cam = &mut scene.camera;
     cam.position = to_f32(world, "camera position")?;

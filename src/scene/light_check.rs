@@ -67,13 +67,13 @@ pub fn light_warnings(scene: &Scene) -> Vec<String> {
         };
         out.push(format!(
             "lights[{i}]: irradiance {e:.3e} at the centre of the scene's bounds \
-             ({:.4}, {:.4}, {:.4}), {:.4} units away (intensity {} / d²): the image will be \
+             ({}, {}, {}), {} units away (intensity {} / d²): the image will be \
              {verdict}; intensity = {} would make it about 1",
-            centre[0],
-            centre[1],
-            centre[2],
-            d2.sqrt(),
-            l.intensity,
+            four_decimals(centre[0]),
+            four_decimals(centre[1]),
+            four_decimals(centre[2]),
+            four_decimals(d2.sqrt()),
+            crate::scene::check::shown(l.intensity as f64),
             three_digits(d2 / colour)
         ));
     }
@@ -87,10 +87,23 @@ pub fn print_warnings(scene: &Scene) {
     }
 }
 
-/// `x` with three significant digits and no exponent (10000, 2.74, 0.0123).
+/// `x` with three significant digits and no exponent (10000, 2.74, 0.0123), or with one from
+/// 1e7 up (2.74e9: a warning's intensity is not read digit by digit).
 fn three_digits(x: f64) -> String {
+    if x.abs() >= 1e7 {
+        return format!("{x:.2e}");
+    }
     let decimals = (2 - x.log10().floor() as i64).clamp(0, 12) as usize;
     format!("{x:.decimals$}")
+}
+
+/// A coordinate or distance with four decimals, or in exponent form from 1e7 up.
+fn four_decimals(x: f64) -> String {
+    if x.abs() >= 1e7 {
+        format!("{x:.4e}")
+    } else {
+        format!("{x:.4}")
+    }
 }
 
 #[cfg(test)]

@@ -5,6 +5,7 @@
 
 use std::path::Path;
 
+use super::check::{MAX_COORDINATE, shown};
 use super::{MeshInfo, Shading, Triangles};
 
 /// The most subdivisions of an icosphere: 20·4⁸ ≈ 1.3 million faces.
@@ -201,6 +202,7 @@ pub fn load_obj(path: &Path) -> Result<MeshData, String> {
 
 /// Parses OBJ text (what `load_obj` reads); `name` is used in messages. Fuzzed by `fuzz/obj`.
 pub fn parse_obj(bytes: &[u8], name: &str) -> Result<MeshData, String> {
+    check_face_lines(bytes, name)?;
     let options = tobj::LoadOptions {
         triangulate: true,
         single_index: true,
@@ -263,6 +265,27 @@ pub fn parse_obj(bytes: &[u8], name: &str) -> Result<MeshData, String> {
     Ok(out)
 }
 
+/// Refuses a face line (`f ...`) with fewer than three vertices, naming its line: `tobj` turns
+/// `f 1 2` into a triangle with a repeated vertex, which renders as nothing.
+fn check_face_lines(bytes: &[u8], name: &str) -> Result<(), String> {
+    for (k, line) in bytes.split(|&b| b == b'\n').enumerate() {
+        let mut words = line
+            .split(|b| b.is_ascii_whitespace())
+            .filter(|w| !w.is_empty());
+        if words.next() != Some(b"f".as_slice()) {
+            continue;
+        }
+        let vertices = words.take_while(|w| w[0] != b'#').count();
+        if vertices < 3 {
+            return Err(format!(
+                "OBJ file {name}:{}: a face needs at least 3 vertices, found {vertices}",
+                k + 1
+            ));
+        }
+    }
+    Ok(())
+}
+
 /// The scene file's transform: uniform `scale`, then `rotate` (degrees about x, then y, then z,
 /// so `R = Rz·Ry·Rx`), then `translate`.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -315,13 +338,16 @@ pub fn push(
             return Err(format!("vertex {k} is not finite: {p:?}"));
         }
         let q = transform.point(p);
-        let q32 = q.map(|c| c as f32);
-        if q32.iter().any(|c| !c.is_finite()) {
+        // The limit every point of a scene has (`check::MAX_COORDINATE`): beyond it the kernels'
+        // squares overflow f32 and the triangle vanishes from the packet path.
+        if let Some(c) = q.iter().find(|c| !(c.abs() <= MAX_COORDINATE)) {
             return Err(format!(
-                "vertex {k} is too large for f32 after the transform"
+                "vertex {k} reaches {} after the transform: the tracer squares distances in \
+                 f32, so keep every vertex within {MAX_COORDINATE:e} of the origin",
+                shown(*c)
             ));
         }
-        positions.push(q32);
+        positions.push(q.map(|c| c as f32));
     }
     let normals = match info.shading {
         Shading::Flat => None,

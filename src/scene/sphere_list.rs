@@ -6,7 +6,7 @@ use std::path::Path;
 
 use rayon::prelude::*;
 
-use super::Spheres;
+use super::{Spheres, check};
 use crate::error::{Error, Result};
 
 /// Bytes of text per parallel piece: big enough that a piece costs far more than its scheduling.
@@ -155,6 +155,12 @@ fn parse_piece(text: &str, material_count: usize) -> std::result::Result<Piece, 
         if v[3] <= 0.0 {
             return Err(err(format!("radius must be positive, got `{}`", tokens[3])));
         }
+        // The limits inline spheres have (`check::radius`, `check::sphere_bounds`): beyond them
+        // the kernels' squares overflow f32 and the sphere vanishes from the packet path.
+        let r = v[3] as f64;
+        check::radius("radius", r)
+            .and_then(|_| check::sphere_bounds("the sphere", [v[0], v[1], v[2]].map(f64::from), r))
+            .map_err(err)?;
         let material: u32 = tokens[4].parse().map_err(|_| {
             err(format!(
                 "material index must be a non-negative integer, got `{}`",

@@ -478,17 +478,17 @@ fn output_name_near_name_max_is_written() {
 fn derived_values_that_overflow_f32_are_refused() {
     let grid = "[[generators]]\nkind = \"grid\"\ncounts = [3, 1, 1]\nspacing = 3e38\nradius = 1\nmaterials = [0]\n";
     let e = load_err(&tiny_scene("", grid));
-    assert!(e.contains("beyond the f32 range"), "{e}");
-    let big = tiny_scene("", "").replace("radius = 0.5", "radius = 3e38");
-    let e = load_err(&big);
     assert!(
-        e.contains("radius = 300000000000000000000000000000000000000 is too large"),
+        e.contains("a sphere reaches 6e38 on axis 0") && e.contains("within 1e18 of the origin"),
         "{e}"
     );
+    let big = tiny_scene("", "").replace("radius = 0.5", "radius = 3e38");
+    let e = load_err(&big);
+    assert!(e.contains("radius = 3e38 is too large"), "{e}");
     let field = "[[generators]]\nkind = \"field\"\ncount = 100\nspacing = 1e38\nmirror_fraction = 0\ndiffuse_materials = [0]\n";
     let e = load_err(&tiny_scene("", field));
     assert!(
-        e.contains("beyond the f32 range") || e.contains("too large"),
+        e.contains("within 1e18 of the origin") || e.contains("too large"),
         "{e}"
     );
     // Control: the same grid at a sane spacing loads, every centre finite.
@@ -689,4 +689,212 @@ fn fuzz_regressions_generators_keep_every_value_finite() {
     assert!(!loads("grid_spacing_3e38.bin"));
     assert!(!loads("grid_radius_3e38.bin"));
     assert!(loads("field_spacing_1e18_loads.bin"));
+}
+
+// ---------------------------------------------------------------------------------------------
+// The input audit of 2026-12-24: one regression test per defect it found.
+
+/// A unit slip: a lattice of 100,000 spheres of radius 0.5 at a spacing of 1e-9 (all of them
+/// within 1e-7 of one another). Their grid is declined at once (see `the_grid_is_built_where_
+/// it_suits_and_walked_there`); the BVH cannot separate them either, and `info` and `render` say
+/// so: the SAH cost, and that frames will be slow. sphere_cube, the shipped scene of the highest
+/// SAH cost (463), gets no such warning.
+#[test]
+fn heavily_overlapping_spheres_are_warned_of() {
+    let dir = TempDir::new("overlap");
+    let scene = dir.write(
+        "s.toml",
+        "[camera]\nposition = [0, 2, -10]\nlook_at = [0, 0, 0]\nvfov = 40\nwidth = 8\n\
+         height = 8\n[[materials]]\nkind = \"diffuse\"\ncolor = [0.8, 0.8, 0.8]\n\
+         [[lights]]\nposition = [5, 10, -5]\nintensity = 100\n\
+         [[generators]]\nkind = \"grid\"\ncounts = [50, 40, 50]\nspacing = 1e-9\n\
+         radius = 0.5\norigin = [0, 0, 0]\nmaterials = [0]\n",
+    );
+    let warned = |path: &str| {
+        let o = bin().args(["info", path]).output().unwrap();
+        assert_eq!(o.status.code(), Some(0), "{path}: {}", stderr(&o));
+        stderr(&o).contains("warning: the sphere BVH's SAH cost is")
+    };
+    assert!(
+        warned(scene.to_str().unwrap()),
+        "no warning for the overlapping lattice"
+    );
+    let cube = scenes_dir().join("sphere_cube.toml");
+    assert!(!warned(cube.to_str().unwrap()), "sphere_cube warned of");
+}
+
+/// Points beyond `MAX_COORDINATE` (1e18) are refused wherever they come from: beyond it the
+/// tracer's f32 squares overflow. Before, a camera 2e19 from its scene rendered a blank image
+/// (the view direction's squared length inf), and a sphere of radius 1e30 from a sphere list, or
+/// a triangle with vertices at 3e38, vanished from the packet path while the f64 reference drew
+/// them. Controls: the same values at 1e17 load.
+#[test]
+fn points_beyond_1e18_are_refused_from_every_source() {
+    let refused = |text: &str, want: &str| {
+        let e = load_err(text);
+        assert!(e.contains(want), "expected {want:?} in: {e}");
+    };
+    let camera = |p: &str| tiny_scene("", "").replace("position = [0, 1, -6]", p);
+    refused(
+        &camera("position = [2e19, 1, -6]"),
+        "camera: position[0] = 2e19 is too far from the origin",
+    );
+    scene::load_str(
+        &camera("position = [1e17, 1, -6]"),
+        "t.toml",
+        Path::new("/"),
+    )
+    .unwrap();
+    refused(
+        &tiny_scene("", "").replace("look_at = [0, 0.5, 0]", "look_at = [0, -3e18, 0]"),
+        "look_at[1] = -3e18 is too far",
+    );
+    refused(
+        &tiny_scene("", "").replace("position = [4, 6, -4]", "position = [4, 6e18, -4]"),
+        "lights[0]: position[1] = 6e18 is too far",
+    );
+    refused(
+        &tiny_scene(
+            "",
+            "[[planes]]\nnormal = [0, 1, 0]\noffset = 2e18\nmaterial = 0\n",
+        ),
+        "offset = 2e18 puts the plane too far from the origin",
+    );
+    refused(
+        &tiny_scene("", "").replace("center = [0, 0.5, 0]", "center = [0, 0.5, 2e18]"),
+        "a sphere reaches 2e18 on axis 2",
+    );
+
+    let dir = TempDir::new("far-points");
+    let with = |name: &str, extra: &str| {
+        let p = dir.write(name, &tiny_scene("", extra));
+        scene::load(&p).map(|_| ()).map_err(|e| e.to_string())
+    };
+    for (line, want) in [
+        ("0 1 0 1e30 0", "list.txt:1: radius = 1e30 is too large"),
+        (
+            "3e38 1 0 1 0",
+            "list.txt:1: the sphere: a sphere reaches 3e38 on axis 0",
+        ),
+    ] {
+        dir.write("list.txt", &format!("{line}\n"));
+        let e = with("l.toml", "[[sphere_lists]]\npath = \"list.txt\"\n").unwrap_err();
+        assert!(e.contains(want), "{line}: {e}");
+    }
+    dir.write("list.txt", "1e17 1 0 1 0\n");
+    with("l.toml", "[[sphere_lists]]\npath = \"list.txt\"\n").unwrap();
+
+    let mesh = "[[meshes]]\nobj = \"m.obj\"\nmaterial = 0\n";
+    dir.write("m.obj", "v 3e38 0 0\nv -3e38 0 0\nv 0 3e38 0\nf 1 2 3\n");
+    let e = with("m.toml", mesh).unwrap_err();
+    assert!(
+        e.contains("vertex 0 reaches 3e38 after the transform"),
+        "{e}"
+    );
+    let scaled = "[[meshes]]\nobj = \"m.obj\"\nmaterial = 0\nscale = 3e38\n";
+    dir.write("m.obj", "v 1 0 0\nv 0 1 0\nv 0 0 1\nf 1 2 3\n");
+    let e = with("m.toml", scaled).unwrap_err();
+    assert!(e.contains("after the transform"), "{e}");
+    with("m.toml", mesh).unwrap();
+}
+
+/// A light's `color × intensity`, or the background, above 1e30 in a channel is refused: a
+/// light of colour 1e38 and intensity 100 made 465 inf pixels of a 32×24 frame, and a
+/// background of 3e38 summed over 4 samples overflowed too. Control: 1e29 loads.
+#[test]
+fn radiance_that_would_overflow_the_pixels_is_refused() {
+    let light = |c: &str| {
+        tiny_scene("", "").replace(
+            "intensity = 60",
+            &format!("intensity = 100\ncolor = [{c}, 1, 1]"),
+        )
+    };
+    let e = load_err(&light("1e38"));
+    assert!(
+        e.contains("lights[0]: color × intensity is 1e40 in channel 0"),
+        "{e}"
+    );
+    scene::load_str(&light("1e27"), "t.toml", Path::new("/")).unwrap();
+    let bg = |b: &str| {
+        tiny_scene(
+            "",
+            &format!("[render]\nbackground = [{b}, 0, 0]\nsamples = 4\n"),
+        )
+    };
+    let e = load_err(&bg("3e38"));
+    assert!(e.contains("background is 3e38 in channel 0"), "{e}");
+    scene::load_str(&bg("1e29"), "t.toml", Path::new("/")).unwrap();
+}
+
+/// A look-at point 1e-25 from the camera: the view direction's f32 square underflowed to 0 and
+/// its normalisation gave NaN, a blank frame; it is normalized in f64 there now. The frame must
+/// be the one the same camera gives with its look-at point a unit ahead (the two directions are
+/// both exactly +z, so bit for bit), and that frame shows the sphere.
+#[test]
+fn a_look_at_point_very_near_the_camera_still_gives_the_view() {
+    let frame = |look_at: &str| {
+        let text = tiny_scene("", "")
+            .replace("position = [0, 1, -6]", "position = [0, 0, 0]")
+            .replace("look_at = [0, 0.5, 0]", look_at)
+            .replace("center = [0, 0.5, 0]", "center = [0, 0, 6]");
+        let s = scene::load_str(&text, "t.toml", Path::new("/")).unwrap();
+        render::render(&accel(s), Mode::Packet, &|| {}).0
+    };
+    let (tiny, unit) = (
+        frame("look_at = [0, 0, 1e-25]"),
+        frame("look_at = [0, 0, 1]"),
+    );
+    assert_eq!(
+        tiny.pixels, unit.pixels,
+        "look_at 1e-25 ahead differs from 1 ahead"
+    );
+    let corner = unit.pixels[0];
+    assert!(
+        unit.pixels.iter().any(|&p| p != corner),
+        "the control frame is uniform: the sphere is not in view"
+    );
+}
+
+/// Messages show numbers as a user can read them: the values once printed with every digit
+/// (`position = [1e300, …]` as 301 digits, `radius = 1e-300` as "0.000…"), and a vfov that
+/// rounds to 180 in f32 said so nowhere.
+#[test]
+fn messages_show_numbers_briefly_and_say_what_rounding_did() {
+    let base = tiny_scene("", "");
+    let e = load_err(&base.replace("position = [0, 1, -6]", "position = [1e300, 1, -6]"));
+    assert!(
+        e.contains("position[0] = 1e300 is too large for f32"),
+        "{e}"
+    );
+    let e = load_err(&base.replace("radius = 0.5", "radius = 1e-300"));
+    assert!(
+        e.contains("radius = 1e-300 rounds to 0 in f32 (below 1.4e-45): it must be positive"),
+        "{e}"
+    );
+    let e = load_err(&base.replace("vfov = 40", "vfov = 179.999999"));
+    assert!(e.contains("got 179.999999, which is 180 in f32"), "{e}");
+    let e = load_err(&base.replace("radius = 0.5", "radius = -2.5"));
+    assert!(e.contains("radius must be positive, got -2.5"), "{e}");
+}
+
+/// An OBJ face line with fewer than three vertices (`f 1 2`) is refused with its line: `tobj`
+/// made it a triangle with a repeated vertex, which renders as nothing.
+#[test]
+fn obj_faces_need_three_vertices() {
+    let dir = TempDir::new("obj-face");
+    dir.write(
+        "m.obj",
+        "v 0 0 0\nv 1 0 0\nv 0 1 0\n# a comment\nf 1 2 3\nf 1 2 # short\n",
+    );
+    let p = dir.write(
+        "m.toml",
+        &tiny_scene("", "[[meshes]]\nobj = \"m.obj\"\nmaterial = 0\n"),
+    );
+    let e = scene::load(&p).map(|_| ()).unwrap_err().to_string();
+    assert!(
+        e.contains("m.obj:6: a face needs at least 3 vertices, found 2"),
+        "{e}"
+    );
+    dir.write("m.obj", "v 0 0 0\nv 1 0 0\nv 0 1 0\nv 1 1 0\nf 1 2 3 4\n");
+    scene::load(&p).unwrap();
 }

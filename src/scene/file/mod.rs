@@ -389,11 +389,14 @@ impl<'a> Builder<'a> {
             let span = l.span();
             let l = l.get_ref();
             let light = (|| {
-                Ok(Light {
-                    position: finite3("position", l.position)?,
+                let light = Light {
+                    position: check::point3("position", l.position)?,
                     color: color3("color", l.color)?,
                     intensity: non_negative("intensity", l.intensity)?,
-                })
+                };
+                let emission = l.color.map(|c| c * l.intensity);
+                check::radiance3("color × intensity", emission)?;
+                Ok(light)
             })()
             .map_err(|e: String| self.err(&span, &format!("lights[{i}]"), e))?;
             lights.push(light);
@@ -420,6 +423,14 @@ impl<'a> Builder<'a> {
             let (normal, d, material) = (|| {
                 let n = finite3("normal", p.normal)?;
                 let offset = finite("offset", p.offset)?;
+                if p.offset.abs() > check::MAX_COORDINATE {
+                    return Err(format!(
+                        "offset = {:e} puts the plane too far from the origin: keep it within \
+                         {:e}",
+                        p.offset,
+                        check::MAX_COORDINATE
+                    ));
+                }
                 let len = length([n[0] as f64, n[1] as f64, n[2] as f64]);
                 if len == 0.0 {
                     return Err("normal must not be zero-length".to_string());
@@ -681,8 +692,8 @@ impl<'a> Builder<'a> {
         let span = c.span();
         let c = c.get_ref();
         let check = || -> Check<Camera> {
-            let position = finite3("position", c.position)?;
-            let look_at = finite3("look_at", c.look_at)?;
+            let position = check::point3("position", c.position)?;
+            let look_at = check::point3("look_at", c.look_at)?;
             let up = finite3("up", c.up)?;
             let dir = sub(look_at, position);
             let dir_len = length(dir);
@@ -705,7 +716,15 @@ impl<'a> Builder<'a> {
                 (Some(v), _) => {
                     let vfov = finite("vfov", v)?;
                     if !(vfov > 0.0 && vfov < 180.0) {
-                        return Err(format!("vfov must be in (0, 180) degrees, got {v}"));
+                        let rounded = if v > 0.0 && v < 180.0 {
+                            format!(", which is {vfov} in f32")
+                        } else {
+                            String::new()
+                        };
+                        return Err(format!(
+                            "vfov must be in (0, 180) degrees, got {}{rounded}",
+                            check::shown(v)
+                        ));
                     }
                     vfov
                 }
@@ -778,6 +797,7 @@ impl<'a> Builder<'a> {
         let mut check = || -> Check<()> {
             if let Some(b) = r.background {
                 s.background = color3("background", b)?;
+                check::radiance3("background", s.background.map(f64::from))?;
             }
             s.apply(&knobs, Spelling::File)
         };
