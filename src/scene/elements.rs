@@ -43,8 +43,18 @@ const TABLE: &[Row] = &[
 ];
 
 /// An element symbol in canonical case (`FE`, `fe` → `Fe`): first letter upper, the rest lower.
-/// `None` unless it is one to three ASCII letters. Deuterium `D` is hydrogen.
+/// `None` unless it names one of the 118 elements (deuterium `D` is hydrogen). The scene's
+/// `radii` and `materials` keys go through this, so a misspelt key (`Qq`) is refused instead of
+/// silently matching nothing; a data file's symbols go through the looser [`symbol_case`].
 pub fn canonical_symbol(s: &str) -> Option<String> {
+    let out = symbol_case(s)?;
+    pdbtbx::Element::from_symbol(&out).is_some().then_some(out)
+}
+
+/// A data file's element symbol in canonical case (`FE`, `fe` → `Fe`), whether or not it names an
+/// element: a dummy atom's `Zz` stays `Zz` and is drawn with the fallbacks ([`is_known`] tells).
+/// `None` unless it is one to three ASCII letters. Deuterium `D` is hydrogen.
+pub fn symbol_case(s: &str) -> Option<String> {
     if s.is_empty() || s.len() > 3 || !s.bytes().all(|b| b.is_ascii_alphabetic()) {
         return None;
     }
@@ -54,6 +64,12 @@ pub fn canonical_symbol(s: &str) -> Option<String> {
         out = "H".into();
     }
     Some(out)
+}
+
+/// Whether the tables here list `symbol` (canonical case) at all: one they do not gets both
+/// [`FALLBACK_RADIUS`] and [`FALLBACK_CPK`], which the particle reader warns about.
+pub fn is_known(symbol: &str) -> bool {
+    find(symbol).is_some()
 }
 
 fn find(symbol: &str) -> Option<&'static Row> {
@@ -98,9 +114,20 @@ mod tests {
         assert_eq!(canonical_symbol("FE").as_deref(), Some("Fe"));
         assert_eq!(canonical_symbol("o").as_deref(), Some("O"));
         assert_eq!(canonical_symbol("D").as_deref(), Some("H"));
-        for bad in ["", "1", "C1", "Abcd", "Ö"] {
+        for bad in ["", "1", "C1", "Abcd", "Ö", "Qq", "X", "Zz", "Uuu"] {
             assert_eq!(canonical_symbol(bad), None, "{bad:?}");
         }
+        // Every element, not only those the tables list.
+        for good in ["Og", "RB", "y", "Tc", "Fe", "Xe"] {
+            assert!(canonical_symbol(good).is_some(), "{good:?}");
+        }
+        // A data file's symbols only need to look like one.
+        assert_eq!(symbol_case("ZZ").as_deref(), Some("Zz"));
+        assert_eq!(symbol_case("d").as_deref(), Some("H"));
+        for bad in ["", "1", "C1", "Abcd", "Ö"] {
+            assert_eq!(symbol_case(bad), None, "{bad:?}");
+        }
+        assert!(is_known("Fe") && is_known("C") && !is_known("Zz") && !is_known("Rb"));
     }
 
     #[test]

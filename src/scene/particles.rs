@@ -1,11 +1,16 @@
 //! Particle and molecular files read as they are: PDB and mmCIF through `pdbtbx`, XYZ with a small
 //! reader of our own, each optionally gzipped. The result is atoms (element, position); turning
 //! them into spheres and materials is the scene builder's. Errors read `FILE:LINE: what`.
+//!
+//! Limits and conventions:
+//! - Element symbols the tables of [`super::elements`] do not list (a dummy atom's `Zz`, or an
+//!   element such as Mo) are drawn with the fallback radius and colour, and one warning per file
+//!   names them with their counts.
 
 use std::io::Read;
 use std::path::Path;
 
-use super::elements::canonical_symbol;
+use super::elements::{self, symbol_case};
 use crate::error::{Error, Result};
 
 /// The most bytes a `.gz` particle file may inflate to. A guard against a decompression bomb,
@@ -116,6 +121,35 @@ impl Atoms {
         self.element.push(index as u16);
         Ok(())
     }
+
+    /// The warning for atoms whose element the tables do not list, which get the fallback radius
+    /// and colour: one message naming each such symbol with its count, or `None`. `name` is the
+    /// file.
+    pub fn unknown_elements_warning(&self, name: &str) -> Option<String> {
+        let mut counts = vec![0usize; self.symbols.len()];
+        for &e in &self.element {
+            counts[e as usize] += 1;
+        }
+        let unknown: Vec<(&String, usize)> = self
+            .symbols
+            .iter()
+            .zip(counts)
+            .filter(|(s, _)| !elements::is_known(s))
+            .collect();
+        if unknown.is_empty() {
+            return None;
+        }
+        let total: usize = unknown.iter().map(|(_, n)| n).sum();
+        let list: Vec<String> = unknown.iter().map(|(s, n)| format!("{s} ×{n}")).collect();
+        Some(format!(
+            "{name}: {total} atom{} of elements the tracer has no radius or colour for ({}) are \
+             drawn with {:.1} Å and the CPK colour for other elements; for a real element, set \
+             `radii` and `materials`",
+            if total == 1 { "" } else { "s" },
+            list.join(", "),
+            elements::FALLBACK_RADIUS
+        ))
+    }
 }
 
 /// A message with an optional 1-based line.
@@ -134,13 +168,18 @@ impl Located {
 }
 
 /// Reads the particle file at `path` (format from the extension). Errors name `path` and, where
-/// the problem is in the text, the line.
+/// the problem is in the text, the line. Atoms of elements the tables do not list are kept, and a
+/// warning naming them goes to stderr.
 pub fn load(path: &Path) -> Result<Atoms> {
     let (format, gz) = Format::of(path).map_err(Error::input)?;
     let raw = super::read_input_file(path, "particle file")?;
     let name = path.display().to_string();
     let bytes = if gz { inflate(&raw, &name)? } else { raw };
-    parse(&bytes, format, &name)
+    let atoms = parse(&bytes, format, &name)?;
+    if let Some(w) = atoms.unknown_elements_warning(&name) {
+        eprintln!("warning: {w}");
+    }
+    Ok(atoms)
 }
 
 /// Gunzips `raw` (all members), refusing more than [`MAX_INFLATED_BYTES`].
@@ -214,7 +253,7 @@ fn parse_xyz(text: &str) -> std::result::Result<Atoms, Located> {
                 "expected `element x y z`, found a blank line",
             ));
         };
-        let symbol = canonical_symbol(el).ok_or_else(|| {
+        let symbol = symbol_case(el).ok_or_else(|| {
             Located::at(
                 line,
                 format!("expected an element symbol such as C or Fe, got `{el}`"),
@@ -301,13 +340,13 @@ fn parse_pdbtbx(bytes: &[u8], format: Format) -> std::result::Result<Atoms, Loca
     for atom in pdb.atoms() {
         let symbol = match atom.element() {
             Some(e) => e.symbol().to_string(),
-            // No element column: the first letter of the atom name, the PDB convention for the
-            // organic elements (`CA` is a C-alpha, not calcium).
+            // No element pdbtbx knows: the first letter of the atom name, the PDB convention for
+            // the organic elements, keeping a symbol that is not an element's (`X`).
             None => atom
                 .name()
                 .chars()
                 .find(|c| c.is_ascii_alphabetic())
-                .and_then(|c| canonical_symbol(&c.to_string()))
+                .and_then(|c| symbol_case(&c.to_string()))
                 .ok_or_else(|| Located {
                     line: None,
                     message: format!(
@@ -317,7 +356,7 @@ fn parse_pdbtbx(bytes: &[u8], format: Format) -> std::result::Result<Atoms, Loca
                     ),
                 })?,
         };
-        let symbol = canonical_symbol(&symbol).unwrap_or(symbol);
+        let symbol = symbol_case(&symbol).unwrap_or(symbol);
         let (x, y, z) = atom.pos();
         atoms.push(symbol, [x, y, z], 0).map_err(|mut e| {
             e.line = None;
@@ -546,6 +585,38 @@ mod tests {
 
     fn xyz(text: &str) -> std::result::Result<Atoms, String> {
         parse(text.as_bytes(), Format::Xyz, "w.xyz").map_err(|e| e.to_string())
+    }
+
+    fn pdb(text: &str) -> std::result::Result<Atoms, String> {
+        parse(text.as_bytes(), Format::Pdb, "p.pdb").map_err(|e| e.to_string())
+    }
+
+    /// An 78-column ATOM record (name in columns 13-16, element in 77-78).
+    fn atom(serial: u32, name: &str, p: [f32; 3], element: &str) -> String {
+        format!(
+            "ATOM  {serial:>5} {name:<4} ALA A{serial:>4}    {:>8.3}{:>8.3}{:>8.3}  1.00 10.00          {element:>2}\n",
+            p[0], p[1], p[2]
+        )
+    }
+
+    #[test]
+    fn unknown_elements_are_kept_and_named_once() {
+        let a = xyz("4\nc\nZz 0 0 0\nC 1 0 0\nzz 2 0 0\nMo 3 0 0\n").unwrap();
+        assert_eq!(a.symbols, ["Zz", "C", "Mo"]);
+        let w = a.unknown_elements_warning("w.xyz").unwrap();
+        assert!(w.starts_with("w.xyz: 3 atoms of elements"), "{w}");
+        assert!(w.contains("(Zz ×2, Mo ×1)"), "{w}");
+        assert!(w.contains("drawn with 2.0 Å"), "{w}");
+        let a = xyz("1\nc\nFe 0 0 0\n").unwrap();
+        assert_eq!(a.unknown_elements_warning("w.xyz"), None);
+        // PDB: a name that gives no element pdbtbx knows keeps its first letter.
+        let a = pdb(&atom(1, "X1", [0.0; 3], "")).unwrap();
+        assert_eq!(a.symbols, ["X"]);
+        assert!(
+            a.unknown_elements_warning("p.pdb")
+                .unwrap()
+                .contains("(X ×1)")
+        );
     }
 
     #[test]

@@ -224,6 +224,56 @@ fn bad_particle_files_exit_2_with_file_and_line() {
     }
 }
 
+#[test]
+fn element_keys_must_be_elements_and_unknown_file_elements_warn() {
+    let dir = scenes_dir().join("examples");
+    for (table, value) in [("radii", "1.0"), ("materials", "0")] {
+        let e = load_err(
+            &dir,
+            &format!("path = \"alanine_helix.pdb\"\n{table} = {{ Qq = {value} }}"),
+        );
+        assert!(
+            e.contains(&format!(
+                "particles[0]: {table}: `Qq` is not an element symbol"
+            )),
+            "{e}"
+        );
+    }
+    // Any element, also one the tables do not list.
+    load_in(
+        &dir,
+        "path = \"alanine_helix.pdb\"\nradii = { Mo = 1.9, og = 2.0 }",
+    );
+
+    // A dummy element in the file: drawn, with one warning naming it and its count.
+    let tmp = TempDir::new("unknown-elements");
+    tmp.write(
+        "d.xyz",
+        "4\ndummies\nZz 0 0 0\nC 1.5 0 0\nZz 3 0 0\nXx 4.5 0 0\n",
+    );
+    let scene = tmp.write("scene.toml", &scene_text("path = \"d.xyz\""));
+    for args in [
+        vec!["info", s(&scene)],
+        vec!["render", s(&scene), "-o", s(&tmp.path("d.png"))],
+    ] {
+        let o = wavetrace(&args);
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(0), "{err}");
+        let warnings: Vec<&str> = err.lines().filter(|l| l.contains("warning")).collect();
+        assert_eq!(warnings.len(), 1, "{err}");
+        assert!(
+            warnings[0].starts_with("warning: ")
+                && warnings[0].contains("d.xyz: 3 atoms of elements the tracer has no radius or colour for (Zz ×2, Xx ×1)"),
+            "{err}"
+        );
+    }
+    let o = wavetrace(&["info", s(&scene)]);
+    assert!(String::from_utf8_lossy(&o.stdout).contains("spheres: 4 "));
+    // The shipped example has none.
+    let ok = wavetrace(&["info", s(&scenes_dir().join("examples/alanine_helix.toml"))]);
+    assert!(!String::from_utf8_lossy(&ok.stderr).contains("warning"));
+}
+
 /// The pixels of the primary-hit id image that hit a sphere: (min x, max x, min y, max y).
 fn hit_box(a: &Accel) -> (usize, usize, usize, usize) {
     let ids = packet::primary_ids(a);
