@@ -199,8 +199,9 @@ fn bad_size(s: &str) -> String {
 }
 
 /// The memory a render may use: the smallest of what is available, the process's address-space
-/// limit (`ulimit -v`) and `max_memory`, naming which.
-fn budget(max_memory: Option<u64>) -> Option<(u64, String)> {
+/// limit (`ulimit -v`) and `max_memory`, naming which. Also what a `.gz` particle file may
+/// inflate within (`particles::inflate_limit`).
+pub(crate) fn budget(max_memory: Option<u64>) -> Option<(u64, String)> {
     let avail =
         available_memory_bytes().map(|a| (a, format!("only {} is available", format_bytes(a))));
     let rlimit = address_space_limit().map(|l| {

@@ -3,19 +3,25 @@
 //! them into spheres and materials is the scene builder's. Errors read `FILE:LINE: what`.
 //!
 //! Limits and conventions:
+//! - A `.gz` file may inflate to at most [`MAX_INFLATED_BYTES`], and to no more text than the
+//!   memory budget (`--max-memory`, the memory available, `ulimit -v`) allows for its atoms
+//!   ([`inflate_limit`]).
 //! - Element symbols the tables of [`super::elements`] do not list (a dummy atom's `Zz`, or an
 //!   element such as Mo) are drawn with the fallback radius and colour, and one warning per file
 //!   names them with their counts.
 
+use std::cell::Cell;
 use std::io::Read;
 use std::path::Path;
 
+use super::budget::{self, BYTES_PER_SPHERE, format_bytes};
 use super::elements::{self, symbol_case};
 use crate::error::{Error, Result};
 
 /// The most bytes a `.gz` particle file may inflate to. A guard against a decompression bomb,
 /// which the memory budget (estimated from the gzip trailer) cannot see through when the trailer
-/// lies: 4 GiB of PDB text is about 50 M atoms, beyond what one render here can hold anyway.
+/// lies: 4 GiB of PDB text is about 50 M atoms, beyond what one render here can hold anyway. The
+/// memory budget usually allows less ([`inflate_limit`]).
 pub const MAX_INFLATED_BYTES: u64 = 4 << 30;
 
 /// The shortest line of each format, used to estimate atoms from a file's size before reading it:
@@ -28,6 +34,48 @@ pub const XYZ_BYTES_PER_ATOM: u64 = 8;
 /// Bytes `pdbtbx` holds per atom while it parses (its `Atom` with name strings, residue and chain
 /// structure, and the text): the cost of reading, before the atoms become 20-byte spheres.
 pub const PARSED_BYTES_PER_ATOM: u64 = 400;
+
+thread_local! {
+    /// `--max-memory` of the scene being loaded on this thread ([`with_max_memory`]).
+    static MAX_MEMORY: Cell<Option<u64>> = const { Cell::new(None) };
+}
+
+/// Runs `f` (the building of a scene) with `max_memory` (`--max-memory`) as the cap the particle
+/// files it reads are inflated within ([`inflate_limit`]); the loader wraps the scene builder in
+/// this, which reaches [`load`] without a way to pass it.
+pub fn with_max_memory<T>(max_memory: Option<u64>, f: impl FnOnce() -> T) -> T {
+    struct Restore(Option<u64>);
+    impl Drop for Restore {
+        fn drop(&mut self) {
+            MAX_MEMORY.with(|m| m.set(self.0));
+        }
+    }
+    let _restore = Restore(MAX_MEMORY.with(|m| m.replace(max_memory)));
+    f()
+}
+
+/// The most text a `.gz` file of `format` may inflate to, and why when it is the memory budget:
+/// the text whose atoms the loader's estimate would have refused had the gzip trailer told the
+/// truth (each [`Format::bytes_per_atom`] bytes of text may be an atom that costs
+/// [`PARSED_BYTES_PER_ATOM`] to read and [`BYTES_PER_SPHERE`] to render, beside the text itself),
+/// and never more than [`MAX_INFLATED_BYTES`].
+pub fn inflate_limit(format: Format) -> (u64, Option<String>) {
+    let per_atom = format.bytes_per_atom();
+    if let Some((limit, which)) = budget::budget(MAX_MEMORY.with(Cell::get)) {
+        let text = limit as u128 * per_atom as u128
+            / (per_atom + PARSED_BYTES_PER_ATOM + BYTES_PER_SPHERE) as u128;
+        if text < MAX_INFLATED_BYTES as u128 {
+            let why = format!(
+                "the most text that fits the memory budget ({which}; each {per_atom} B of {} \
+                 text may be an atom that needs {} B to read and render)",
+                format.name(),
+                PARSED_BYTES_PER_ATOM + BYTES_PER_SPHERE
+            );
+            return (text as u64, Some(why));
+        }
+    }
+    (MAX_INFLATED_BYTES, None)
+}
 
 /// The formats, from the file extension (`.pdb`, `.ent`; `.cif`, `.mmcif`; `.xyz`; each may end
 /// in `.gz`).
@@ -69,6 +117,14 @@ impl Format {
             Format::Pdb => PDB_BYTES_PER_ATOM,
             Format::Mmcif => CIF_BYTES_PER_ATOM,
             Format::Xyz => XYZ_BYTES_PER_ATOM,
+        }
+    }
+
+    fn name(self) -> &'static str {
+        match self {
+            Format::Pdb => "PDB",
+            Format::Mmcif => "mmCIF",
+            Format::Xyz => "XYZ",
         }
     }
 }
@@ -174,7 +230,12 @@ pub fn load(path: &Path) -> Result<Atoms> {
     let (format, gz) = Format::of(path).map_err(Error::input)?;
     let raw = super::read_input_file(path, "particle file")?;
     let name = path.display().to_string();
-    let bytes = if gz { inflate(&raw, &name)? } else { raw };
+    let bytes = if gz {
+        let (limit, why) = inflate_limit(format);
+        inflate(&raw, &name, limit, why.as_deref())?
+    } else {
+        raw
+    };
     let atoms = parse(&bytes, format, &name)?;
     if let Some(w) = atoms.unknown_elements_warning(&name) {
         eprintln!("warning: {w}");
@@ -182,18 +243,31 @@ pub fn load(path: &Path) -> Result<Atoms> {
     Ok(atoms)
 }
 
-/// Gunzips `raw` (all members), refusing more than [`MAX_INFLATED_BYTES`].
-fn inflate(raw: &[u8], name: &str) -> Result<Vec<u8>> {
+/// Gunzips `raw` (all members), refusing more than `limit` bytes of text; `why` says what the
+/// limit is when it is not [`MAX_INFLATED_BYTES`].
+fn inflate(raw: &[u8], name: &str, limit: u64, why: Option<&str>) -> Result<Vec<u8>> {
     let mut out = Vec::new();
+    // The trailer's size (of the last member, modulo 2³²) is a hint only; within the limit it
+    // saves the regrowth of the buffer.
+    if let Some(t) = raw.len().checked_sub(4) {
+        let hint = u32::from_le_bytes([raw[t], raw[t + 1], raw[t + 2], raw[t + 3]]) as u64;
+        out.reserve(hint.min(limit) as usize + 1);
+    }
     flate2::read::MultiGzDecoder::new(raw)
-        .take(MAX_INFLATED_BYTES + 1)
+        .take(limit + 1)
         .read_to_end(&mut out)
         .map_err(|e| Error::input(format!("{name}: cannot decompress: {e}")))?;
-    if out.len() as u64 > MAX_INFLATED_BYTES {
-        return Err(Error::input(format!(
-            "{name}: inflates to more than {} GiB",
-            MAX_INFLATED_BYTES >> 30
-        )));
+    if out.len() as u64 > limit {
+        return Err(Error::input(match why {
+            Some(why) => format!(
+                "{name}: inflates to more than {}, {why}",
+                format_bytes(limit)
+            ),
+            None => format!(
+                "{name}: inflates to more than {} GiB, the most a particle file may hold",
+                limit >> 30
+            ),
+        }));
     }
     Ok(out)
 }
@@ -617,6 +691,43 @@ mod tests {
                 .unwrap()
                 .contains("(X ×1)")
         );
+    }
+
+    #[test]
+    fn gzip_inflates_within_the_memory_budget() {
+        use std::io::Write;
+        let text = "REMARK\n".repeat(300_000); // 2.1 MB
+        let mut gz = flate2::write::GzEncoder::new(Vec::new(), flate2::Compression::fast());
+        gz.write_all(text.as_bytes()).unwrap();
+        let mut raw = gz.finish().unwrap();
+        assert_eq!(
+            inflate(&raw, "g.pdb.gz", 3 << 20, None).unwrap().len(),
+            text.len()
+        );
+        // A trailer that lies about the size (which the estimate before reading believes):
+        // inflating stops at the limit.
+        let n = raw.len();
+        raw[n - 4..].copy_from_slice(&1000u32.to_le_bytes());
+        let e = inflate(&raw, "g.pdb.gz", 1 << 20, Some("why")).unwrap_err();
+        assert_eq!(
+            e.to_string(),
+            "g.pdb.gz: inflates to more than 1.0 MiB, why"
+        );
+
+        // The limit from --max-memory: the text whose atoms would need the budget.
+        let (limit, why) = with_max_memory(Some(63 << 20), || inflate_limit(Format::Pdb));
+        assert_eq!(limit, (63 << 20) * 54 / 630);
+        let why = why.unwrap();
+        assert!(why.contains("--max-memory is 63.0 MiB"), "{why}");
+        assert!(why.contains("each 54 B of PDB text"), "{why}");
+        // Restored afterwards; never above 4 GiB.
+        let (after, _) = inflate_limit(Format::Pdb);
+        assert!(after > limit || budget::available_memory_bytes().is_some_and(|a| a < 64 << 20));
+        let (big, why) = with_max_memory(Some(1 << 50), || inflate_limit(Format::Xyz));
+        assert!(big <= MAX_INFLATED_BYTES);
+        if big == MAX_INFLATED_BYTES {
+            assert_eq!(why, None);
+        }
     }
 
     #[test]

@@ -224,6 +224,42 @@ fn bad_particle_files_exit_2_with_file_and_line() {
     }
 }
 
+/// A `.gz` file inflates within `--max-memory`: a file of two members, the last small, records
+/// only that member's size in its trailer, which the estimate before reading takes; inflating it
+/// stops where the memory budget would have refused the text.
+#[test]
+fn gzip_inflates_within_max_memory() {
+    let dir = TempDir::new("gzip-budget");
+    let member = |text: &[u8]| {
+        let mut gz = flate2::write::GzEncoder::new(Vec::new(), flate2::Compression::fast());
+        gz.write_all(text).unwrap();
+        gz.finish().unwrap()
+    };
+    let padding = "REMARK   1 PADDING\n".repeat(250_000); // 4.75 MB
+    let mut bytes = member(padding.as_bytes());
+    bytes.extend(member(&std::fs::read(scenes_dir().join(HELIX)).unwrap()));
+    std::fs::write(dir.path("big.pdb.gz"), &bytes).unwrap();
+    let scene = dir.write("scene.toml", &scene_text("path = \"big.pdb.gz\""));
+    let o = wavetrace(&["info", s(&scene), "--max-memory", "8M"]);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    assert!(
+        err.contains("big.pdb.gz: inflates to more than 702.2 KiB, the most text that fits the memory budget (--max-memory is 8.0 MiB"),
+        "{err}"
+    );
+    assert!(!err.contains("panicked"), "{err}");
+    // Within a budget that allows it, the same file renders the helix.
+    let o = wavetrace(&["info", s(&scene), "--max-memory", "200M"]);
+    let out = String::from_utf8_lossy(&o.stdout);
+    assert_eq!(
+        o.status.code(),
+        Some(0),
+        "{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    assert!(out.contains("spheres: 143 "), "{out}");
+}
+
 #[test]
 fn element_keys_must_be_elements_and_unknown_file_elements_warn() {
     let dir = scenes_dir().join("examples");
