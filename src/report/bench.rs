@@ -132,10 +132,21 @@ pub struct BenchReport {
 
 /// Builds the accelerator `builds` times with the overrides' build and traversal settings;
 /// returns the last one and every build time.
+///
+/// Each build's accelerator is dropped before the next build starts, so none is alive beside the
+/// build in progress: the budget (`scene::budget::BYTES_PER_SPHERE`, checked when the scene is
+/// loaded) counts one build's peak, and the previous accelerator (scene copy, BVH and grid) held
+/// through the next build added its whole size. Peak RSS of `/usr/bin/time -v wavetrace bench S
+/// --frames 3 --builds 3`, S the dense field at 160×90, per sphere between 1k and 300k spheres
+/// and between 300k and 600k: 227 and 200 B with the previous accelerator held, 143 and 151 B
+/// with it dropped (`info` on the same scenes: 120 and 116 B; the rest is the caller's scene,
+/// which each build copies).
 pub fn timed_builds(scene: &Scene, builds: usize, overrides: &SceneOverrides) -> (Accel, Vec<f64>) {
     let mut times = Vec::new();
     let mut accel = None;
     for _ in 0..builds.max(1) {
+        // Free the previous build before this one allocates.
+        drop(accel.take());
         let a = overrides.accel(scene.clone());
         times.push(ms(a.build_time));
         accel = Some(a);
