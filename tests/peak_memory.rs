@@ -144,3 +144,14 @@ fn bench_peak_is_within_the_budget() {
             .to_vec()
     });
 }
+
+/// `accuracy` measures 17 settings and the ground truth; it used to keep an accelerator for
+/// each alive at once (about 1200 B per sphere at peak against the budget's 176 B).
+#[test]
+fn accuracy_peak_is_within_the_budget() {
+    assert_within_budget("accuracy", |scene, out| {
+        ["accuracy", scene, "--out", out, "--frames", "1"]
+            .map(String::from)
+            .to_vec()
+    });
+}

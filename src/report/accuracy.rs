@@ -217,20 +217,11 @@ fn primary_ids(accel: &Accel, mode: Mode) -> Vec<u32> {
     }
 }
 
-/// Pixels whose primary hit in `test` (rendered by `mode`) differs from `truth_ids`, the f64 ids
-/// of `truth`. The two accels are built from one scene by a deterministic build, so primitive ids
-/// name the same primitives; the geometry arrays are compared to make sure.
-pub fn primary_mismatches_against(
-    test: &Accel,
-    mode: Mode,
-    truth: &Accel,
-    truth_ids: &[u32],
-) -> usize {
-    assert!(
-        test.scene.spheres == truth.scene.spheres && test.scene.planes == truth.scene.planes,
-        "setting and ground-truth accelerators disagree on primitive order: the BVH build is not deterministic"
-    );
-    let ids = primary_ids(test, mode);
+/// Pixels whose primary hit, as `mode` computes it on `accel` with its current settings, differs
+/// from `truth_ids`, the ground truth's ids on the same accelerator (so that primitive ids name
+/// the same primitives).
+pub fn primary_mismatches(accel: &Accel, mode: Mode, truth_ids: &[u32]) -> usize {
+    let ids = primary_ids(accel, mode);
     assert_eq!(ids.len(), truth_ids.len());
     ids.iter().zip(truth_ids).filter(|(a, b)| a != b).count()
 }
@@ -248,12 +239,17 @@ fn render_once(accel: &Accel, mode: Mode) -> (Framebuffer, Stats, f64) {
     (fb, stats, ms(time))
 }
 
-/// The median frame time of each job, timed in interleaved rounds (every job a few frames per
-/// round) so that load from other processes on this shared machine falls on all settings alike
-/// rather than on whichever ran during a burst: timed one after the other, settings with
-/// identical work differed by 2 to 5x. `first_ms` is each job's untimed frame, which sets how
-/// many frames it renders per round.
-fn time_interleaved(jobs: &[(&Accel, Mode)], first_ms: &[f64], frames: usize) -> Vec<f64> {
+/// The median frame time of each job (its settings and renderer, on `accel`), timed in
+/// interleaved rounds (every job a few frames per round) so that load from other processes on
+/// this shared machine falls on all settings alike rather than on whichever ran during a burst:
+/// timed one after the other, settings with identical work differed by 2 to 5x. `first_ms` is
+/// each job's untimed frame, which sets how many frames it renders per round.
+fn time_interleaved(
+    accel: &mut Accel,
+    jobs: &[(Settings, Mode)],
+    first_ms: &[f64],
+    frames: usize,
+) -> Vec<f64> {
     let reps: Vec<usize> = first_ms
         .iter()
         .map(|&t| ((ROUND_MS / t.max(1e-3)).ceil() as usize).clamp(1, MAX_REPS))
@@ -262,7 +258,8 @@ fn time_interleaved(jobs: &[(&Accel, Mode)], first_ms: &[f64], frames: usize) ->
     let rounds = frames.max(1).max((MIN_TIMED_MS / slowest).ceil() as usize);
     let mut times = vec![Vec::new(); jobs.len()];
     for _ in 0..rounds {
-        for (j, &(accel, mode)) in jobs.iter().enumerate() {
+        for (j, &(settings, mode)) in jobs.iter().enumerate() {
+            use_settings(accel, settings);
             for _ in 0..reps[j] {
                 let start = std::time::Instant::now();
                 let _ = render::render(accel, mode, &|| {});
@@ -271,6 +268,14 @@ fn time_interleaved(jobs: &[(&Accel, Mode)], first_ms: &[f64], frames: usize) ->
         }
     }
     times.iter().map(|t| median(t)).collect()
+}
+
+/// Switches `accel` to `settings`: what a fresh build of its scene with them would render. The
+/// build (BVH, sphere order, grid) depends on the geometry alone; the settings are read from the
+/// scene at render time and, for the kernels, from `kernels`, formed from them at build.
+fn use_settings(accel: &mut Accel, settings: Settings) {
+    accel.scene.settings = settings;
+    accel.kernels = settings.kernels();
 }
 
 fn accel_of(scene: Scene) -> Accel {
@@ -337,6 +342,15 @@ fn row(
     }
 }
 
+/// Renders the ground truth and every setting on one accelerator, switching its settings between
+/// renders (`use_settings`): the settings change no part of the build, so one build serves them
+/// all, and the peak is one render's, which the loader checks the scene against
+/// (`scene::budget::BYTES_PER_SPHERE`). Each setting had its own accelerator before, all 17 and
+/// the ground truth's kept alive for the timing rounds. Peak RSS of `/usr/bin/time -v wavetrace
+/// accuracy S --frames 1`, S the dense field at 160×90, per sphere between 1k and 300k spheres
+/// and between 300k and 600k: 1239 and 1195 B with an accelerator per setting (2.45 GB for 2M
+/// spheres, against the budget's 176 B per sphere), 112 and 118 B with one (`render` of the same
+/// scenes: 118 and 123 B).
 fn measure_scene(path: &Path, a: &AccuracyArgs) -> Result<SceneReport> {
     let mut scene = crate::scene::load(path)?;
     SceneOverrides {
@@ -349,15 +363,15 @@ fn measure_scene(path: &Path, a: &AccuracyArgs) -> Result<SceneReport> {
     let name = path.display().to_string();
     let reset_knobs = knobs_away_from_default(&scene.settings);
     let base = accurate(&scene.settings);
-
-    let mut truth_scene = scene.clone();
-    truth_scene.settings = Settings {
+    let truth_settings = Settings {
         max_depth: a.truth_depth,
         ..base
     };
-    let truth = accel_of(truth_scene);
-    let (truth_fb, truth_stats, truth_first) = render_once(&truth, Mode::Reference64);
-    let truth_ids = primary_ids(&truth, Mode::Reference64);
+
+    let mut accel = accel_of(scene);
+    use_settings(&mut accel, truth_settings);
+    let (truth_fb, truth_stats, truth_first) = render_once(&accel, Mode::Reference64);
+    let truth_ids = primary_ids(&accel, Mode::Reference64);
     let truth_err = crate::output::metrics::compare(&truth_fb, &truth_fb);
     let mut rows = vec![Row {
         truth: true,
@@ -374,39 +388,44 @@ fn measure_scene(path: &Path, a: &AccuracyArgs) -> Result<SceneReport> {
         )
     }];
 
-    // Images and errors first, one setting at a time (only the accelerators are kept: they are
-    // what the timing rounds need); then all settings are timed together.
+    // Images and errors first, one setting at a time (only the numbers are kept); then all
+    // settings are timed together.
     let list = settings();
-    let mut accels = Vec::with_capacity(list.len());
+    let mut jobs = vec![(truth_settings, Mode::Reference64)];
     let mut first_ms = vec![truth_first];
     for s in &list {
-        let mut sc = scene.clone();
-        sc.settings = base;
-        s.knob.apply(&mut sc.settings);
-        let depth = sc.settings.max_depth;
-        let same_as_default = s.knob != Knob::Base && s.mode == Mode::Packet && sc.settings == base;
-        let accel = accel_of(sc);
+        let mut settings = base;
+        s.knob.apply(&mut settings);
+        let same_as_default = s.knob != Knob::Base && s.mode == Mode::Packet && settings == base;
+        use_settings(&mut accel, settings);
         let (fb, stats, first) = render_once(&accel, s.mode);
         let err = crate::output::metrics::compare(&fb, &truth_fb);
         drop(fb);
-        let mismatches = primary_mismatches_against(&accel, s.mode, &truth, &truth_ids);
+        let mismatches = primary_mismatches(&accel, s.mode, &truth_ids);
         rows.push(Row {
             same_as_default,
             ..row(
-                &name, &s.name, &s.short, s.mode, depth, first, &stats, &err, mismatches,
+                &name,
+                &s.name,
+                &s.short,
+                s.mode,
+                settings.max_depth,
+                first,
+                &stats,
+                &err,
+                mismatches,
             )
         });
         first_ms.push(first);
-        accels.push(accel);
+        jobs.push((settings, s.mode));
     }
     drop(truth_fb);
+    drop(truth_ids);
     eprintln!(
         "{name}: images compared; timing {} settings",
         list.len() + 1
     );
-    let mut jobs = vec![(&truth, Mode::Reference64)];
-    jobs.extend(accels.iter().zip(&list).map(|(acc, s)| (acc, s.mode)));
-    let medians = time_interleaved(&jobs, &first_ms, a.frames);
+    let medians = time_interleaved(&mut accel, &jobs, &first_ms, a.frames);
     for (r, m) in rows.iter_mut().zip(medians) {
         r.frame_ms = m;
         r.mrays_per_s = r.rays as f64 / m / 1e3;
@@ -427,10 +446,10 @@ fn measure_scene(path: &Path, a: &AccuracyArgs) -> Result<SceneReport> {
     }
     Ok(SceneReport {
         scene: name,
-        width: truth.scene.camera.width,
-        height: truth.scene.camera.height,
-        spheres: truth.scene.spheres.len(),
-        planes: truth.scene.planes.len(),
+        width: accel.scene.camera.width,
+        height: accel.scene.camera.height,
+        spheres: accel.scene.spheres.len(),
+        planes: accel.scene.planes.len(),
         scene_depth: base.max_depth,
         truth_depth: a.truth_depth,
         reset_knobs,
@@ -784,42 +803,75 @@ mod tests {
     }
 
     #[test]
-    fn primary_mismatches_across_accels_are_zero_for_the_same_settings() {
-        let scene = whitted();
-        let truth = accel_of(scene.clone());
-        let ids = primary_ids(&truth, Mode::Reference64);
-        let other = accel_of(scene);
-        assert_eq!(
-            primary_mismatches_against(&other, Mode::Reference64, &truth, &ids),
-            0
-        );
+    fn primary_mismatches_are_zero_for_the_same_settings() {
+        let accel = accel_of(whitted());
+        let ids = primary_ids(&accel, Mode::Reference64);
+        assert_eq!(primary_mismatches(&accel, Mode::Reference64, &ids), 0);
     }
 
     #[test]
     fn primary_mismatches_count_every_differing_pixel() {
-        let scene = whitted();
-        let truth = accel_of(scene.clone());
-        let mut ids = primary_ids(&truth, Mode::Reference64);
+        let accel = accel_of(whitted());
+        let mut ids = primary_ids(&accel, Mode::Reference64);
         let n = ids.len();
         ids[0] ^= 1;
         ids[n - 1] = crate::scene::prim_id::MISS ^ 1;
-        let other = accel_of(scene);
-        assert_eq!(
-            primary_mismatches_against(&other, Mode::Reference64, &truth, &ids),
-            2
-        );
+        assert_eq!(primary_mismatches(&accel, Mode::Reference64, &ids), 2);
     }
 
+    /// The dense field at 20k spheres and 40×24: a scene the packet queries walk a grid in.
+    fn small_dense_field() -> Scene {
+        let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("scenes");
+        let text = std::fs::read_to_string(dir.join("dense_field_100k.toml")).unwrap();
+        let text = text.replace("count = 100000", "count = 20000");
+        let mut scene = crate::scene::load_str(&text, "dense.toml", &dir).unwrap();
+        scene.camera.width = 40;
+        scene.camera.height = 24;
+        scene
+    }
+
+    /// The report renders every setting on one accelerator whose settings it switches: each
+    /// image, ray count and primary-hit id must be what an accelerator built for that setting
+    /// alone gives (as the report measured before it shared one).
     #[test]
-    #[should_panic(expected = "primitive order")]
-    fn primary_mismatches_refuse_accels_of_different_scenes() {
-        let scene = whitted();
-        let truth = accel_of(scene.clone());
-        let ids = primary_ids(&truth, Mode::Reference64);
-        let mut moved = scene;
-        moved.spheres.cx[0] += 1.0;
-        let other = accel_of(moved);
-        primary_mismatches_against(&other, Mode::Reference64, &truth, &ids);
+    fn switching_settings_renders_what_a_fresh_build_renders() {
+        let dense = small_dense_field();
+        assert!(accel_of(dense.clone()).sphere_grid.is_some(), "no grid");
+        for scene in [whitted(), dense] {
+            switching_settings_matches_fresh_builds(scene);
+        }
+    }
+
+    fn switching_settings_matches_fresh_builds(scene: Scene) {
+        let base = accurate(&scene.settings);
+        let mut all = vec![(
+            Settings {
+                max_depth: 16,
+                ..base
+            },
+            Mode::Reference64,
+        )];
+        for s in settings() {
+            let mut st = base;
+            s.knob.apply(&mut st);
+            all.push((st, s.mode));
+        }
+        let mut shared = accel_of(scene.clone());
+        // Every setting, then every setting again after the others: nothing is left behind.
+        for &(st, mode) in all.iter().chain(all.iter().rev()) {
+            let mut sc = scene.clone();
+            sc.settings = st;
+            let fresh = accel_of(sc);
+            use_settings(&mut shared, st);
+            let (want, want_stats) = render::render(&fresh, mode, &|| {});
+            let (got, got_stats) = render::render(&shared, mode, &|| {});
+            let bits = |fb: &Framebuffer| -> Vec<[u32; 3]> {
+                fb.pixels.iter().map(|p| p.map(f32::to_bits)).collect()
+            };
+            assert_eq!(bits(&got), bits(&want), "{st:?} {mode:?}");
+            assert_eq!(got_stats.total_rays(), want_stats.total_rays(), "{st:?}");
+            assert_eq!(primary_ids(&shared, mode), primary_ids(&fresh, mode));
+        }
     }
 
     #[test]
