@@ -1655,8 +1655,9 @@ unsafe impl Sync for SharedOut {}
 
 /// Counting sort of the spheres `small` (in increasing index order) into the cells their spans
 /// (`lo..=hi` per axis) cover (the caller has bounded their entries). In parallel over chunks
-/// of spheres: each chunk counts its entries per cell into its own array; a prefix over cells (and within a cell over the chunks, in chunk
-/// order) turns the counts into each chunk's write offsets; each chunk then fills its entries.
+/// of spheres: each chunk counts its entries per cell into its own array; a prefix over cells
+/// (and within a cell over the chunks, in chunk order) turns the counts into each chunk's write
+/// offsets; each chunk then fills its entries.
 /// Chunks are consecutive runs of `small`, so a cell's spheres come out in increasing index
 /// whatever the chunk count, as the serial count-and-fill made them.
 ///
