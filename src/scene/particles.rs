@@ -3,15 +3,22 @@
 //! them into spheres and materials is the scene builder's. Errors read `FILE:LINE: what`.
 //!
 //! Limits and conventions:
+//! - Lines end with LF or CRLF; a lone CR (old Mac line endings) is refused with its line.
 //! - A `.gz` file may inflate to at most [`MAX_INFLATED_BYTES`], and to no more text than the
 //!   memory budget (`--max-memory`, the memory available, `ulimit -v`) allows for its atoms
 //!   ([`inflate_limit`]).
+//! - PDB: only `ATOM`/`HETATM`, `MODEL` and `TER` records are read ([`PdbRecords`]); every other
+//!   record (headers, remarks, crystallographic records) is skipped unread, whatever it holds.
+//!   Atom records are ASCII in fixed columns (a tab or a non-ASCII byte is refused with its
+//!   column) and hold their coordinates (columns 31-54); a record shorter than 80 columns is
+//!   blank-filled, as the format defines.
 //! - Element symbols the tables of [`super::elements`] do not list (a dummy atom's `Zz`, or an
 //!   element such as Mo) are drawn with the fallback radius and colour, and one warning per file
 //!   names them with their counts.
 
 use std::cell::Cell;
 use std::io::Read;
+use std::ops::Range;
 use std::path::Path;
 
 use super::budget::{self, BYTES_PER_SPHERE, format_bytes};
@@ -278,6 +285,7 @@ pub fn parse(bytes: &[u8], format: Format, name: &str) -> Result<Atoms> {
         Some(l) => Error::input(format!("{name}:{l}: {}", e.message)),
         None => Error::input(format!("{name}: {}", e.message)),
     };
+    check_line_ends(bytes).map_err(located)?;
     let atoms = match format {
         Format::Xyz => {
             let text = std::str::from_utf8(bytes).map_err(|e| {
@@ -295,6 +303,33 @@ pub fn parse(bytes: &[u8], format: Format, name: &str) -> Result<Atoms> {
         return Err(Error::input(format!("{name}: the file holds no atoms")));
     }
     Ok(atoms)
+}
+
+/// Refuses a carriage return that does not end a line (CRLF): a file with old Mac line endings
+/// (CR alone) would otherwise be read as one long line, and its atoms silently lost or misread.
+fn check_line_ends(bytes: &[u8]) -> std::result::Result<(), Located> {
+    let mut line = 1;
+    let mut start = 0;
+    for (i, &b) in bytes.iter().enumerate() {
+        match b {
+            b'\n' => {
+                line += 1;
+                start = i + 1;
+            }
+            b'\r' if bytes.get(i + 1) != Some(&b'\n') => {
+                return Err(Located::at(
+                    line,
+                    format!(
+                        "a carriage return (CR) at column {} does not end the line: lines must \
+                         end with LF or CRLF (convert a file with old Mac line endings)",
+                        i - start + 1
+                    ),
+                ));
+            }
+            _ => {}
+        }
+    }
+    Ok(())
 }
 
 /// XYZ: line 1 the atom count, line 2 a comment, then `element x y z` per atom (further columns,
@@ -363,15 +398,21 @@ fn parse_xyz(text: &str) -> std::result::Result<Atoms, Located> {
 }
 
 /// PDB or mmCIF through `pdbtbx`, first model only (an NMR ensemble would otherwise overlay all
-/// its models). Its breaking errors come back with their line; a panic inside it (malformed input
-/// it does not expect) becomes an error too, never a crash.
+/// its models). A PDB file reaches it through [`PdbRecords`], an mmCIF file after
+/// [`check_cif_coordinates`]. Its breaking errors come back with their line; a panic inside it
+/// (malformed input it does not expect) becomes an error too, never a crash.
+///
+/// The element of each atom of a PDB file is the file's, as [`PdbRecords`] reads it: pdbtbx
+/// knows only the 118 elements and replaces any other symbol (a dummy atom's `Zz`) with a guess
+/// from the atom name (`C1` becomes carbon), where the tracer keeps the symbol and draws it with
+/// the fallbacks.
 fn parse_pdbtbx(bytes: &[u8], format: Format) -> std::result::Result<Atoms, Located> {
-    match format {
-        Format::Pdb => check_pdb_coordinates(bytes)?,
-        _ => check_cif_coordinates(bytes)?,
+    if format == Format::Mmcif {
+        check_cif_coordinates(bytes)?;
     }
     quiet_pdbtbx_panics();
-    let read = || {
+    let mut records = PdbRecords::new(bytes);
+    let mut read = || {
         let mut options = pdbtbx::ReadOptions::new();
         options
             .set_format(match format {
@@ -380,9 +421,17 @@ fn parse_pdbtbx(bytes: &[u8], format: Format) -> std::result::Result<Atoms, Loca
             })
             .set_level(pdbtbx::StrictnessLevel::Loose)
             .set_only_first_model(true);
-        options.read_raw(std::io::BufReader::new(bytes))
+        match format {
+            Format::Mmcif => options.read_raw(std::io::BufReader::new(bytes)),
+            _ => options.read_raw(std::io::BufReader::new(&mut records)),
+        }
     };
-    let result = std::panic::catch_unwind(read).map_err(|payload| {
+    let result = std::panic::catch_unwind(std::panic::AssertUnwindSafe(&mut read));
+    // A record refused on the way in: pdbtbx saw a read error there and stopped.
+    if let Some(e) = records.error.take() {
+        return Err(e);
+    }
+    let result = result.map_err(|payload| {
         let why = payload
             .downcast_ref::<&str>()
             .map(|s| s.to_string())
@@ -412,25 +461,39 @@ fn parse_pdbtbx(bytes: &[u8], format: Format) -> std::result::Result<Atoms, Loca
     let mut atoms = Atoms::default();
     atoms.position.reserve(pdb.atom_count());
     for atom in pdb.atoms() {
-        let symbol = match atom.element() {
-            Some(e) => e.symbol().to_string(),
-            // No element pdbtbx knows: the first letter of the atom name, the PDB convention for
-            // the organic elements, keeping a symbol that is not an element's (`X`).
-            None => atom
-                .name()
-                .chars()
-                .find(|c| c.is_ascii_alphabetic())
-                .and_then(|c| symbol_case(&c.to_string()))
+        let serial = atom.serial_number();
+        let symbol = if format == Format::Pdb {
+            // Serial numbers were rewritten to count the records from 1 (see `PdbRecords`).
+            let e = records
+                .element
+                .get(serial.wrapping_sub(1))
                 .ok_or_else(|| Located {
                     line: None,
                     message: format!(
-                        "atom {} (`{}`) has no element and its name gives none",
-                        atom.serial_number(),
-                        atom.name()
+                        "the PDB reader numbered an atom {serial}, beyond the {} records read",
+                        records.element.len()
                     ),
-                })?,
+                })?;
+            records.symbols[*e as usize].clone()
+        } else {
+            match atom.element() {
+                Some(e) => symbol_case(e.symbol()).unwrap_or_default(),
+                // No element pdbtbx knows: the first letter of the atom name, the PDB convention
+                // for the organic elements.
+                None => atom
+                    .name()
+                    .chars()
+                    .find(|c| c.is_ascii_alphabetic())
+                    .and_then(|c| symbol_case(&c.to_string()))
+                    .ok_or_else(|| Located {
+                        line: None,
+                        message: format!(
+                            "atom {serial} (`{}`) has no element and its name gives none",
+                            atom.name()
+                        ),
+                    })?,
+            }
         };
-        let symbol = symbol_case(&symbol).unwrap_or(symbol);
         let (x, y, z) = atom.pos();
         atoms.push(symbol, [x, y, z], 0).map_err(|mut e| {
             e.line = None;
@@ -456,46 +519,292 @@ fn quiet_pdbtbx_panics() {
     });
 }
 
-/// Checks the coordinates of every `ATOM`/`HETATM` record (columns 31–54, three numbers of 8
-/// columns) before `pdbtbx` reads them, which would otherwise panic on some malformed records
-/// without saying where; this gives the line.
-fn check_pdb_coordinates(bytes: &[u8]) -> std::result::Result<(), Located> {
-    for (i, line) in bytes.split(|&b| b == b'\n').enumerate() {
-        if !(line.starts_with(b"ATOM  ") || line.starts_with(b"HETATM")) {
-            continue;
-        }
-        let line_no = i + 1;
-        let record = String::from_utf8_lossy(&line[..6]).trim().to_string();
-        if line.len() < 54 {
-            return Err(Located::at(
-                line_no,
-                format!(
-                    "{record} record is {} columns long; its coordinates need columns 31-54",
-                    line.len()
-                ),
-            ));
-        }
-        for (k, axis) in ["x", "y", "z"].iter().enumerate() {
-            let field = &line[30 + 8 * k..38 + 8 * k];
-            let text = String::from_utf8_lossy(field);
-            let ok = text.trim().parse::<f64>().is_ok_and(|v| v.is_finite());
-            if !ok {
-                return Err(Located::at(
-                    line_no,
-                    format!(
-                        "{record} record: {axis} (columns {}-{}) is not a number: `{}`",
-                        31 + 8 * k,
-                        38 + 8 * k,
-                        text.trim()
-                    ),
-                ));
-            }
-        }
-    }
-    Ok(())
+/// The text of a PDB file as `pdbtbx` is given it, a line at a time: `ATOM`/`HETATM` records
+/// checked and normalised ([`atom_record`]), `MODEL` records (the end of the first model) as
+/// `MODEL n`, `TER` records (chain breaks), and an empty line for every other record. pdbtbx
+/// slices the fixed columns of the records it knows without checking their length or encoding,
+/// so a short `CRYST1`, `SCALE1` or `SSBOND`, or a `REMARK` with a non-ASCII byte, would stop
+/// the file with a message about byte offsets; the tracer needs none of them. Line numbers stay
+/// the file's. A record refused is kept in `error`, and pdbtbx sees a read error there.
+///
+/// The element of each atom record is decided here ([`atom_record`]) and kept in `element` (an
+/// index into `symbols`), and the record's serial number is rewritten to its place among the
+/// atom records (1, 2, …, modulo 100000, which pdbtbx counts on past 99999 as it does for the
+/// files of large systems), so that each atom pdbtbx returns names its record. The tracer does
+/// not use serial numbers otherwise (and hexadecimal or hybrid-36 ones are read so too).
+struct PdbRecords<'a> {
+    rest: &'a [u8],
+    line: usize,
+    models: usize,
+    out: Vec<u8>,
+    at: usize,
+    error: Option<Located>,
+    element: Vec<u16>,
+    symbols: Vec<String>,
 }
 
-/// The mmCIF counterpart of [`check_pdb_coordinates`]: in the `_atom_site` loop, every row's
+impl<'a> PdbRecords<'a> {
+    fn new(bytes: &'a [u8]) -> PdbRecords<'a> {
+        PdbRecords {
+            rest: bytes,
+            line: 0,
+            models: 0,
+            out: Vec::with_capacity(82),
+            at: 0,
+            error: None,
+            element: Vec::new(),
+            symbols: Vec::new(),
+        }
+    }
+
+    /// The next line of the file, rewritten into `out`.
+    fn next_line(&mut self) -> std::result::Result<(), Located> {
+        let (line, rest) = match self.rest.iter().position(|&b| b == b'\n') {
+            Some(i) => (&self.rest[..i], &self.rest[i + 1..]),
+            None => (self.rest, &self.rest[self.rest.len()..]),
+        };
+        self.rest = rest;
+        self.line += 1;
+        self.out.clear();
+        self.at = 0;
+        let line = line.strip_suffix(b"\r").unwrap_or(line);
+        let name = &line[..line.len().min(6)];
+        let name_is = |record: &[u8]| name.trim_ascii_end() == record;
+        if name == b"ATOM  " || name == b"HETATM" {
+            let serial = (self.element.len() + 1) % 100_000;
+            let symbol =
+                atom_record(line, serial, &mut self.out).map_err(|e| Located::at(self.line, e))?;
+            let index = match self.symbols.iter().position(|s| *s == symbol) {
+                Some(i) => i,
+                None => {
+                    self.symbols.push(symbol);
+                    self.symbols.len() - 1
+                }
+            };
+            self.element.push(index as u16);
+        } else if line.starts_with(b"ATOM") && line.get(4).is_none_or(|b| b.is_ascii_whitespace()) {
+            // `ATOM` not followed by two spaces: short, or in columns other than the format's.
+            return Err(Located::at(
+                self.line,
+                if line.len() < 6 {
+                    short_atom_record("ATOM", line.len())
+                } else {
+                    format!(
+                        "`{}` is not a record name: an ATOM record starts with `ATOM` and two \
+                         spaces (PDB records are fixed columns padded with spaces)",
+                        String::from_utf8_lossy(name).escape_debug()
+                    )
+                },
+            ));
+        } else if name_is(b"MODEL") {
+            self.models += 1;
+            self.out
+                .extend_from_slice(format!("MODEL     {:>4}", self.models).as_bytes());
+        } else if name_is(b"TER") {
+            self.out.extend_from_slice(b"TER");
+        }
+        self.out.push(b'\n');
+        Ok(())
+    }
+}
+
+impl Read for PdbRecords<'_> {
+    fn read(&mut self, buf: &mut [u8]) -> std::io::Result<usize> {
+        while self.at == self.out.len() {
+            if self.rest.is_empty() || self.error.is_some() {
+                return Ok(0);
+            }
+            if let Err(e) = self.next_line() {
+                self.error = Some(e);
+                return Err(std::io::Error::other("a PDB record was refused"));
+            }
+        }
+        let n = buf.len().min(self.out.len() - self.at);
+        buf[..n].copy_from_slice(&self.out[self.at..self.at + n]);
+        self.at += n;
+        Ok(n)
+    }
+}
+
+fn short_atom_record(record: &str, len: usize) -> String {
+    format!("{record} record is {len} columns long; its coordinates need columns 31-54")
+}
+
+/// A numeric field of an atom record that pdbtbx parses (and refuses the file over) but the
+/// tracer does not use: its name, columns (0-based, end exclusive), whether it must be an
+/// integer, and what a blank one becomes.
+struct Field {
+    name: &'static str,
+    columns: Range<usize>,
+    kind: Kind,
+    blank: &'static str,
+}
+
+#[derive(Clone, Copy)]
+enum Kind {
+    Integer,
+    Real,
+}
+
+impl Kind {
+    /// Whether `text` (trimmed) parses as pdbtbx parses the field.
+    fn parses(self, text: &str) -> bool {
+        match self {
+            Kind::Integer => text.parse::<isize>().is_ok(),
+            Kind::Real => text.parse::<f64>().is_ok_and(f64::is_finite),
+        }
+    }
+
+    fn expected(self) -> &'static str {
+        match self {
+            Kind::Integer => "an integer",
+            Kind::Real => "a number",
+        }
+    }
+}
+
+const ATOM_FIELDS: [Field; 3] = [
+    Field {
+        name: "residue number",
+        columns: 22..26,
+        kind: Kind::Integer,
+        blank: "0",
+    },
+    Field {
+        name: "occupancy",
+        columns: 54..60,
+        kind: Kind::Real,
+        blank: "1.00",
+    },
+    Field {
+        name: "temperature factor",
+        columns: 60..66,
+        kind: Kind::Real,
+        blank: "0.00",
+    },
+];
+
+/// Checks an `ATOM`/`HETATM` record, writes it to `out` as pdbtbx reads it without fault (with
+/// `serial` as its serial number), and returns its element symbol:
+/// - ASCII only, without tabs or other control characters (the columns are fixed; pdbtbx slices
+///   them by byte and panics inside a multi-byte character);
+/// - at least 54 columns, with numbers for x, y and z (columns 31-54) within the f32 range;
+/// - 80 columns: a shorter record is blank-filled, as the format defines (pdbtbx refuses a record
+///   without columns 73-78 even when they would be blank), a longer one cut;
+/// - the fields pdbtbx parses but the tracer does not use: a blank residue number, occupancy or
+///   temperature factor gets a neutral value (0, 1.00, 0.00), and a blank residue name `UNK`; one
+///   that is not a number is refused, since it usually means the columns are shifted. The charge
+///   (columns 79-80, whose conventions vary) is blanked;
+/// - the element is columns 77-78 (any one to two letters: `Zz` is kept, `D` is hydrogen); when
+///   they are blank, the first letter of the atom name when that is an element's symbol, the PDB
+///   convention for the organic elements (` CA ` is a C-alpha, where pdbtbx reads calcium), else
+///   the name when it is one (`ZN` is zinc), else the name's first letter.
+fn atom_record(
+    line: &[u8],
+    serial: usize,
+    out: &mut Vec<u8>,
+) -> std::result::Result<String, String> {
+    let record = if line.starts_with(b"HETATM") {
+        "HETATM"
+    } else {
+        "ATOM"
+    };
+    if let Some(c) = line.iter().position(|b| !(b' '..=b'~').contains(b)) {
+        let b = line[c];
+        let what = match b {
+            b'\t' => "a tab".to_string(),
+            0x80.. => format!("a non-ASCII byte (0x{b:02X})"),
+            _ => format!("a control character (0x{b:02X})"),
+        };
+        return Err(format!(
+            "{record} record: {what} at column {}: PDB records are ASCII, in fixed columns padded \
+             with spaces",
+            c + 1
+        ));
+    }
+    if line.len() < 54 {
+        return Err(short_atom_record(record, line.len()));
+    }
+    let mut rec = [b' '; 80];
+    let n = line.len().min(80);
+    rec[..n].copy_from_slice(&line[..n]);
+    // ASCII throughout, so every column range is text.
+    fn text(rec: &[u8; 80], columns: Range<usize>) -> &str {
+        std::str::from_utf8(&rec[columns])
+            .unwrap_or_default()
+            .trim()
+    }
+    for (k, axis) in ["x", "y", "z"].iter().enumerate() {
+        let columns = 30 + 8 * k..38 + 8 * k;
+        let t = text(&rec, columns.clone());
+        let (from, to) = (columns.start + 1, columns.end);
+        if !Kind::Real.parses(t) {
+            return Err(format!(
+                "{record} record: {axis} (columns {from}-{to}) is not a number: `{t}`"
+            ));
+        }
+        if !t.parse::<f32>().is_ok_and(f32::is_finite) {
+            return Err(format!(
+                "{record} record: {axis} (columns {from}-{to}) is beyond the f32 range: `{t}`"
+            ));
+        }
+    }
+    for f in &ATOM_FIELDS {
+        let t = text(&rec, f.columns.clone());
+        if t.is_empty() {
+            let width = f.columns.len();
+            rec[f.columns.clone()].copy_from_slice(format!("{:>width$}", f.blank).as_bytes());
+        } else if !f.kind.parses(t) {
+            return Err(format!(
+                "{record} record: the {} (columns {}-{}) is not {}: `{t}`",
+                f.name,
+                f.columns.start + 1,
+                f.columns.end,
+                f.kind.expected()
+            ));
+        }
+    }
+    if text(&rec, 17..20).is_empty() {
+        rec[17..20].copy_from_slice(b"UNK");
+    }
+    rec[78..80].copy_from_slice(b"  ");
+    rec[6..11].copy_from_slice(format!("{serial:>5}").as_bytes());
+    let is_element = |s: &str| pdbtbx::Element::from_symbol(s).is_some();
+    let column = text(&rec, 76..78);
+    let name = text(&rec, 12..16);
+    let first = name
+        .chars()
+        .find(char::is_ascii_alphabetic)
+        .map(|c| c.to_string());
+    let symbol = if !column.is_empty() {
+        symbol_case(column).ok_or_else(|| {
+            format!(
+                "{record} record: the element (columns 77-78) is not an element symbol: \
+                 `{column}`"
+            )
+        })?
+    } else if let Some(c) = first
+        .as_deref()
+        .and_then(symbol_case)
+        .filter(|c| is_element(c))
+    {
+        c
+    } else if let Some(n) = symbol_case(name).filter(|n| is_element(n)) {
+        n
+    } else if let Some(c) = first.as_deref().and_then(symbol_case) {
+        c
+    } else {
+        return Err(format!(
+            "{record} record: no element (columns 77-78), and the atom name (columns 13-16) \
+             `{name}` gives none"
+        ));
+    };
+    out.extend_from_slice(&rec);
+    Ok(symbol)
+}
+
+/// Checks the coordinates of an mmCIF file before `pdbtbx` reads them, which would otherwise
+/// panic on some malformed rows without saying where: in the `_atom_site` loop, every row's
 /// `Cartn_x`, `Cartn_y` and `Cartn_z` must be numbers. Rows are whitespace-separated tokens
 /// (quoted with ' or " when they hold spaces) and may span lines; the line named is the one
 /// holding the bad value.
@@ -673,6 +982,208 @@ mod tests {
         )
     }
 
+    /// Two atoms, N and C, after `head`.
+    fn two_atoms(head: &str) -> String {
+        format!(
+            "{head}{}{}",
+            atom(1, " N", [1.0, 2.0, 3.0], "N"),
+            atom(2, " CA", [4.0, 5.0, 6.0], "C")
+        )
+    }
+
+    #[test]
+    fn pdb_records_the_tracer_does_not_read_are_skipped_unread() {
+        // Each of these stopped pdbtbx: a caught panic about byte offsets, a read error without a
+        // line, or a field error in a record the tracer has no use for.
+        for head in [
+            "REMARK   1 ab\u{fe} caf\u{e9}\n",
+            "REMARK\u{fe}\n",
+            "HEADER    \u{fe}\u{fe}\u{fe}\u{fe}\u{fe}\u{fe}\u{fe}\u{fe}\u{fe}\u{fe}\u{fe}\u{fe}\u{fe}\u{fe}\u{fe}\u{fe}\u{fe}\u{fe}\u{fe}\u{fe}\u{fe}\u{fe}\u{fe}\u{fe}\u{fe}\u{fe}\u{fe}\u{fe}\u{fe}\n",
+            "CRYST1  abc\n",
+            "CRYST1   10.000   10.000   10.000  90.00  90.00  90.00 Q 9\n",
+            "SCALE1  1.0\n",
+            "ORIGX2  1.0\n",
+            "MTRIX1  1\n",
+            "SEQADV 1ABC\n",
+            "SSBOND   1\n",
+            "MODRES 1\n",
+            "ANISOU    1  N   ALA\n",
+            "MASTER  1\n",
+            "DBREF  1\n",
+            "SEQRES   1 A\n",
+            "HETNAM     \t\u{1}\n",
+        ] {
+            let a = pdb(&two_atoms(head)).unwrap_or_else(|e| panic!("{head:?}: {e}"));
+            assert_eq!(a.position, [[1.0, 2.0, 3.0], [4.0, 5.0, 6.0]], "{head:?}");
+            assert_eq!(a.symbols, ["N", "C"], "{head:?}");
+        }
+        // Not UTF-8 at all (Latin-1), in a remark.
+        let mut bytes = b"REMARK   1 ab\xfe\n".to_vec();
+        bytes.extend_from_slice(two_atoms("").as_bytes());
+        assert_eq!(parse(&bytes, Format::Pdb, "p.pdb").unwrap().len(), 2);
+    }
+
+    #[test]
+    fn pdb_atom_records_are_checked_with_line_and_column() {
+        let good = atom(1, " N", [1.0, 2.0, 3.0], "N");
+        let cases: Vec<(String, &str)> = vec![
+            (
+                good.replacen("ALA", "A\u{fe}A", 1),
+                "p.pdb:2: ATOM record: a non-ASCII byte (0xC3) at column 19",
+            ),
+            (
+                good.replacen(" ALA", "\tALA", 1),
+                "p.pdb:2: ATOM record: a tab at column 17",
+            ),
+            (
+                good.replacen("ALA", "A\u{1}A", 1),
+                "p.pdb:2: ATOM record: a control character (0x01) at column 19",
+            ),
+            (
+                good.replacen("ATOM  ", "ATOM\t ", 1),
+                "p.pdb:2: `ATOM\\t ` is not a record name",
+            ),
+            (
+                good.replacen("ATOM  ", "ATOM 1", 1),
+                "p.pdb:2: `ATOM 1` is not a record name",
+            ),
+            ("ATOM\n".into(), "p.pdb:2: ATOM record is 4 columns long"),
+            (
+                good[..40].to_string() + "\n",
+                "p.pdb:2: ATOM record is 40 columns long; its coordinates need columns 31-54",
+            ),
+            (
+                good.replacen("  1.00 10.00", "  x.00 10.00", 1),
+                "p.pdb:2: ATOM record: the occupancy (columns 55-60) is not a number: `x.00`",
+            ),
+            (
+                good.replacen("  N\n", " 1+\n", 1),
+                "p.pdb:2: ATOM record: the element (columns 77-78) is not an element symbol: `1+`",
+            ),
+            (
+                good.replacen("   2.000", "    1e39", 1),
+                "p.pdb:2: ATOM record: y (columns 39-46) is beyond the f32 range: `1e39`",
+            ),
+            (
+                good.replacen(" N  ", " 12 ", 1)
+                    .replacen("  N\n", "   \n", 1),
+                "p.pdb:2: ATOM record: no element (columns 77-78), and the atom name (columns \
+                 13-16) `12` gives none",
+            ),
+            (
+                good.replacen("A   1", "A  1x", 1),
+                "p.pdb:2: ATOM record: the residue number (columns 23-26) is not an integer: `1x`",
+            ),
+            (
+                good.replacen("   1.000", "     inf", 1),
+                "p.pdb:2: ATOM record: x (columns 31-38) is not a number: `inf`",
+            ),
+        ];
+        for (record, want) in cases {
+            let text = format!("REMARK   1\n{record}");
+            let e = pdb(&text).expect_err(want);
+            assert!(e.starts_with(want), "want {want:?}, got {e:?}");
+        }
+    }
+
+    #[test]
+    fn pdb_short_records_are_blank_filled_and_blank_fields_read() {
+        let full = atom(1, " CA", [1.0, 2.0, 3.0], "C");
+        // Cut after the temperature factor (66), after the occupancy (60) and after z (54), as
+        // trailing-space trimming or older writers leave them; the element comes from the name.
+        for cut in [78, 76, 72, 66, 60, 54] {
+            let a = pdb(&format!("{}\n", &full[..cut])).unwrap_or_else(|e| panic!("{cut}: {e}"));
+            assert_eq!(a.position, [[1.0, 2.0, 3.0]], "{cut}");
+            // ` CA ` is a C-alpha: carbon, not calcium.
+            assert_eq!(a.symbols, ["C"], "{cut}");
+        }
+        // Blank serial, residue name and number: neutral values.
+        let mut blank = full.clone().into_bytes();
+        for columns in [6..11, 17..20, 22..26] {
+            blank[columns].fill(b' ');
+        }
+        let blank = String::from_utf8(blank).unwrap();
+        assert_eq!(pdb(&blank).unwrap().symbols, ["C"]);
+        // CRLF line ends are fine.
+        assert_eq!(pdb(&two_atoms("").replace('\n', "\r\n")).unwrap().len(), 2);
+        // A name that is an element where its first letter is not: zinc.
+        let zn = atom(1, "ZN", [0.0; 3], "").replacen(" ALA", " ZN ", 1);
+        assert_eq!(pdb(&zn).unwrap().symbols, ["Zn"]);
+        // The charge, which the tracer does not use, in any convention; so the serial number
+        // (rewritten to count the records), here in hybrid-36 and overflowed.
+        let charged = format!("{}+1\n", full.trim_end());
+        assert_eq!(pdb(&charged).unwrap().len(), 1);
+        for serial in ["A0000", "*****", "186a0", "     "] {
+            let r = format!("ATOM  {serial}{}", &full[11..]);
+            assert_eq!(pdb(&r).unwrap().symbols, ["C"], "{serial}");
+        }
+    }
+
+    /// Each atom pdbtbx returns names its record (through the rewritten serial numbers), past
+    /// the 99999 that five columns hold, so each keeps the element the file gives it, including
+    /// one pdbtbx does not know (`Zz`, which it would read as the carbon the name `C1` suggests).
+    #[test]
+    fn pdb_elements_are_the_records_own_past_99999_atoms() {
+        let n = 100_005;
+        let want = |k: usize| ["C", "Zz", "N"][k % 3];
+        let mut text = String::with_capacity(n * 81);
+        for k in 0..n {
+            let (name, element) = match k % 3 {
+                0 => (" CA ", " C"),
+                1 => ("C1  ", "ZZ"),
+                _ => (" N  ", "  "),
+            };
+            let (x, y) = ((k % 1000) as f32, (k / 1000) as f32);
+            text.push_str(&format!(
+                "HETATM*****{name:>5} DUM A{:>4}    {x:>8.3}{y:>8.3}{:>8.3}  1.00 10.00          {element}\n",
+                k % 10_000,
+                0.0
+            ));
+        }
+        let a = pdb(&text).unwrap();
+        assert_eq!(a.len(), n);
+        for (p, &e) in a.position.iter().zip(&a.element) {
+            let k = p[1] as usize * 1000 + p[0] as usize;
+            assert_eq!(a.symbols[e as usize], want(k), "atom {k}");
+        }
+        let w = a.unknown_elements_warning("p.pdb").unwrap();
+        assert!(w.contains("(Zz ×33335)"), "{w}");
+    }
+
+    #[test]
+    fn pdb_models_are_split_by_any_model_record() {
+        let model = |head: &str| {
+            format!(
+                "{head}\n{}ENDMDL\n{head}\n{}ENDMDL\n",
+                atom(1, " N", [1.0, 0.0, 0.0], "N"),
+                atom(1, " N", [2.0, 0.0, 0.0], "N")
+            )
+        };
+        for head in ["MODEL        1", "MODEL", "MODEL x", "MODEL \u{fe}"] {
+            let a = pdb(&model(head)).unwrap_or_else(|e| panic!("{head:?}: {e}"));
+            assert_eq!(
+                a.position,
+                [[1.0, 0.0, 0.0]],
+                "{head:?}: only the first model"
+            );
+        }
+    }
+
+    #[test]
+    fn lone_carriage_returns_are_refused_with_the_line() {
+        let text = two_atoms("REMARK   1\n").replace('\n', "\r");
+        let e = pdb(&text).unwrap_err();
+        assert!(
+            e.starts_with("p.pdb:1: a carriage return (CR) at column 11 does not end the line"),
+            "{e}"
+        );
+        let e = xyz("1\r\nc\nO 0 0 0\rH 0 0 0\n").unwrap_err();
+        assert!(
+            e.starts_with("w.xyz:3: a carriage return (CR) at column 8"),
+            "{e}"
+        );
+    }
+
     #[test]
     fn unknown_elements_are_kept_and_named_once() {
         let a = xyz("4\nc\nZz 0 0 0\nC 1 0 0\nzz 2 0 0\nMo 3 0 0\n").unwrap();
@@ -691,6 +1202,11 @@ mod tests {
                 .unwrap()
                 .contains("(X ×1)")
         );
+        // The element column's symbol, not pdbtbx's guess from the name (`C1`: carbon).
+        let a = pdb(&two_atoms("")
+            .replacen("  N\n", " ZZ\n", 1)
+            .replacen(" N  ", "C1  ", 1));
+        assert_eq!(a.unwrap().symbols, ["Zz", "C"]);
     }
 
     #[test]

@@ -178,6 +178,7 @@ fn bad_particle_files_exit_2_with_file_and_line() {
     let cif = "data_W\nloop_\n_atom_site.group_PDB\n_atom_site.id\n_atom_site.type_symbol\n\
         _atom_site.label_atom_id\n_atom_site.Cartn_x\n_atom_site.Cartn_y\n_atom_site.Cartn_z\n\
         HETATM 1 O O 0.0 0.0 0.0\nHETATM 2 H H1 0.757 zz 0.0\n";
+    let atom9 = helix.lines().nth(8).unwrap();
     let cases: Vec<(&str, Vec<u8>, &str)> = vec![
         (
             "coord.pdb",
@@ -190,6 +191,21 @@ fn bad_particle_files_exit_2_with_file_and_line() {
             "short.pdb:9: ATOM record is 8 columns long",
         ),
         ("w.cif", cif.as_bytes().to_vec(), "w.cif:11: _atom_site.Cartn_y is not a number: `zz`"),
+        (
+            "tab.pdb",
+            format!("{head}{}\n", atom9.replacen(" ALA", "\tALA", 1)).into_bytes(),
+            "tab.pdb:9: ATOM record: a tab at column 17",
+        ),
+        (
+            "accent.pdb",
+            format!("{head}{}\n", atom9.replacen("ALA", "AL\u{c9}", 1)).into_bytes(),
+            "accent.pdb:9: ATOM record: a non-ASCII byte (0xC3) at column 20",
+        ),
+        (
+            "mac.pdb",
+            helix.replace('\n', "\r").into_bytes(),
+            "mac.pdb:1: a carriage return (CR) at column 67 does not end the line",
+        ),
         (
             "few.xyz",
             b"3\nwater\nO 0 0 0\nH 0.757 0.586 0\n".to_vec(),
@@ -222,6 +238,54 @@ fn bad_particle_files_exit_2_with_file_and_line() {
         }
         assert!(!out.exists(), "{name}: an output file was written");
     }
+}
+
+/// Records the tracer does not read (headers, remarks, crystallographic records) cannot stop a
+/// PDB file, whatever they hold: each of these did, with a message about byte offsets or a field
+/// error in the record.
+#[test]
+fn pdb_records_the_tracer_does_not_read_are_skipped() {
+    let helix = std::fs::read(scenes_dir().join(HELIX)).unwrap();
+    let dir = TempDir::new("skipped-records");
+    for (k, extra) in [
+        &b"REMARK   1 caf\xc3\xa9 \xc3\xbe\n"[..],
+        b"REMARK   1 latin-1 \xfe\n",
+        b"CRYST1  abc\n",
+        b"SCALE1  1.0\n",
+        b"ORIGX1  1.0\n",
+        b"MTRIX1  1\n",
+        b"SSBOND   1\n",
+        b"SEQADV 1ABC\n",
+        b"MODRES 1\n",
+        b"ANISOU    1  N   ALA\n",
+    ]
+    .iter()
+    .enumerate()
+    {
+        let mut bytes = extra.to_vec();
+        bytes.extend_from_slice(&helix);
+        std::fs::write(dir.path(&format!("h{k}.pdb")), &bytes).unwrap();
+        let s = load_in(&dir.0, &format!("path = \"h{k}.pdb\""));
+        assert_eq!(s.spheres.len(), 143, "{}", String::from_utf8_lossy(extra));
+    }
+    // Records trimmed of their trailing blanks (no element columns) and without an element: the
+    // atom name's first letter, so the C-alphas (` CA `) are carbon, not calcium.
+    let text = String::from_utf8(helix).unwrap();
+    let trimmed: String = text
+        .lines()
+        .map(|l| match l.starts_with("ATOM  ") {
+            true => format!("{}\n", &l[..66]),
+            false => format!("{l}\n"),
+        })
+        .collect();
+    dir.write("trimmed.pdb", &trimmed);
+    let want = load_in(
+        &scenes_dir().join("examples"),
+        "path = \"alanine_helix.pdb\"",
+    );
+    let got = load_in(&dir.0, "path = \"trimmed.pdb\"");
+    assert_eq!(got.spheres, want.spheres);
+    assert_eq!(got.materials, want.materials);
 }
 
 /// A `.gz` file inflates within `--max-memory`: a file of two members, the last small, records
