@@ -12,11 +12,14 @@
 //!   Atom records are ASCII in fixed columns (a tab or a non-ASCII byte is refused with its
 //!   column) and hold their coordinates (columns 31-54); a record shorter than 80 columns is
 //!   blank-filled, as the format defines.
+//! - mmCIF is ASCII (CIF 1.1): a non-ASCII byte in the `_atom_site` loop is refused with its line;
+//!   elsewhere (a title, an author's name) it is read as `?`.
 //! - Element symbols the tables of [`super::elements`] do not list (a dummy atom's `Zz`, or an
 //!   element such as Mo) are drawn with the fallback radius and colour, and one warning per file
 //!   names them with their counts.
 
 use std::cell::Cell;
+use std::collections::HashMap;
 use std::io::Read;
 use std::ops::Range;
 use std::path::Path;
@@ -398,20 +401,21 @@ fn parse_xyz(text: &str) -> std::result::Result<Atoms, Located> {
 }
 
 /// PDB or mmCIF through `pdbtbx`, first model only (an NMR ensemble would otherwise overlay all
-/// its models). A PDB file reaches it through [`PdbRecords`], an mmCIF file after
-/// [`check_cif_coordinates`]. Its breaking errors come back with their line; a panic inside it
-/// (malformed input it does not expect) becomes an error too, never a crash.
+/// its models). A PDB file reaches it through [`PdbRecords`], an mmCIF file through
+/// [`AsciiOnly`] after [`check_cif_atom_site`]. Its breaking errors come back with their line; a
+/// panic inside it (malformed input it does not expect) becomes an error too, never a crash.
 ///
-/// The element of each atom of a PDB file is the file's, as [`PdbRecords`] reads it: pdbtbx
-/// knows only the 118 elements and replaces any other symbol (a dummy atom's `Zz`) with a guess
-/// from the atom name (`C1` becomes carbon), where the tracer keeps the symbol and draws it with
-/// the fallbacks.
+/// The element of each atom is the file's, as those two read it: pdbtbx knows only the 118
+/// elements and replaces any other symbol (a dummy atom's `Zz`) with a guess from the atom name
+/// (`C1` becomes carbon), where the tracer keeps the symbol and draws it with the fallbacks.
 fn parse_pdbtbx(bytes: &[u8], format: Format) -> std::result::Result<Atoms, Located> {
-    if format == Format::Mmcif {
-        check_cif_coordinates(bytes)?;
-    }
+    let cif_unknown = match format {
+        Format::Mmcif => check_cif_atom_site(bytes)?,
+        _ => HashMap::new(),
+    };
     quiet_pdbtbx_panics();
     let mut records = PdbRecords::new(bytes);
+    let mut ascii = AsciiOnly(bytes);
     let mut read = || {
         let mut options = pdbtbx::ReadOptions::new();
         options
@@ -422,7 +426,7 @@ fn parse_pdbtbx(bytes: &[u8], format: Format) -> std::result::Result<Atoms, Loca
             .set_level(pdbtbx::StrictnessLevel::Loose)
             .set_only_first_model(true);
         match format {
-            Format::Mmcif => options.read_raw(std::io::BufReader::new(bytes)),
+            Format::Mmcif => options.read_raw(std::io::BufReader::new(&mut ascii)),
             _ => options.read_raw(std::io::BufReader::new(&mut records)),
         }
     };
@@ -475,11 +479,13 @@ fn parse_pdbtbx(bytes: &[u8], format: Format) -> std::result::Result<Atoms, Loca
                     ),
                 })?;
             records.symbols[*e as usize].clone()
+        } else if let Some(s) = cif_unknown.get(&serial) {
+            s.clone()
         } else {
             match atom.element() {
                 Some(e) => symbol_case(e.symbol()).unwrap_or_default(),
-                // No element pdbtbx knows: the first letter of the atom name, the PDB convention
-                // for the organic elements.
+                // No element at all (`check_cif_atom_site` makes this rare): the first letter of
+                // the atom name, the PDB convention for the organic elements.
                 None => atom
                     .name()
                     .chars()
@@ -631,8 +637,8 @@ fn short_atom_record(record: &str, len: usize) -> String {
 }
 
 /// A numeric field of an atom record that pdbtbx parses (and refuses the file over) but the
-/// tracer does not use: its name, columns (0-based, end exclusive), whether it must be an
-/// integer, and what a blank one becomes.
+/// tracer does not use: its name, columns (0-based, end exclusive), whether it must be an integer
+/// (and whether unsigned), and what a blank one becomes.
 struct Field {
     name: &'static str,
     columns: Range<usize>,
@@ -642,6 +648,7 @@ struct Field {
 
 #[derive(Clone, Copy)]
 enum Kind {
+    Unsigned,
     Integer,
     Real,
 }
@@ -650,6 +657,7 @@ impl Kind {
     /// Whether `text` (trimmed) parses as pdbtbx parses the field.
     fn parses(self, text: &str) -> bool {
         match self {
+            Kind::Unsigned => text.parse::<usize>().is_ok(),
             Kind::Integer => text.parse::<isize>().is_ok(),
             Kind::Real => text.parse::<f64>().is_ok_and(f64::is_finite),
         }
@@ -657,6 +665,7 @@ impl Kind {
 
     fn expected(self) -> &'static str {
         match self {
+            Kind::Unsigned => "a non-negative integer",
             Kind::Integer => "an integer",
             Kind::Real => "a number",
         }
@@ -803,30 +812,113 @@ fn atom_record(
     Ok(symbol)
 }
 
-/// Checks the coordinates of an mmCIF file before `pdbtbx` reads them, which would otherwise
-/// panic on some malformed rows without saying where: in the `_atom_site` loop, every row's
-/// `Cartn_x`, `Cartn_y` and `Cartn_z` must be numbers. Rows are whitespace-separated tokens
-/// (quoted with ' or " when they hold spaces) and may span lines; the line named is the one
-/// holding the bad value.
-fn check_cif_coordinates(bytes: &[u8]) -> std::result::Result<(), Located> {
+/// An mmCIF file's bytes as `pdbtbx` is given them: every non-ASCII byte read as `?`. CIF 1.1 is
+/// ASCII, and pdbtbx slices its tokens by byte, panicking inside a multi-byte character (and
+/// refuses non-UTF-8 text without saying where); [`check_cif_atom_site`] has refused any in the
+/// atoms, so only text the tracer does not read (a title, an author's name) is changed.
+struct AsciiOnly<'a>(&'a [u8]);
+
+impl Read for AsciiOnly<'_> {
+    fn read(&mut self, buf: &mut [u8]) -> std::io::Result<usize> {
+        let n = buf.len().min(self.0.len());
+        for (o, &b) in buf[..n].iter_mut().zip(&self.0[..n]) {
+            *o = if b.is_ascii() { b } else { b'?' };
+        }
+        self.0 = &self.0[n..];
+        Ok(n)
+    }
+}
+
+/// The `_atom_site` columns pdbtbx needs (it ignores a loop without `group_PDB`, and refuses one
+/// without any of the others).
+const CIF_REQUIRED: [&str; 10] = [
+    "group_PDB",
+    "id",
+    "type_symbol",
+    "label_atom_id",
+    "label_comp_id",
+    "label_asym_id",
+    "label_seq_id",
+    "Cartn_x",
+    "Cartn_y",
+    "Cartn_z",
+];
+
+/// The `_atom_site` columns whose value pdbtbx needs in every row (it panics on `?` or `.`), and
+/// the numeric ones it refuses the file over when they hold something else, with their kinds.
+const CIF_NEEDS_VALUE: [&str; 4] = ["id", "type_symbol", "label_atom_id", "label_comp_id"];
+const CIF_NUMERIC: [(&str, Kind); 9] = [
+    ("id", Kind::Unsigned),
+    ("Cartn_x", Kind::Real),
+    ("Cartn_y", Kind::Real),
+    ("Cartn_z", Kind::Real),
+    ("label_seq_id", Kind::Integer),
+    ("auth_seq_id", Kind::Integer),
+    ("pdbx_PDB_model_num", Kind::Unsigned),
+    ("occupancy", Kind::Real),
+    ("B_iso_or_equiv", Kind::Real),
+];
+
+/// Checks the `_atom_site` loop of an mmCIF file before `pdbtbx` reads it, which would otherwise
+/// panic, or refuse the file without saying where, on a malformed one; this gives the line. The
+/// loop must have the columns pdbtbx needs ([`CIF_REQUIRED`]) and be ASCII; in every row
+/// `Cartn_x`, `Cartn_y` and `Cartn_z` must be numbers, the columns of [`CIF_NEEDS_VALUE`] must
+/// not be `?` or `.` (nor the chain, `auth_asym_id` or else `label_asym_id`), and the numeric
+/// columns of [`CIF_NUMERIC`] numbers of their kind. Rows are whitespace-separated tokens (quoted
+/// with ' or " when they hold spaces) and may span lines; the line named is the one holding the
+/// bad value.
+///
+/// Returns the element symbol of each atom (by `_atom_site.id`, the category's key) whose
+/// `type_symbol` pdbtbx does not know (it would guess one from the atom name): one to three
+/// letters, such as a dummy atom's `Zz`, or `D` (hydrogen); any other is refused.
+fn check_cif_atom_site(bytes: &[u8]) -> std::result::Result<HashMap<usize, String>, Located> {
+    let mut unknown = HashMap::new();
     let text = String::from_utf8_lossy(bytes);
     let mut lines = text.lines().enumerate().map(|(i, l)| (i + 1, l)).peekable();
-    while let Some((_, line)) = lines.next() {
+    while let Some((loop_line, line)) = lines.next() {
         if line.trim() != "loop_" {
             continue;
         }
         let mut columns = Vec::new();
-        while let Some(&(_, l)) = lines.peek() {
+        while let Some(&(line_no, l)) = lines.peek() {
             match l.trim().strip_prefix("_atom_site.") {
-                Some(name) => columns.push(name.to_string()),
+                Some(name) => {
+                    if !l.is_ascii() {
+                        return Err(Located::at(line_no, non_ascii_cif(l)));
+                    }
+                    columns.push(name.to_string());
+                }
                 None => break,
             }
             lines.next();
         }
-        let want = ["Cartn_x", "Cartn_y", "Cartn_z"].map(|c| columns.iter().position(|n| n == c));
         if columns.is_empty() {
             continue;
         }
+        let column = |c: &str| columns.iter().position(|n| n == c);
+        if let Some(missing) = CIF_REQUIRED.iter().find(|c| column(c).is_none()) {
+            return Err(Located::at(
+                loop_line,
+                format!(
+                    "the _atom_site loop has no `_atom_site.{missing}` column, which the mmCIF \
+                     reader needs (with {})",
+                    CIF_REQUIRED.join(", ")
+                ),
+            ));
+        }
+        let numeric: Vec<Option<Kind>> = columns
+            .iter()
+            .map(|c| CIF_NUMERIC.iter().find(|(n, _)| n == c).map(|&(_, k)| k))
+            .collect();
+        let needs_value: Vec<bool> = columns
+            .iter()
+            .map(|c| CIF_NEEDS_VALUE.contains(&c.as_str()))
+            .collect();
+        let (auth_chain, label_chain) = (column("auth_asym_id"), column("label_asym_id"));
+        let (id_column, type_column) = (column("id"), column("type_symbol"));
+        let null = |t: &str| t == "?" || t == ".";
+        let mut chain_given = false;
+        let (mut id, mut element) = (0usize, None);
         let mut k = 0usize;
         while let Some(&(line_no, l)) = lines.peek() {
             let t = l.trim_start();
@@ -839,19 +931,53 @@ fn check_cif_coordinates(bytes: &[u8]) -> std::result::Result<(), Located> {
                 break;
             }
             lines.next();
+            if !l.is_ascii() {
+                return Err(Located::at(line_no, non_ascii_cif(l)));
+            }
             for token in cif_tokens(l) {
-                let column = k % columns.len();
+                let c = k % columns.len();
                 k += 1;
-                if let Some(axis) = want.iter().position(|w| *w == Some(column))
-                    && !token.parse::<f64>().is_ok_and(|v| v.is_finite())
-                {
-                    return Err(Located::at(
+                let bad = |what: &str| {
+                    Err(Located::at(
                         line_no,
-                        format!(
-                            "_atom_site.Cartn_{} is not a number: `{token}`",
-                            ["x", "y", "z"][axis]
-                        ),
-                    ));
+                        format!("_atom_site.{} {what}: `{token}`", columns[c]),
+                    ))
+                };
+                if needs_value[c] && null(token) {
+                    return bad("has no value, which the mmCIF reader needs in every row");
+                }
+                if let Some(kind) = numeric[c]
+                    && (!null(token) || kind_needs_value(&columns[c]))
+                    && !cif_number(kind, token)
+                {
+                    return bad(&format!("is not {}", kind.expected()));
+                }
+                if Some(c) == auth_chain || Some(c) == label_chain {
+                    chain_given |= !null(token);
+                }
+                if Some(c) == id_column {
+                    id = token.parse::<f64>().map_or(0, |v| v as usize);
+                }
+                if Some(c) == type_column && pdbtbx::Element::from_symbol(token).is_none() {
+                    element = Some(symbol_case(token).ok_or_else(|| {
+                        Located::at(
+                            line_no,
+                            format!("_atom_site.type_symbol is not an element symbol: `{token}`"),
+                        )
+                    })?);
+                }
+                if c == columns.len() - 1 {
+                    if !chain_given {
+                        return Err(Located::at(
+                            line_no,
+                            "the row has no chain (_atom_site.auth_asym_id or label_asym_id), \
+                             which the mmCIF reader needs",
+                        ));
+                    }
+                    if let Some(e) = element.take() {
+                        unknown.insert(id, e);
+                    }
+                    chain_given = false;
                 }
             }
         }
@@ -867,7 +993,44 @@ fn check_cif_coordinates(bytes: &[u8]) -> std::result::Result<(), Located> {
             ));
         }
     }
-    Ok(())
+    Ok(unknown)
+}
+
+/// Whether a numeric `_atom_site` column must hold a number in every row (the coordinates and
+/// the id) rather than allowing `?` or `.`.
+fn kind_needs_value(column: &str) -> bool {
+    matches!(column, "id" | "Cartn_x" | "Cartn_y" | "Cartn_z")
+}
+
+/// Whether `token` is a number of `kind` as pdbtbx reads an mmCIF value: integers are numbers
+/// with no fraction.
+fn cif_number(kind: Kind, token: &str) -> bool {
+    let Ok(v) = token.parse::<f64>() else {
+        return false;
+    };
+    v.is_finite()
+        && match kind {
+            Kind::Real => true,
+            Kind::Integer => v.fract() == 0.0,
+            Kind::Unsigned => v.fract() == 0.0 && v >= 0.0,
+        }
+}
+
+fn non_ascii_cif(text: &str) -> String {
+    let (column, c) = text
+        .chars()
+        .enumerate()
+        .find(|(_, c)| !c.is_ascii())
+        .unwrap_or((0, '?'));
+    let what = if c == char::REPLACEMENT_CHARACTER {
+        "a byte that is not UTF-8".to_string()
+    } else {
+        format!("a non-ASCII character `{c}`")
+    };
+    format!(
+        "{what} at column {} in the _atom_site loop: mmCIF (CIF 1.1) is ASCII",
+        column + 1
+    )
 }
 
 /// The CIF tokens of one line: whitespace-separated, or quoted with ' or " (a quote closes only
@@ -972,6 +1135,10 @@ mod tests {
 
     fn pdb(text: &str) -> std::result::Result<Atoms, String> {
         parse(text.as_bytes(), Format::Pdb, "p.pdb").map_err(|e| e.to_string())
+    }
+
+    fn cif(text: &str) -> std::result::Result<Atoms, String> {
+        parse(text.as_bytes(), Format::Mmcif, "c.cif").map_err(|e| e.to_string())
     }
 
     /// An 78-column ATOM record (name in columns 13-16, element in 77-78).
@@ -1184,6 +1351,72 @@ mod tests {
         );
     }
 
+    const CIF_HEAD: &str = "data_W\nloop_\n_atom_site.group_PDB\n_atom_site.id\n\
+        _atom_site.type_symbol\n_atom_site.label_atom_id\n_atom_site.label_comp_id\n\
+        _atom_site.label_asym_id\n_atom_site.label_seq_id\n_atom_site.Cartn_x\n\
+        _atom_site.Cartn_y\n_atom_site.Cartn_z\n";
+
+    #[test]
+    fn mmcif_atom_site_is_checked_with_the_line() {
+        let rows = "HETATM 1 O O HOH A 1 0.0 0.0 0.0\nHETATM 2 H H1 HOH A 1 0.757 0.5 0.0\n";
+        let good = format!("{CIF_HEAD}{rows}");
+        assert_eq!(cif(&good).unwrap().symbols, ["O", "H"]);
+        // Non-ASCII text the tracer does not read (a title), UTF-8 or not, is read as `?`.
+        let titled = good.replacen(
+            "data_W\n",
+            "data_W\n_struct.title 'M\u{fc}ller \u{fe}'\n",
+            1,
+        );
+        assert_eq!(cif(&titled).unwrap().len(), 2);
+        let mut latin1 = b"data_W\n_struct.title 'M\xfcller'\n".to_vec();
+        latin1.extend_from_slice(&good.as_bytes()[7..]);
+        assert_eq!(parse(&latin1, Format::Mmcif, "c.cif").unwrap().len(), 2);
+        let cases = [
+            (
+                good.replacen("H H1", "H H\u{fe}", 1),
+                "c.cif:14: a non-ASCII character `\u{fe}` at column 13 in the _atom_site loop",
+            ),
+            (
+                good.replacen("_atom_site.label_seq_id\n", "", 1)
+                    .replace(" A 1 ", " A "),
+                "c.cif:2: the _atom_site loop has no `_atom_site.label_seq_id` column",
+            ),
+            (
+                good.replacen("_atom_site.group_PDB\n", "", 1)
+                    .replace("HETATM ", ""),
+                "c.cif:2: the _atom_site loop has no `_atom_site.group_PDB` column",
+            ),
+            (
+                good.replacen("2 H H1", "2 ? H1", 1),
+                "c.cif:14: _atom_site.type_symbol has no value",
+            ),
+            (
+                good.replacen("HETATM 1 O", "HETATM . O", 1),
+                "c.cif:13: _atom_site.id has no value",
+            ),
+            (
+                good.replacen("H1 HOH", "H1 .", 1),
+                "c.cif:14: _atom_site.label_comp_id has no value",
+            ),
+            (
+                good.replacen("HOH A 1 0.757", "HOH ? 1 0.757", 1),
+                "c.cif:14: the row has no chain",
+            ),
+            (
+                good.replacen("HETATM 2", "HETATM 2.5", 1),
+                "c.cif:14: _atom_site.id is not a non-negative integer: `2.5`",
+            ),
+            (
+                good.replacen("A 1 0.757", "A x 0.757", 1),
+                "c.cif:14: _atom_site.label_seq_id is not an integer: `x`",
+            ),
+        ];
+        for (text, want) in cases {
+            let e = cif(&text).expect_err(want);
+            assert!(e.starts_with(want), "want {want:?}, got {e:?}");
+        }
+    }
+
     #[test]
     fn unknown_elements_are_kept_and_named_once() {
         let a = xyz("4\nc\nZz 0 0 0\nC 1 0 0\nzz 2 0 0\nMo 3 0 0\n").unwrap();
@@ -1207,6 +1440,16 @@ mod tests {
             .replacen("  N\n", " ZZ\n", 1)
             .replacen(" N  ", "C1  ", 1));
         assert_eq!(a.unwrap().symbols, ["Zz", "C"]);
+        // mmCIF: the type symbol likewise; deuterium is hydrogen.
+        let rows = "HETATM 1 Zz C1 HOH A 1 0.0 0.0 0.0\nHETATM 2 D D1 HOH A 1 1.0 0.0 0.0\n\
+                    HETATM 3 FE FE HEM A 2 2.0 0.0 0.0\n";
+        let a = cif(&format!("{CIF_HEAD}{rows}")).unwrap();
+        assert_eq!(a.symbols, ["Zz", "H", "Fe"]);
+        let e = cif(&format!("{CIF_HEAD}HETATM 1 Z1 C1 HOH A 1 0.0 0.0 0.0\n")).unwrap_err();
+        assert!(
+            e.starts_with("c.cif:13: _atom_site.type_symbol is not an element symbol: `Z1`"),
+            "{e}"
+        );
     }
 
     #[test]

@@ -176,8 +176,9 @@ fn bad_particle_files_exit_2_with_file_and_line() {
     let helix = std::fs::read_to_string(scenes_dir().join(HELIX)).unwrap();
     let head: String = helix.lines().take(8).map(|l| format!("{l}\n")).collect();
     let cif = "data_W\nloop_\n_atom_site.group_PDB\n_atom_site.id\n_atom_site.type_symbol\n\
-        _atom_site.label_atom_id\n_atom_site.Cartn_x\n_atom_site.Cartn_y\n_atom_site.Cartn_z\n\
-        HETATM 1 O O 0.0 0.0 0.0\nHETATM 2 H H1 0.757 zz 0.0\n";
+        _atom_site.label_atom_id\n_atom_site.label_comp_id\n_atom_site.label_asym_id\n\
+        _atom_site.label_seq_id\n_atom_site.Cartn_x\n_atom_site.Cartn_y\n_atom_site.Cartn_z\n\
+        HETATM 1 O O HOH A 1 0.0 0.0 0.0\nHETATM 2 H H1 HOH A 1 0.757 zz 0.0\n";
     let atom9 = helix.lines().nth(8).unwrap();
     let cases: Vec<(&str, Vec<u8>, &str)> = vec![
         (
@@ -190,7 +191,12 @@ fn bad_particle_files_exit_2_with_file_and_line() {
             format!("{head}ATOM  xx\n").into_bytes(),
             "short.pdb:9: ATOM record is 8 columns long",
         ),
-        ("w.cif", cif.as_bytes().to_vec(), "w.cif:11: _atom_site.Cartn_y is not a number: `zz`"),
+        ("w.cif", cif.as_bytes().to_vec(), "w.cif:14: _atom_site.Cartn_y is not a number: `zz`"),
+        (
+            "nogroup.cif",
+            cif.replace("_atom_site.group_PDB\n", "").replace("HETATM ", "").into_bytes(),
+            "nogroup.cif:2: the _atom_site loop has no `_atom_site.group_PDB` column",
+        ),
         (
             "tab.pdb",
             format!("{head}{}\n", atom9.replacen(" ALA", "\tALA", 1)).into_bytes(),
