@@ -25,6 +25,7 @@ use std::ops::Range;
 use std::path::Path;
 
 use super::budget::{self, BYTES_PER_SPHERE, format_bytes};
+use super::check;
 use super::elements::{self, symbol_case};
 use crate::error::{Error, Result};
 
@@ -216,6 +217,58 @@ impl Atoms {
             elements::FALLBACK_RADIUS
         ))
     }
+}
+
+/// The radius of the spheres of element `symbol`: `base` (its `radii` entry, checked with
+/// [`check::radius`] as it was read, or Bondi's) times `radius_scale`, held to the limits every
+/// sphere radius has ([`check::radius`]: positive, and at most [`check::MAX_RADIUS`], since the
+/// kernels square it in f32). The scene builder calls this for each element of a file.
+pub fn sphere_radius(
+    symbol: &str,
+    base: f32,
+    radius_scale: f32,
+) -> std::result::Result<f32, String> {
+    let r = base as f64 * radius_scale as f64;
+    let (b, k) = (short(base), short(radius_scale));
+    if r > check::MAX_RADIUS {
+        return Err(format!(
+            "the radius of {symbol} ({b} × radius_scale {k} = {r:.3e}) is too large: the tracer \
+             squares radii in f32, so keep them at or below {:e}",
+            check::MAX_RADIUS
+        ));
+    }
+    check::radius(
+        &format!("the radius of {symbol} ({b} × radius_scale {k})"),
+        r,
+    )
+}
+
+/// `x` as written in a scene: plain (`1.55`), or with an exponent when large or small (`1e30`).
+fn short(x: f32) -> String {
+    if x != 0.0 && !(1e-3..1e6).contains(&x.abs()) {
+        format!("{x:e}")
+    } else {
+        format!("{x}")
+    }
+}
+
+/// Checks that every atom's sphere (its centre ± `radius[element]`) is finite in f32, as
+/// [`check::sphere_bounds`] does for inline spheres. With centres finite in f32 (the readers
+/// check that) and radii from [`sphere_radius`] it always holds; the scene builder calls it so
+/// that particle spheres pass the same checks as every other sphere.
+pub fn check_bounds(atoms: &Atoms, radius: &[f32]) -> std::result::Result<(), String> {
+    let mut extent = vec![[0f64; 3]; atoms.symbols.len()];
+    for (p, &e) in atoms.position.iter().zip(&atoms.element) {
+        for k in 0..3 {
+            let e = &mut extent[e as usize][k];
+            *e = e.max((p[k] as f64).abs());
+        }
+    }
+    for (e, ext) in extent.iter().enumerate() {
+        let field = format!("the {} atoms", atoms.symbols[e]);
+        check::sphere_bounds(&field, *ext, radius[e] as f64)?;
+    }
+    Ok(())
 }
 
 /// A message with an optional 1-based line.
@@ -1487,6 +1540,37 @@ mod tests {
         if big == MAX_INFLATED_BYTES {
             assert_eq!(why, None);
         }
+    }
+
+    #[test]
+    fn particle_radii_are_held_to_the_sphere_limits() {
+        assert_eq!(sphere_radius("C", 1.7, 2.0), Ok(3.4));
+        let e = sphere_radius("C", 1.7, 1e30).unwrap_err();
+        assert!(
+            e.starts_with("the radius of C (1.7 × radius_scale 1e30 = 1.700e30) is too large"),
+            "{e}"
+        );
+        assert!(e.contains("at or below 1e18"), "{e}");
+        // 3e38 × 2 is infinite in f32 but not in the f64 product the check takes.
+        assert!(
+            sphere_radius("O", 3e38, 2.0)
+                .unwrap_err()
+                .contains("too large")
+        );
+        assert!(
+            sphere_radius("O", 1e-30, 1e-20)
+                .unwrap_err()
+                .contains("must be positive")
+        );
+        assert_eq!(sphere_radius("H", 1e9, 1e9), Ok(1e18));
+
+        let a = xyz("2\nc\nC 3.4028234e38 0 0\nH 0 -5 0\n").unwrap();
+        assert_eq!(check_bounds(&a, &[1e18, 1.0]), Ok(()));
+        assert!(
+            check_bounds(&a, &[f32::MAX, 1.0])
+                .unwrap_err()
+                .contains("the C atoms")
+        );
     }
 
     #[test]
