@@ -46,6 +46,10 @@ pub struct AccuracyArgs {
     /// `max_depth` of the f64 ground truth.
     #[arg(long, default_value_t = 16)]
     pub truth_depth: u32,
+    /// Refuse a scene whose estimated memory exceeds this: bytes, or with a binary suffix
+    /// (512M, 2G). The memory the machine has available is always a limit.
+    #[arg(long, value_name = "SIZE", value_parser = crate::scene::budget::parse_size)]
+    pub max_memory: Option<u64>,
 }
 
 /// The one knob a setting changes in the accurate base.
@@ -342,6 +346,16 @@ fn row(
     }
 }
 
+/// The load options and overrides of `accuracy`: the image size and the memory limit.
+fn overrides(a: &AccuracyArgs) -> SceneOverrides {
+    SceneOverrides {
+        width: a.width,
+        height: a.height,
+        max_memory: a.max_memory,
+        ..Default::default()
+    }
+}
+
 /// Renders the ground truth and every setting on one accelerator, switching its settings between
 /// renders (`use_settings`): the settings change no part of the build, so one build serves them
 /// all, and the peak is one render's, which the loader checks the scene against
@@ -352,14 +366,7 @@ fn row(
 /// spheres, against the budget's 176 B per sphere), 112 and 118 B with one (`render` of the same
 /// scenes: 118 and 123 B).
 fn measure_scene(path: &Path, a: &AccuracyArgs) -> Result<SceneReport> {
-    let mut scene = crate::scene::load(path)?;
-    SceneOverrides {
-        width: a.width,
-        height: a.height,
-        ..Default::default()
-    }
-    .apply(&mut scene)?;
-    crate::scene::budget::check_scene_memory("scene", &scene, None)?;
+    let scene = overrides(a).load(path)?;
     let name = path.display().to_string();
     let reset_knobs = knobs_away_from_default(&scene.settings);
     let base = accurate(&scene.settings);
@@ -702,13 +709,7 @@ pub fn run(a: &AccuracyArgs) -> Result<()> {
     }
     // Bad scenes, flags or an unwritable --out fail before any rendering.
     for path in &a.scenes {
-        let mut scene = crate::scene::load(path)?;
-        SceneOverrides {
-            width: a.width,
-            height: a.height,
-            ..Default::default()
-        }
-        .apply(&mut scene)?;
+        overrides(a).load(path)?;
     }
     crate::report::prepare_out_dir(&a.out)?;
     let machine = crate::report::machine_name();

@@ -12,6 +12,7 @@ mod model;
 mod particles;
 mod props;
 mod reliability;
+mod report_input;
 mod simd;
 mod stability;
 mod tolerance;
