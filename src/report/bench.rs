@@ -6,7 +6,7 @@
 //! timed frames themselves carry no timer overhead. (Until 2026-12-23 one instrumented frame:
 //! its class times moved by up to ~10% from run to run on a quiet machine.)
 
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 
 use clap::Args;
 use serde::Serialize;
@@ -385,35 +385,4 @@ pub fn run(a: &BenchArgs) -> Result<()> {
     })?;
     crate::report::print_report(a.json, &r, print_report);
     Ok(())
-}
-
-/// Loads `path`, sets its first generator's count to `count` and moves the field so that its
-/// near edge stays where the camera looks (z = −500 for spacing 1).
-pub fn field_scene_with_count(path: &Path, count: u64) -> Result<Scene> {
-    let text = std::fs::read_to_string(path)
-        .map_err(|e| Error::input(format!("{}: {e}", path.display())))?;
-    let mut table: toml::Table = text
-        .parse()
-        .map_err(|e| Error::input(format!("{}: {e}", path.display())))?;
-    let generator = table
-        .get_mut("generators")
-        .and_then(|g| g.as_array_mut())
-        .and_then(|g| g.first_mut())
-        .and_then(|g| g.as_table_mut())
-        .ok_or_else(|| Error::input(format!("{}: has no [[generators]]", path.display())))?;
-    let spacing = generator
-        .get("spacing")
-        .and_then(|s| s.as_float())
-        .unwrap_or(1.0);
-    let side = (count as f64).sqrt().ceil() * spacing;
-    generator.insert("count".into(), toml::Value::Integer(count as i64));
-    generator.insert(
-        "center".into(),
-        toml::Value::Array(vec![
-            toml::Value::Float(0.0),
-            toml::Value::Float(-500.0 * spacing + side / 2.0),
-        ]),
-    );
-    let base = path.parent().unwrap_or(Path::new("."));
-    crate::scene::load_str(&table.to_string(), &path.display().to_string(), base)
 }

@@ -2,17 +2,22 @@
 //! written as a markdown table, a CSV and a log-log plot into the `--out` directory.
 
 use std::fmt::Write as _;
-use std::path::PathBuf;
+use std::ops::Range;
+use std::path::{Path, PathBuf};
 
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
+use toml::Spanned;
 
 use crate::error::{Error, Result};
+use crate::render::policy::SceneOverrides;
 use crate::render::with_threads;
-use crate::report::bench::{BenchArgs, field_scene_with_count, timed_builds};
+use crate::report::bench::{BenchArgs, timed_builds};
 use crate::report::plot::{Line, Marker, Plot, Series};
 use crate::report::table::{self, Align};
 use crate::report::timing::{median, time_frames};
 use crate::report::{machine_name, prepare_out_dir};
+use crate::scene::Scene;
+use crate::scene::budget::{self, Estimate};
 
 /// Sphere counts of the study: the decades up to the headline million.
 pub const COUNTS: [u64; 4] = [1_000, 10_000, 100_000, 1_000_000];
@@ -45,6 +50,205 @@ pub struct ScalingReport {
     pub height: u32,
     pub max_depth: u32,
     pub rows: Vec<ScalingRow>,
+}
+
+/// The scene file of the study, read once through the guarded reader every command loads through
+/// (`scene::read_input_file`: a regular file, its size checked against the memory budget first),
+/// with its first generator, which must be a field, located in the user's text.
+///
+/// Each size of the study is the user's text with that generator's `count` (and `center`)
+/// replaced in place, loaded with the budget checks of `scene::load::load_with`. Every line up
+/// to the generator's `count` stays where the user wrote it, and the text with the count alone
+/// replaced (every line in place) is loaded first, so errors name the user's lines. (The study
+/// used to read the file with a plain `read_to_string`, which read `/dev/zero` until memory ran
+/// out and waited on a FIFO forever, and to re-serialize it with the keys injected, so that a
+/// grid's error was `unknown field 'center'` at a line of the copy.)
+pub struct FieldSource {
+    name: String,
+    text: String,
+    base: PathBuf,
+    /// The byte range of the first generator's `count` value in `text`.
+    count: Range<usize>,
+    /// The byte range of its `center` value, where it has one.
+    center: Option<Range<usize>>,
+    /// Whether the generator is an inline table (`generators = [{ ... }]`), where an added key
+    /// follows a comma rather than a newline.
+    inline: bool,
+    spacing: f64,
+}
+
+/// The keys of a generator `FieldSource` reads; the file's parse has checked the rest.
+#[derive(Deserialize)]
+struct GeneratorHead {
+    kind: String,
+    count: Option<Spanned<toml::Value>>,
+    center: Option<Spanned<toml::Value>>,
+    spacing: Option<f64>,
+}
+
+#[derive(Deserialize)]
+struct GeneratorsHead {
+    #[serde(default)]
+    generators: Vec<Spanned<GeneratorHead>>,
+}
+
+/// 1-based line and column (in characters) of byte `offset` in `text`.
+fn line_col(text: &str, offset: usize) -> (usize, usize) {
+    let before = &text[..text.floor_char_boundary(offset.min(text.len()))];
+    let line = before.bytes().filter(|&b| b == b'\n').count() + 1;
+    let line_start = before.rfind('\n').map_or(0, |p| p + 1);
+    (line, before[line_start..].chars().count() + 1)
+}
+
+impl FieldSource {
+    /// Reads `path` as `scene::load::load_with` does: a non-regular file is refused, and one
+    /// whose parse cannot fit the budget (`max_memory` and the memory available) is refused
+    /// before it is read; then checks its syntax and types, and finds its first generator.
+    pub fn read(path: &Path, max_memory: Option<u64>) -> Result<FieldSource> {
+        let name = path.display().to_string();
+        if let Ok(m) = std::fs::metadata(path)
+            && m.is_file()
+        {
+            let text = Estimate {
+                scene_text_bytes: m.len(),
+                ..Estimate::default()
+            };
+            budget::check_memory(&name, &text, max_memory)?;
+        }
+        let bytes = crate::scene::read_input_file(path, "scene file")?;
+        let text = String::from_utf8(bytes)
+            .map_err(|_| Error::input(format!("{name}: the scene file is not UTF-8 text")))?;
+        // The first generator's kind before the rest: a grid with a field's keys is refused for
+        // being a grid. Then syntax and types, located in the user's text.
+        let head = toml::from_str::<GeneratorsHead>(&text);
+        let needs = "bench --scaling needs a scene whose first generator is a field";
+        let first_kind = |h: &GeneratorsHead| {
+            h.generators
+                .first()
+                .map(|g| (g.span(), g.get_ref().kind.clone()))
+        };
+        if let Some((span, kind)) = head.as_ref().ok().and_then(first_kind)
+            && kind != "field"
+        {
+            let (line, col) = line_col(&text, span.start);
+            return Err(Error::input(format!(
+                "{name}:{line}:{col}: {needs}; {name}'s first generator is a {kind}"
+            )));
+        }
+        crate::scene::file::parse(&text, &name)?;
+        let head = head.map_err(|e| Error::input(format!("{name}: {}", e.message())))?;
+        let Some(first) = head.generators.into_iter().next() else {
+            return Err(Error::input(format!(
+                "{name}: {needs}; {name} has no [[generators]]"
+            )));
+        };
+        let span = first.span();
+        let (line, col) = line_col(&text, span.start);
+        let g = first.into_inner();
+        // A field's `count` is required: the parse above has checked that it is there.
+        let count = g
+            .count
+            .ok_or_else(|| Error::input(format!("{name}:{line}:{col}: the field has no count")))?
+            .span();
+        Ok(FieldSource {
+            inline: text[span.start..].starts_with('{'),
+            base: path.parent().unwrap_or(Path::new("")).to_path_buf(),
+            count,
+            center: g.center.map(|c| c.span()),
+            spacing: g.spacing.unwrap_or(1.0),
+            name,
+            text,
+        })
+    }
+
+    /// The text with the first generator's count set to `count` and, with `center`, its centre,
+    /// each value replaced where it stands (a centre the user did not write is added after the
+    /// count).
+    fn text_with(&self, count: u64, center: Option<[f64; 2]>) -> String {
+        let mut edits = vec![(self.count.clone(), count.to_string())];
+        if let Some([x, z]) = center {
+            let value = format!("[{x:?}, {z:?}]");
+            match &self.center {
+                Some(r) => edits.push((r.clone(), value)),
+                None => {
+                    let sep = if self.inline { ", " } else { "\n" };
+                    let at = self.count.end;
+                    edits.push((at..at, format!("{sep}center = {value}")));
+                }
+            }
+        }
+        edits.sort_by_key(|(r, _)| std::cmp::Reverse(r.start));
+        let mut text = self.text.clone();
+        for (r, value) in edits {
+            text.replace_range(r, &value);
+        }
+        text
+    }
+
+    /// The centre that keeps the near edge of a field of `count` spheres where the camera looks
+    /// (z = −500 for spacing 1), as the study's default scene places its million.
+    fn center_for(&self, count: u64) -> Result<[f64; 2]> {
+        let side = (count as f64).sqrt().ceil() * self.spacing;
+        let center = [0.0, -500.0 * self.spacing + side / 2.0];
+        if !center[1].is_finite() {
+            return Err(Error::input(format!(
+                "{}: bench --scaling cannot place a field of spacing {}: its centre is not finite",
+                self.name, self.spacing
+            )));
+        }
+        Ok(center)
+    }
+
+    /// Parses `text`, refuses it when its estimate exceeds the budget (as `load_with` does: the
+    /// image size is the overridden one, `(width, height)`), and returns what was parsed.
+    fn checked<'a>(
+        &'a self,
+        text: &'a str,
+        (width, height): (Option<u32>, Option<u32>),
+        max_memory: Option<u64>,
+    ) -> Result<crate::scene::file::Parsed<'a>> {
+        let parsed = crate::scene::file::parse(text, &self.name)?;
+        let (w, h) = parsed.image_size();
+        let estimate = parsed.estimate(&self.base, width.unwrap_or(w), height.unwrap_or(h));
+        let what = match parsed.largest_generator() {
+            Some((item, n)) if n >= estimate.spheres / 2 => format!("{}: {item}", self.name),
+            _ => self.name.clone(),
+        };
+        budget::check_memory(&what, &estimate, max_memory)?;
+        Ok(parsed)
+    }
+
+    /// Refuses the study before anything is timed when its field at `count` spheres cannot fit
+    /// the budget at the `width`×`height` it will be rendered at.
+    pub fn check(
+        &self,
+        count: u64,
+        width: u32,
+        height: u32,
+        max_memory: Option<u64>,
+    ) -> Result<()> {
+        let text = self.text_with(count, Some(self.center_for(count)?));
+        self.checked(&text, (Some(width), Some(height)), max_memory)
+            .map(drop)
+    }
+
+    /// The scene with the first generator's count set to `count` and its centre moved to keep
+    /// the near edge in front of the camera (`resize`), or left where the user put it; with the
+    /// overrides applied and the camera fitted where they or the file ask, as `render` loads.
+    pub fn scene(&self, count: u64, overrides: &SceneOverrides, resize: bool) -> Result<Scene> {
+        let center = resize.then(|| self.center_for(count)).transpose()?;
+        let text = self.text_with(count, center);
+        // The pixels are counted once the overrides' image size is known to be in range.
+        let parsed = self.checked(&text, (None, None), overrides.max_memory)?;
+        let mut scene = parsed.build(&self.base)?;
+        overrides.apply(&mut scene)?;
+        budget::check_scene_memory(&self.name, &scene, overrides.max_memory)?;
+        if scene.camera.fit {
+            crate::render::camera::fit(&mut scene)
+                .map_err(|e| Error::input(format!("{}: camera: {e}", self.name)))?;
+        }
+        Ok(scene)
+    }
 }
 
 /// The thread counts timed: 1 and 2 (this machine's cores), or 1 and `--threads T`.
@@ -213,17 +417,20 @@ pub fn run(a: &BenchArgs) -> Result<()> {
         .clone()
         .unwrap_or_else(|| PathBuf::from(DEFAULT_SCENE));
     let threads = thread_counts(a.threads);
-    // Fail on a bad scene, a bad override or an unwritable --out before any timing.
-    let mut probe = field_scene_with_count(&path, COUNTS[0])?;
-    a.overrides.apply(&mut probe)?;
+    // Fail on a bad scene, a bad override, a study larger than the budget or an unwritable
+    // --out before any timing. The probe is the user's scene with only the count changed, so
+    // its errors name the user's lines.
+    let source = FieldSource::read(&path, a.overrides.max_memory)?;
+    let probe = source.scene(COUNTS[0], &a.overrides, false)?;
+    let largest = *COUNTS.last().expect("counts");
+    let (w, h) = (probe.camera.width, probe.camera.height);
+    source.check(largest, w, h, a.overrides.max_memory)?;
     with_threads(threads.last().copied(), || Ok(()))?;
     prepare_out_dir(&a.out)?;
 
     let mut rows = Vec::new();
     for &n in &COUNTS {
-        let mut scene = field_scene_with_count(&path, n)?;
-        a.overrides.apply(&mut scene)?;
-        crate::scene::budget::check_scene_memory("scene", &scene, a.overrides.max_memory)?;
+        let scene = source.scene(n, &a.overrides, true)?;
         for &t in &threads {
             let row = with_threads(Some(t), || Ok(measure(&scene, a)))?;
             eprintln!(
@@ -273,10 +480,57 @@ mod tests {
         Path::new(env!("CARGO_MANIFEST_DIR")).join(DEFAULT_SCENE)
     }
 
+    fn resized(path: &Path, n: u64) -> Scene {
+        let source = FieldSource::read(path, None).unwrap();
+        source.scene(n, &SceneOverrides::default(), true).unwrap()
+    }
+
+    fn min_z(scene: &Scene) -> f32 {
+        scene
+            .spheres
+            .cz
+            .iter()
+            .copied()
+            .fold(f32::INFINITY, f32::min)
+    }
+
+    /// A small field scene: the generator opens on line 12, its count on line 14.
+    const FIELD: &str = "[camera]
+position = [0.0, 8.0, -505.0]
+look_at = [0.0, 0.0, -470.0]
+vfov = 40.0
+width = 32
+height = 18
+
+[[materials]]
+kind = \"diffuse\"
+color = [0.5, 0.5, 0.5]
+
+[[generators]]
+kind = \"field\"
+count = 1_000_000 # the headline size
+spacing = 1.0
+mirror_fraction = 0.0
+diffuse_materials = [0]
+
+[[lights]]
+position = [0.0, 50.0, -470.0]
+intensity = 2500.0
+";
+
+    fn write(test: &str, text: &str) -> PathBuf {
+        let dir =
+            std::env::temp_dir().join(format!("wavetrace-scaling-{}-{test}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let path = dir.join("s.toml");
+        std::fs::write(&path, text).unwrap();
+        path
+    }
+
     #[test]
     fn scaling_scene_with_count_n_has_n_spheres() {
         for n in [1_000u64, 1_234, 10_000] {
-            let scene = field_scene_with_count(&default_scene(), n).unwrap();
+            let scene = resized(&default_scene(), n);
             assert_eq!(scene.spheres.len(), n as usize, "count {n}");
         }
     }
@@ -285,17 +539,83 @@ mod tests {
     fn scaling_field_stays_in_front_of_the_camera() {
         // The resized field keeps its near edge where the camera looks, so small N still
         // fill the frame with spheres rather than sky.
-        let scene = field_scene_with_count(&default_scene(), 1_000).unwrap();
-        let min_z = scene
-            .spheres
-            .cz
-            .iter()
-            .copied()
-            .fold(f32::INFINITY, f32::min);
-        assert!(
-            (-502.0..-498.0).contains(&min_z),
-            "near edge at z = {min_z}"
+        let z = min_z(&resized(&default_scene(), 1_000));
+        assert!((-502.0..-498.0).contains(&z), "near edge at z = {z}");
+    }
+
+    #[test]
+    fn the_count_is_replaced_where_it_stands_and_no_line_moves() {
+        let path = write("lines", FIELD);
+        let source = FieldSource::read(&path, None).unwrap();
+        let text = source.text_with(1000, None);
+        let (a, b): (Vec<&str>, Vec<&str>) = (FIELD.lines().collect(), text.lines().collect());
+        assert_eq!(a.len(), b.len());
+        for (k, (x, y)) in a.iter().zip(&b).enumerate() {
+            if k == 13 {
+                assert_eq!(*y, "count = 1000 # the headline size");
+            } else {
+                assert_eq!(x, y, "line {}", k + 1);
+            }
+        }
+        // With a centre added, every line up to the count's stays too.
+        let text = source.text_with(1000, Some([0.0, -484.0]));
+        assert_eq!(text.lines().nth(13), Some("count = 1000"));
+        assert_eq!(
+            text.lines().nth(14),
+            Some("center = [0.0, -484.0] # the headline size")
         );
+        std::fs::remove_dir_all(path.parent().unwrap()).unwrap();
+    }
+
+    #[test]
+    fn a_written_centre_an_inline_table_and_an_integer_spacing_are_resized() {
+        let cases = [
+            // The user's centre is replaced.
+            FIELD.replace("spacing = 1.0", "spacing = 1.0\ncenter = [3.0, 4.0]"),
+            // An inline table (top-level keys come before the tables) gets its centre after a
+            // comma.
+            format!(
+                "generators = [{{ kind = \"field\", count = 7, mirror_fraction = 0.0, \
+                 diffuse_materials = [0] }}]\n{}",
+                FIELD.replace(
+                    "[[generators]]\nkind = \"field\"\ncount = 1_000_000 # the headline size\n\
+                     spacing = 1.0\nmirror_fraction = 0.0\ndiffuse_materials = [0]\n",
+                    "",
+                )
+            ),
+        ];
+        for (k, text) in cases.iter().enumerate() {
+            let path = write(&format!("forms{k}"), text);
+            let scene = resized(&path, 1_000);
+            assert_eq!(scene.spheres.len(), 1_000, "{text}");
+            let z = min_z(&scene);
+            assert!(
+                (-502.0..-498.0).contains(&z),
+                "case {k}: near edge at z = {z}"
+            );
+            std::fs::remove_dir_all(path.parent().unwrap()).unwrap();
+        }
+        // `spacing = 2`, an integer, is the spacing 2.0 the loader reads: the near edge at −1000.
+        let path = write("spacing", &FIELD.replace("spacing = 1.0", "spacing = 2"));
+        let z = min_z(&resized(&path, 1_000));
+        assert!((-1004.0..-996.0).contains(&z), "near edge at z = {z}");
+        std::fs::remove_dir_all(path.parent().unwrap()).unwrap();
+    }
+
+    #[test]
+    fn fit_is_honoured_as_render_honours_it() {
+        let path = write("fit", FIELD);
+        let source = FieldSource::read(&path, None).unwrap();
+        let plain = source
+            .scene(1_000, &SceneOverrides::default(), true)
+            .unwrap();
+        let fit = SceneOverrides {
+            fit: true,
+            ..Default::default()
+        };
+        let fitted = source.scene(1_000, &fit, true).unwrap();
+        assert_ne!(plain.camera.position, fitted.camera.position);
+        std::fs::remove_dir_all(path.parent().unwrap()).unwrap();
     }
 
     #[test]

@@ -1,4 +1,4 @@
-//! Bad input to `accuracy`: refused with exit
+//! Bad input to `bench --scaling` and `accuracy`: refused with exit
 //! code 2 and a message that names what was wrong and where, before anything is timed or written,
 //! never read forever or waited on.
 
@@ -6,7 +6,7 @@ use std::path::Path;
 use std::process::{Command, Output, Stdio};
 use std::time::{Duration, Instant};
 
-use crate::common::TempDir;
+use crate::common::{TempDir, scenes_dir};
 
 /// Runs the binary with `args` under a 4 GiB address-space limit (so that a run that reads
 /// without end fails fast instead of filling the machine's memory), killed after `secs`.
@@ -95,6 +95,135 @@ diffuse_materials = [0]
 position = [0.0, 50.0, -470.0]
 intensity = 2500.0
 "#;
+
+fn field_with(from: &str, to: &str) -> String {
+    assert_eq!(FIELD.matches(from).count(), 1, "{from:?} must be unique");
+    FIELD.replace(from, to)
+}
+
+#[test]
+fn scaling_refuses_a_device_and_a_fifo_instead_of_reading_them() {
+    let dir = TempDir::new("scaling-devices");
+    let out = dir.path("out");
+    let o = wavetrace_within(60, &["bench", "--scaling", "/dev/zero", "--out", s(&out)]);
+    assert_refused(
+        &o,
+        &["cannot read scene file /dev/zero", "not a regular file"],
+    );
+    #[cfg(unix)]
+    {
+        let fifo = dir.path("fifo.toml");
+        let c = std::ffi::CString::new(s(&fifo)).unwrap();
+        // SAFETY: a valid NUL-terminated path.
+        assert_eq!(unsafe { libc::mkfifo(c.as_ptr(), 0o600) }, 0);
+        let o = wavetrace_within(60, &["bench", "--scaling", s(&fifo), "--out", s(&out)]);
+        assert_refused(&o, &[s(&fifo), "not a regular file"]);
+    }
+    assert!(!out.exists(), "--out was created");
+}
+
+#[test]
+fn scaling_names_a_first_generator_that_is_not_a_field_at_the_users_line() {
+    let dir = TempDir::new("scaling-grid");
+    let grid = field_with(
+        "kind = \"field\"\ncount = 1000\nspacing = 1.0\nmirror_fraction = 0.0\n\
+         diffuse_materials = [0]",
+        "kind = \"grid\"\ncounts = [4, 4, 4]\nradius = 0.3\nmaterials = [0]",
+    );
+    let scene = dir.write("m.toml", &grid);
+    let out = dir.path("out");
+    let o = wavetrace_within(60, &["bench", "--scaling", s(&scene), "--out", s(&out)]);
+    let name = s(&scene);
+    assert_refused(
+        &o,
+        &[
+            &format!("{name}:13:1: "),
+            "bench --scaling needs a scene whose first generator is a field",
+            &format!("{name}'s first generator is a grid"),
+        ],
+    );
+    assert!(!stderr(&o).contains("center"), "{}", stderr(&o));
+    // A grid with a field's keys is refused for being a grid, not for its keys.
+    let scene = dir.write(
+        "k.toml",
+        &FIELD.replace("kind = \"field\"", "kind = \"grid\""),
+    );
+    let o = wavetrace_within(60, &["bench", "--scaling", s(&scene), "--out", s(&out)]);
+    let name = s(&scene);
+    assert_refused(
+        &o,
+        &[&format!(
+            "{name}:13:1: bench --scaling needs a scene whose first generator is a field; {name}'s first generator is a grid"
+        )],
+    );
+    // No generator at all.
+    let none = field_with(
+        "[[generators]]\nkind = \"field\"\ncount = 1000\nspacing = 1.0\n\
+         mirror_fraction = 0.0\ndiffuse_materials = [0]\n",
+        "",
+    );
+    let scene = dir.write("none.toml", &none);
+    let o = wavetrace_within(60, &["bench", "--scaling", s(&scene), "--out", s(&out)]);
+    assert_refused(&o, &[&format!("{} has no [[generators]]", s(&scene))]);
+    assert!(!out.exists(), "--out was created");
+}
+
+#[test]
+fn scaling_errors_name_the_users_lines() {
+    let dir = TempDir::new("scaling-lines");
+    let out = dir.path("out");
+    for (from, to, needle) in [
+        // In the generator, at its header.
+        (
+            "mirror_fraction = 0.0",
+            "mirror_fraction = 2.0",
+            ":13:1: generators[0] (field)",
+        ),
+        // An unknown key of the user's, at the generator.
+        (
+            "spacing = 1.0",
+            "spacing = 1.0\nspace = 2.0",
+            ":13:1: unknown field `space`",
+        ),
+        // After the generator, at the light's header.
+        ("intensity = 2500.0", "intensity = -1.0", ":21:1: lights[0]"),
+    ] {
+        let scene = dir.write("s.toml", &field_with(from, to));
+        let o = wavetrace_within(60, &["bench", "--scaling", s(&scene), "--out", s(&out)]);
+        assert_refused(&o, &[&format!("{}{needle}", s(&scene))]);
+        assert!(!out.exists(), "--out was created");
+    }
+}
+
+#[test]
+fn scaling_refuses_a_study_over_max_memory_before_timing() {
+    // The default field at 1e6 spheres needs about 170 MiB at 176 B per sphere; 1e5 fit.
+    let dir = TempDir::new("scaling-max-memory");
+    let out = dir.path("out");
+    let scene = scenes_dir().join("million_spheres.toml");
+    let args = ["bench", "--scaling", s(&scene), "--out", s(&out)];
+    let o = wavetrace_within(120, &[&args[..], &["--max-memory", "100M"]].concat());
+    assert_refused(
+        &o,
+        &["1000000 spheres × 176 B", "--max-memory is 100.0 MiB"],
+    );
+    // Refused before the smaller sizes were timed.
+    assert!(!stderr(&o).contains("N = "), "{}", stderr(&o));
+    assert!(!out.exists(), "--out was created");
+    // A scene file too large to parse within the limit is refused before it is read.
+    let big = format!(
+        "{FIELD}{}",
+        "# padding padding padding padding padding padding\n".repeat(20_000)
+    );
+    let scene = dir.write("big.toml", &big);
+    let args = ["bench", "--scaling", s(&scene), "--out", s(&out)];
+    let o = wavetrace_within(60, &[&args[..], &["--max-memory", "10M"]].concat());
+    assert_refused(
+        &o,
+        &[s(&scene), "of scene TOML", "--max-memory is 10.0 MiB"],
+    );
+    assert!(!out.exists(), "--out was created");
+}
 
 #[test]
 fn accuracy_honours_max_memory_at_the_overridden_size() {
