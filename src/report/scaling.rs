@@ -251,6 +251,17 @@ impl FieldSource {
     }
 }
 
+/// Refuses the bench flags the study does not honour, rather than ignoring them.
+fn refuse_unused_flags(a: &BenchArgs) -> Result<()> {
+    if let Some(n) = a.orbit {
+        return Err(Error::input(format!(
+            "--orbit {n}: bench --scaling times a fixed camera at each sphere count and does not \
+             orbit; run `bench SCENE --orbit {n}` without --scaling"
+        )));
+    }
+    Ok(())
+}
+
 /// The thread counts timed: 1 and 2 (this machine's cores), or 1 and `--threads T`.
 fn thread_counts(threads: Option<usize>) -> Vec<usize> {
     let mut t = vec![1, threads.unwrap_or(2)];
@@ -400,6 +411,7 @@ pub fn plot(r: &ScalingReport) -> Plot {
 }
 
 pub fn run(a: &BenchArgs) -> Result<()> {
+    refuse_unused_flags(a)?;
     if a.frames == 0 || a.frames > 10_000 {
         return Err(Error::input(format!(
             "--frames {}: must be between 1 and 10000",

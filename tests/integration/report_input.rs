@@ -226,6 +226,27 @@ fn scaling_refuses_a_study_over_max_memory_before_timing() {
 }
 
 #[test]
+fn scaling_refuses_orbit_which_it_does_not_honour() {
+    let dir = TempDir::new("scaling-orbit");
+    let out = dir.path("out");
+    let scene = dir.write("s.toml", FIELD);
+    let o = wavetrace_within(
+        60,
+        &[
+            "bench",
+            "--scaling",
+            s(&scene),
+            "--orbit",
+            "3",
+            "--out",
+            s(&out),
+        ],
+    );
+    assert_refused(&o, &["--orbit 3", "bench --scaling", "without --scaling"]);
+    assert!(!out.exists(), "--out was created");
+}
+
+#[test]
 fn accuracy_honours_max_memory_at_the_overridden_size() {
     let dir = TempDir::new("accuracy-max-memory");
     let out = dir.path("out");
