@@ -16,7 +16,7 @@ use crate::report::timing::ms;
 pub struct RenderArgs {
     /// The scene file (TOML).
     pub scene: PathBuf,
-    /// Output file: .png (8-bit sRGB) or .pfm (linear float).
+    /// Output file: .png (8-bit sRGB), .pfm or .exr (linear float).
     #[arg(short, long, default_value = "out.png")]
     pub out: PathBuf,
     /// Which renderer to run.

@@ -1,4 +1,4 @@
-//! Bad input to `bench --scaling` and `accuracy`: refused with exit
+//! Bad input to `bench --scaling` and `accuracy`, and the help of `render`: refused with exit
 //! code 2 and a message that names what was wrong and where, before anything is timed or written,
 //! never read forever or waited on.
 
@@ -281,4 +281,26 @@ fn accuracy_honours_max_memory_at_the_overridden_size() {
     );
     assert_refused(&o, &["268435456 pixels", "--max-memory is 1.0 GiB"]);
     assert!(!out.exists(), "--out was created");
+}
+
+#[test]
+fn render_help_names_every_output_format_the_writer_accepts() {
+    let o = wavetrace_within(60, &["render", "--help"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let help = String::from_utf8_lossy(&o.stdout).into_owned();
+    // The paragraph of `-o`: from its line to the next blank line.
+    let start = help.find("--out <OUT>").expect("-o in the help");
+    let para = &help[start..];
+    let para = &para[..para.find("\n\n").unwrap_or(para.len())];
+    for ext in ["png", "pfm", "exr"] {
+        let file = format!("out.{ext}");
+        assert!(
+            wavetrace::output::image::format_of(Path::new(&file)).is_ok(),
+            "{file} is not written"
+        );
+        assert!(
+            para.contains(&format!(".{ext}")),
+            "-o help lacks .{ext}:\n{para}"
+        );
+    }
 }
