@@ -1564,13 +1564,21 @@ mod tests {
         );
         assert_eq!(sphere_radius("H", 1e9, 1e9), Ok(1e18));
 
-        let a = xyz("2\nc\nC 3.4028234e38 0 0\nH 0 -5 0\n").unwrap();
-        assert_eq!(check_bounds(&a, &[1e18, 1.0]), Ok(()));
+        // Centre plus radius must stay within MAX_COORDINATE (1e18) on every axis: the C atom at
+        // 6e17 may have a radius of 4e17 but not 5e17, while the H atom near the origin may have
+        // 9e17: each element is held to its own atoms' extent, not the whole file's.
+        let a = xyz("2\nc\nC 6e17 0 0\nH 0 -5 0\n").unwrap();
+        assert_eq!(check_bounds(&a, &[4e17, 9e17]), Ok(()));
+        let e = check_bounds(&a, &[5e17, 1.0]).unwrap_err();
+        assert!(e.starts_with("the C atoms: a sphere reaches"), "{e}");
         assert!(
-            check_bounds(&a, &[f32::MAX, 1.0])
+            check_bounds(&a, &[1.0, 2e18])
                 .unwrap_err()
-                .contains("the C atoms")
+                .contains("the H atoms")
         );
+        // A centre beyond the limit is refused whatever its radius.
+        let far = xyz("1\nc\nC 3.4028234e38 0 0\n").unwrap();
+        assert!(check_bounds(&far, &[1.0]).is_err());
     }
 
     #[test]
