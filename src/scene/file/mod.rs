@@ -248,9 +248,19 @@ fn snippet(text: &str, span: &Range<usize>) -> String {
 }
 
 fn syntax_error(text: &str, file: &str, e: &toml::de::Error) -> Error {
-    let message = e.message().trim_end();
+    let mut message = e.message().trim_end().to_string();
     match e.span() {
         Some(span) => {
+            // The toml crate hands serde a date-time as a map with one private key, so a date
+            // where a number belongs reads "invalid type: map"; name what the user wrote.
+            let is_datetime = text
+                .get(span.clone())
+                .is_some_and(|v| v.trim().parse::<toml::value::Datetime>().is_ok());
+            if is_datetime {
+                if let Some(rest) = message.strip_prefix("invalid type: map") {
+                    message = format!("invalid type: date-time{rest}");
+                }
+            }
             let (line, col) = line_col(text, span.start);
             Error::input(format!(
                 "{file}:{line}:{col}: {message}\n{}",
@@ -1010,6 +1020,21 @@ material = "red"
         assert!(e.starts_with("t.toml:33:13: "), "{e}");
         let e = expect_err(&replace("[[planes]]", "[[planes]"), &[]);
         assert!(e.starts_with("t.toml:41:"), "{e}");
+    }
+
+    #[test]
+    fn a_date_where_a_number_belongs_is_named_a_date_time() {
+        // Hard case: TOML's date-times reach serde as maps, whose message would say "map".
+        for date in ["1979-05-27", "07:32:00", "1979-05-27T07:32:00Z"] {
+            let text = replace("radius = 1.0\n", &format!("radius = {date}\n"));
+            let e = expect_err(&text, &["invalid type: date-time, expected", date]);
+            assert!(!e.contains("map"), "{e}");
+        }
+        // A real table where a number belongs keeps its own word.
+        expect_err(
+            &replace("radius = 1.0\n", "radius = { a = 1 }\n"),
+            &["invalid type: map"],
+        );
     }
 
     #[test]
