@@ -256,10 +256,8 @@ fn syntax_error(text: &str, file: &str, e: &toml::de::Error) -> Error {
             let is_datetime = text
                 .get(span.clone())
                 .is_some_and(|v| v.trim().parse::<toml::value::Datetime>().is_ok());
-            if is_datetime {
-                if let Some(rest) = message.strip_prefix("invalid type: map") {
-                    message = format!("invalid type: date-time{rest}");
-                }
+            if let (true, Some(rest)) = (is_datetime, message.strip_prefix("invalid type: map")) {
+                message = format!("invalid type: date-time{rest}");
             }
             let (line, col) = line_col(text, span.start);
             Error::input(format!(
