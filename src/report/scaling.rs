@@ -240,7 +240,7 @@ impl FieldSource {
         let text = self.text_with(count, center);
         // The pixels are counted once the overrides' image size is known to be in range.
         let parsed = self.checked(&text, (None, None), overrides.max_memory)?;
-        let mut scene = parsed.build(&self.base)?;
+        let mut scene = parsed.build(&self.base, overrides.max_memory)?;
         overrides.apply(&mut scene)?;
         budget::check_scene_memory(&self.name, &scene, overrides.max_memory)?;
         if scene.camera.fit {

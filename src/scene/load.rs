@@ -72,7 +72,7 @@ pub fn load_with(path: &Path, opts: &LoadOptions) -> Result<Scene> {
     budget::check_memory(&what, &estimate, opts.max_memory)?;
 
     // The builder reads the particle files; a `.gz` one inflates within `--max-memory` too.
-    let mut scene = super::particles::with_max_memory(opts.max_memory, || parsed.build(base_dir))?;
+    let mut scene = parsed.build(base_dir, opts.max_memory)?;
     if let Some(w) = opts.width {
         scene.camera.width = w;
     }

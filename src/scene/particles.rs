@@ -18,7 +18,6 @@
 //!   element such as Mo) are drawn with the fallback radius and colour, and one warning per file
 //!   names them with their counts.
 
-use std::cell::Cell;
 use std::collections::HashMap;
 use std::io::Read;
 use std::ops::Range;
@@ -46,33 +45,14 @@ pub const XYZ_BYTES_PER_ATOM: u64 = 8;
 /// structure, and the text): the cost of reading, before the atoms become 20-byte spheres.
 pub const PARSED_BYTES_PER_ATOM: u64 = 400;
 
-thread_local! {
-    /// `--max-memory` of the scene being loaded on this thread ([`with_max_memory`]).
-    static MAX_MEMORY: Cell<Option<u64>> = const { Cell::new(None) };
-}
-
-/// Runs `f` (the building of a scene) with `max_memory` (`--max-memory`) as the cap the particle
-/// files it reads are inflated within ([`inflate_limit`]); the loader wraps the scene builder in
-/// this, which reaches [`load`] without a way to pass it.
-pub fn with_max_memory<T>(max_memory: Option<u64>, f: impl FnOnce() -> T) -> T {
-    struct Restore(Option<u64>);
-    impl Drop for Restore {
-        fn drop(&mut self) {
-            MAX_MEMORY.with(|m| m.set(self.0));
-        }
-    }
-    let _restore = Restore(MAX_MEMORY.with(|m| m.replace(max_memory)));
-    f()
-}
-
 /// The most text a `.gz` file of `format` may inflate to, and why when it is the memory budget:
 /// the text whose atoms the loader's estimate would have refused had the gzip trailer told the
 /// truth (each [`Format::bytes_per_atom`] bytes of text may be an atom that costs
 /// [`PARSED_BYTES_PER_ATOM`] to read and [`BYTES_PER_SPHERE`] to render, beside the text itself),
-/// and never more than [`MAX_INFLATED_BYTES`].
-pub fn inflate_limit(format: Format) -> (u64, Option<String>) {
+/// and never more than [`MAX_INFLATED_BYTES`]. `max_memory` is `--max-memory`.
+pub fn inflate_limit(format: Format, max_memory: Option<u64>) -> (u64, Option<String>) {
     let per_atom = format.bytes_per_atom();
-    if let Some((limit, which)) = budget::budget(MAX_MEMORY.with(Cell::get)) {
+    if let Some((limit, which)) = budget::budget(max_memory) {
         let text = limit as u128 * per_atom as u128
             / (per_atom + PARSED_BYTES_PER_ATOM + BYTES_PER_SPHERE) as u128;
         if text < MAX_INFLATED_BYTES as u128 {
@@ -288,13 +268,14 @@ impl Located {
 
 /// Reads the particle file at `path` (format from the extension). Errors name `path` and, where
 /// the problem is in the text, the line. Atoms of elements the tables do not list are kept, and a
-/// warning naming them goes to stderr.
-pub fn load(path: &Path) -> Result<Atoms> {
+/// warning naming them goes to stderr. A `.gz` file inflates within `max_memory`
+/// (`--max-memory`) and the memory available ([`inflate_limit`]).
+pub fn load(path: &Path, max_memory: Option<u64>) -> Result<Atoms> {
     let (format, gz) = Format::of(path).map_err(Error::input)?;
     let raw = super::read_input_file(path, "particle file")?;
     let name = path.display().to_string();
     let bytes = if gz {
-        let (limit, why) = inflate_limit(format);
+        let (limit, why) = inflate_limit(format, max_memory);
         inflate(&raw, &name, limit, why.as_deref())?
     } else {
         raw
@@ -1527,15 +1508,15 @@ mod tests {
         );
 
         // The limit from --max-memory: the text whose atoms would need the budget.
-        let (limit, why) = with_max_memory(Some(63 << 20), || inflate_limit(Format::Pdb));
+        let (limit, why) = inflate_limit(Format::Pdb, Some(63 << 20));
         assert_eq!(limit, (63 << 20) * 54 / 630);
         let why = why.unwrap();
         assert!(why.contains("--max-memory is 63.0 MiB"), "{why}");
         assert!(why.contains("each 54 B of PDB text"), "{why}");
-        // Restored afterwards; never above 4 GiB.
-        let (after, _) = inflate_limit(Format::Pdb);
-        assert!(after > limit || budget::available_memory_bytes().is_some_and(|a| a < 64 << 20));
-        let (big, why) = with_max_memory(Some(1 << 50), || inflate_limit(Format::Xyz));
+        // Without --max-memory only the memory available limits it; never above 4 GiB.
+        let (unset, _) = inflate_limit(Format::Pdb, None);
+        assert!(unset > limit || budget::available_memory_bytes().is_some_and(|a| a < 64 << 20));
+        let (big, why) = inflate_limit(Format::Xyz, Some(1 << 50));
         assert!(big <= MAX_INFLATED_BYTES);
         if big == MAX_INFLATED_BYTES {
             assert_eq!(why, None);

@@ -33,9 +33,10 @@ const TORUS_SEGMENTS: u32 = 32;
 const TORUS_RINGS: u32 = 16;
 
 /// Loads a scene from TOML text. `file_name` is used in messages; sphere-list paths resolve
-/// against `base_dir`.
+/// against `base_dir`. Particle files inflate within the memory available, with no
+/// `--max-memory` of their own ([`Parsed::build`]).
 pub fn load_str(text: &str, file_name: &str, base_dir: &Path) -> Result<Scene> {
-    parse(text, file_name)?.build(base_dir)
+    parse(text, file_name)?.build(base_dir, None)
 }
 
 /// Parses scene text into its shapes (the one parse of a scene file), reporting a syntax or
@@ -58,9 +59,11 @@ pub struct Parsed<'a> {
 }
 
 impl Parsed<'_> {
-    /// Validates and assembles the scene; sphere-list and OBJ paths resolve against `base_dir`.
-    pub fn build(self, base_dir: &Path) -> Result<Scene> {
-        Builder::new(self.text, self.file, base_dir).build(self.def)
+    /// Validates and assembles the scene; sphere-list, OBJ and particle paths resolve against
+    /// `base_dir`. `max_memory` (`--max-memory`) caps what a gzipped particle file may inflate
+    /// to ([`particles::inflate_limit`]).
+    pub fn build(self, base_dir: &Path, max_memory: Option<u64>) -> Result<Scene> {
+        Builder::new(self.text, self.file, base_dir, max_memory).build(self.def)
     }
 
     /// Spheres asked for by each inline sphere and generator (values the builder rejects count
@@ -299,6 +302,8 @@ struct Builder<'a> {
     text: &'a str,
     file: &'a str,
     base_dir: &'a Path,
+    /// `--max-memory`, for the particle files' inflation.
+    max_memory: Option<u64>,
     material_count: usize,
     names: HashMap<String, u32>,
 }
@@ -321,11 +326,12 @@ impl Planned {
 }
 
 impl<'a> Builder<'a> {
-    fn new(text: &'a str, file: &'a str, base_dir: &'a Path) -> Self {
+    fn new(text: &'a str, file: &'a str, base_dir: &'a Path, max_memory: Option<u64>) -> Self {
         Builder {
             text,
             file,
             base_dir,
+            max_memory,
             material_count: 0,
             names: HashMap::new(),
         }
@@ -581,7 +587,8 @@ impl<'a> Builder<'a> {
             let symbol = key("materials", k)?;
             mapped.insert(symbol, self.resolve(&format!("materials.{k}"), m)?);
         }
-        let atoms = particles::load(&self.base_dir.join(&p.path)).map_err(|e| e.to_string())?;
+        let atoms = particles::load(&self.base_dir.join(&p.path), self.max_memory)
+            .map_err(|e| e.to_string())?;
         // Per element of the file: its radius and material.
         let mut per_element = Vec::with_capacity(atoms.symbols.len());
         for symbol in &atoms.symbols {
