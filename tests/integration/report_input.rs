@@ -168,6 +168,51 @@ fn scaling_names_a_first_generator_that_is_not_a_field_at_the_users_line() {
     assert!(!out.exists(), "--out was created");
 }
 
+/// `--max-memory` reaches the particle files of a scaling scene: a `.gz` file whose trailer
+/// records only its last, small member (so the estimate before reading believes it) stops
+/// inflating where an 8 MiB budget would have refused its text, before anything is timed. The
+/// scene's builds once read the particles without the flag, inflating up to the memory
+/// available, and went on to time the study.
+#[test]
+fn scaling_inflates_particle_files_within_max_memory() {
+    use std::io::Write;
+    let dir = TempDir::new("scaling-gzip");
+    let member = |text: &[u8]| {
+        let mut gz = flate2::write::GzEncoder::new(Vec::new(), flate2::Compression::fast());
+        gz.write_all(text).unwrap();
+        gz.finish().unwrap()
+    };
+    let mut bytes = member("REMARK   1 PADDING\n".repeat(250_000).as_bytes()); // 4.75 MB
+    let helix = std::fs::read(scenes_dir().join("examples/alanine_helix.pdb")).unwrap();
+    bytes.extend(member(&helix));
+    std::fs::write(dir.path("big.pdb.gz"), &bytes).unwrap();
+    let scene = dir.write(
+        "m.toml",
+        &format!("{FIELD}\n[[particles]]\npath = \"big.pdb.gz\"\n"),
+    );
+    let out = dir.path("out");
+    let o = wavetrace_within(
+        60,
+        &[
+            "bench",
+            "--scaling",
+            s(&scene),
+            "--max-memory",
+            "8M",
+            "--out",
+            s(&out),
+        ],
+    );
+    assert_refused(
+        &o,
+        &[
+            "big.pdb.gz: inflates to more than",
+            "(--max-memory is 8.0 MiB",
+        ],
+    );
+    assert!(!out.exists(), "--out was created");
+}
+
 #[test]
 fn scaling_errors_name_the_users_lines() {
     let dir = TempDir::new("scaling-lines");
