@@ -6,6 +6,7 @@
 
 use crate::geometry::KernelConfig;
 use crate::real::{Real, Vec3R};
+use crate::scene::check::shown;
 use crate::scene::{Camera, Projection, Scene};
 use crate::simd::{self, F8, Vec3x8};
 
@@ -171,6 +172,49 @@ impl CameraBasis<f32> {
     }
 }
 
+/// The least clearance, in units of f32's rounding at the coordinates' magnitude, that [`fit`]
+/// leaves between the eye and a sphere's surface or a triangle's vertex. Hard case: as vfov
+/// nears 180°, the fitted eye closes on the primitive that bounds the frame (for one unit
+/// sphere the gap is 1/(2·t²), t = FIT_FILL·tan(vfov/2): 4.7e-7 at 179.9°, about 4 units of
+/// f32 rounding), and the f32 image then depends on how the eye's position rounds. Measured on
+/// a unit sphere at 64×36 (`compare --against reference64`): at 179.9° 60 of 2,304 primary
+/// rays hit another primitive than the f64 reference's, and at 179.99° 1,722; at 179.5° (gap
+/// 1.2e-5, about 100 units) none, max error 1.7e-5. 32 units refuses the first two and keeps
+/// the third.
+const FIT_MIN_CLEARANCE_ULPS: f64 = 32.0;
+
+/// Refuses a fitted perspective eye (`position`, as the camera will hold it in f32) that lies within
+/// [`FIT_MIN_CLEARANCE_ULPS`] of f32's rounding of a sphere's surface or a triangle's vertex,
+/// or inside a sphere.
+fn refuse_eye_on_a_surface(scene: &Scene, position: [f32; 3]) -> Result<(), String> {
+    let eye = glam::DVec3::from(position.map(f64::from));
+    let v64 = |a: [f32; 3]| glam::DVec3::from(a.map(f64::from));
+    let (s, t) = (&scene.spheres, &scene.triangles);
+    let items = (0..s.len())
+        .map(|i| (v64(s.center(i)), s.r[i] as f64, "sphere"))
+        .chain((0..t.vertex_count()).map(|v| (v64(t.position(v as u32)), 0.0, "triangle vertex")));
+    let unit = FIT_MIN_CLEARANCE_ULPS * f32::EPSILON as f64;
+    for (c, r, what) in items {
+        let gap = (eye - c).length() - r;
+        let scale = eye.abs().max_element().max(c.abs().max_element() + r);
+        if !(gap >= unit * scale) {
+            return Err(format!(
+                "the fitted camera would be {} from a {what}'s surface at [{}, {}, {}] (radius \
+                 {}), within f32 rounding of it, so that the image would depend on that \
+                 rounding: vfov {}° is too wide to fit this scene; a narrower one moves the \
+                 camera back",
+                shown(gap),
+                shown(c.x),
+                shown(c.y),
+                shown(c.z),
+                shown(r),
+                scene.camera.vfov_deg
+            ));
+        }
+    }
+    Ok(())
+}
+
 /// Moves `scene`'s camera so that every sphere and triangle fits in the frame with the
 /// [`FIT_FILL`] margin, keeping its view direction, `up`, field of view and resolution. Planes
 /// are infinite and do not count. Orthographic cameras get a new `view_height` as well.
@@ -246,8 +290,13 @@ pub fn fit(scene: &mut Scene) -> Result<(), String> {
         crate::scene::check::point3(what, v.to_array())
             .map_err(|e| format!("fit: the {e} (is the field of view too narrow?)"))
     };
+    let position = to_f32(world, "camera position")?;
+    // (An orthographic eye stands a whole view height in front of everything.)
+    if view_height.is_none() {
+        refuse_eye_on_a_surface(scene, position)?;
+    }
     let cam = &mut scene.camera;
-    cam.position = to_f32(world, "camera position")?;
+    cam.position = position;
     cam.look_at = to_f32(look_at, "look-at point")?;
     if let Some(h) = view_height {
         let h = h as f32;

@@ -461,6 +461,41 @@ fn fit_frames_the_geometry_with_the_margin() {
     assert!(e.contains("no spheres or triangles"), "{e}");
 }
 
+/// Hard case: a field of view near 180°. The fitted eye closes on the sphere that bounds the
+/// frame (a gap of 1/(2·t²), t = FIT_FILL·tan(vfov/2), for one unit sphere), and at 179.9° it
+/// would sit about four units of f32 rounding from its surface, where the f32 image and the f64
+/// reference's disagree on 60 of 2,304 primary rays: refused. At 179.5° the gap is 1.2e-5 and
+/// the fit is kept, the eye outside the sphere.
+#[test]
+fn fit_refuses_an_eye_within_rounding_of_a_surface() {
+    let text = |vfov: &str| {
+        format!(
+            "[camera]\nposition = [0.0, 2.0, -10.0]\nlook_at = [0.0, 0.0, 0.0]\nvfov = {vfov}\n\
+             width = 64\nheight = 36\n\n[[materials]]\nkind = \"diffuse\"\n\
+             color = [0.5, 0.5, 0.5]\n\n[[spheres]]\ncenter = [0.0, 0.0, 0.0]\nradius = 1.0\n\
+             material = 0\n"
+        )
+    };
+    let fitted = |vfov: &str| {
+        let mut sc = scene::load_str(&text(vfov), "t.toml", Path::new("/nonexistent")).unwrap();
+        camera::fit(&mut sc).map(|()| sc.camera.position)
+    };
+    for vfov in ["179.9", "179.99999"] {
+        let e = fitted(vfov).unwrap_err();
+        assert!(
+            e.contains("from a sphere's surface at [0, 0, 0] (radius 1), within f32 rounding"),
+            "{e}"
+        );
+        assert!(e.contains("is too wide to fit this scene"), "{e}");
+    }
+    let p = fitted("179.5").unwrap();
+    let d = p.iter().map(|&x| (x as f64).powi(2)).sum::<f64>().sqrt();
+    assert!(
+        d > 1.0 + 4e-6 && d < 1.0 + 2e-5,
+        "eye at {d} from the centre"
+    );
+}
+
 #[test]
 fn fit_flag_on_the_command_line_reframes() {
     // whitted.toml's camera sees its spheres small; --fit makes them fill the frame.
