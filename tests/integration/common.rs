@@ -56,6 +56,23 @@ pub fn brute(scene: Scene) -> Accel {
     Accel::new(scene, SphereSearch::BruteForce, BuildParams::default())
 }
 
+/// A gzipped PDB file whose trailer lies: two members, 4.75 MB of `REMARK` padding and then
+/// `scenes/examples/alanine_helix.pdb`, so that the trailer records only the last, small
+/// member's size, which the memory estimate before reading believes. Inflating it within a
+/// budget of a few MiB must stop in the padding.
+pub fn gzip_with_a_lying_trailer() -> Vec<u8> {
+    use std::io::Write;
+    let member = |text: &[u8]| {
+        let mut gz = flate2::write::GzEncoder::new(Vec::new(), flate2::Compression::fast());
+        gz.write_all(text).unwrap();
+        gz.finish().unwrap()
+    };
+    let mut bytes = member("REMARK   1 PADDING\n".repeat(250_000).as_bytes());
+    let helix = std::fs::read(scenes_dir().join("examples/alanine_helix.pdb")).unwrap();
+    bytes.extend(member(&helix));
+    bytes
+}
+
 /// A fresh, empty directory under the system temp dir, removed on drop. `test` and a counter
 /// make the name unique within the run; the process id makes it unique across runs.
 pub struct TempDir(pub PathBuf);

@@ -9,7 +9,7 @@ use wavetrace::accel::Accel;
 use wavetrace::render::{self, Mode, camera, packet};
 use wavetrace::scene::{self, Projection, Scene, elements, prim_id};
 
-use crate::common::{TempDir, accel, scenes_dir};
+use crate::common::{TempDir, accel, gzip_with_a_lying_trailer, scenes_dir};
 
 const HELIX: &str = "examples/alanine_helix.pdb";
 
@@ -300,14 +300,7 @@ fn pdb_records_the_tracer_does_not_read_are_skipped() {
 #[test]
 fn gzip_inflates_within_max_memory() {
     let dir = TempDir::new("gzip-budget");
-    let member = |text: &[u8]| {
-        let mut gz = flate2::write::GzEncoder::new(Vec::new(), flate2::Compression::fast());
-        gz.write_all(text).unwrap();
-        gz.finish().unwrap()
-    };
-    let padding = "REMARK   1 PADDING\n".repeat(250_000); // 4.75 MB
-    let mut bytes = member(padding.as_bytes());
-    bytes.extend(member(&std::fs::read(scenes_dir().join(HELIX)).unwrap()));
+    let bytes = gzip_with_a_lying_trailer();
     std::fs::write(dir.path("big.pdb.gz"), &bytes).unwrap();
     let scene = dir.write("scene.toml", &scene_text("path = \"big.pdb.gz\""));
     let o = wavetrace(&["info", s(&scene), "--max-memory", "8M"]);

@@ -6,7 +6,7 @@ use std::path::Path;
 use std::process::{Command, Output, Stdio};
 use std::time::{Duration, Instant};
 
-use crate::common::{TempDir, scenes_dir};
+use crate::common::{TempDir, gzip_with_a_lying_trailer, scenes_dir};
 
 /// Runs the binary with `args` under a 4 GiB address-space limit (so that a run that reads
 /// without end fails fast instead of filling the machine's memory), killed after `secs`.
@@ -53,6 +53,14 @@ fn stderr(o: &Output) -> String {
 
 fn s(p: &Path) -> &str {
     p.to_str().unwrap()
+}
+
+/// `bench --scaling SCENE [EXTRA...] --out OUT`, as `wavetrace_within` runs it (60 s).
+fn scaling(scene: &Path, out: &Path, extra: &[&str]) -> Output {
+    let mut args = vec!["bench", "--scaling", s(scene)];
+    args.extend_from_slice(extra);
+    args.extend(["--out", s(out)]);
+    wavetrace_within(60, &args)
 }
 
 /// Exit code 2 and every `needle` in stderr.
@@ -105,7 +113,7 @@ fn field_with(from: &str, to: &str) -> String {
 fn scaling_refuses_a_device_and_a_fifo_instead_of_reading_them() {
     let dir = TempDir::new("scaling-devices");
     let out = dir.path("out");
-    let o = wavetrace_within(60, &["bench", "--scaling", "/dev/zero", "--out", s(&out)]);
+    let o = scaling(Path::new("/dev/zero"), &out, &[]);
     assert_refused(
         &o,
         &["cannot read scene file /dev/zero", "not a regular file"],
@@ -116,7 +124,7 @@ fn scaling_refuses_a_device_and_a_fifo_instead_of_reading_them() {
         let c = std::ffi::CString::new(s(&fifo)).unwrap();
         // SAFETY: a valid NUL-terminated path.
         assert_eq!(unsafe { libc::mkfifo(c.as_ptr(), 0o600) }, 0);
-        let o = wavetrace_within(60, &["bench", "--scaling", s(&fifo), "--out", s(&out)]);
+        let o = scaling(&fifo, &out, &[]);
         assert_refused(&o, &[s(&fifo), "not a regular file"]);
     }
     assert!(!out.exists(), "--out was created");
@@ -132,7 +140,7 @@ fn scaling_names_a_first_generator_that_is_not_a_field_at_the_users_line() {
     );
     let scene = dir.write("m.toml", &grid);
     let out = dir.path("out");
-    let o = wavetrace_within(60, &["bench", "--scaling", s(&scene), "--out", s(&out)]);
+    let o = scaling(&scene, &out, &[]);
     let name = s(&scene);
     assert_refused(
         &o,
@@ -148,7 +156,7 @@ fn scaling_names_a_first_generator_that_is_not_a_field_at_the_users_line() {
         "k.toml",
         &FIELD.replace("kind = \"field\"", "kind = \"grid\""),
     );
-    let o = wavetrace_within(60, &["bench", "--scaling", s(&scene), "--out", s(&out)]);
+    let o = scaling(&scene, &out, &[]);
     let name = s(&scene);
     assert_refused(
         &o,
@@ -163,7 +171,7 @@ fn scaling_names_a_first_generator_that_is_not_a_field_at_the_users_line() {
         "",
     );
     let scene = dir.write("none.toml", &none);
-    let o = wavetrace_within(60, &["bench", "--scaling", s(&scene), "--out", s(&out)]);
+    let o = scaling(&scene, &out, &[]);
     assert_refused(&o, &[&format!("{} has no [[generators]]", s(&scene))]);
     assert!(!out.exists(), "--out was created");
 }
@@ -175,34 +183,15 @@ fn scaling_names_a_first_generator_that_is_not_a_field_at_the_users_line() {
 /// available, and went on to time the study.
 #[test]
 fn scaling_inflates_particle_files_within_max_memory() {
-    use std::io::Write;
     let dir = TempDir::new("scaling-gzip");
-    let member = |text: &[u8]| {
-        let mut gz = flate2::write::GzEncoder::new(Vec::new(), flate2::Compression::fast());
-        gz.write_all(text).unwrap();
-        gz.finish().unwrap()
-    };
-    let mut bytes = member("REMARK   1 PADDING\n".repeat(250_000).as_bytes()); // 4.75 MB
-    let helix = std::fs::read(scenes_dir().join("examples/alanine_helix.pdb")).unwrap();
-    bytes.extend(member(&helix));
+    let bytes = gzip_with_a_lying_trailer();
     std::fs::write(dir.path("big.pdb.gz"), &bytes).unwrap();
     let scene = dir.write(
         "m.toml",
         &format!("{FIELD}\n[[particles]]\npath = \"big.pdb.gz\"\n"),
     );
     let out = dir.path("out");
-    let o = wavetrace_within(
-        60,
-        &[
-            "bench",
-            "--scaling",
-            s(&scene),
-            "--max-memory",
-            "8M",
-            "--out",
-            s(&out),
-        ],
-    );
+    let o = scaling(&scene, &out, &["--max-memory", "8M"]);
     assert_refused(
         &o,
         &[
@@ -234,7 +223,7 @@ fn scaling_errors_name_the_users_lines() {
         ("intensity = 2500.0", "intensity = -1.0", ":21:1: lights[0]"),
     ] {
         let scene = dir.write("s.toml", &field_with(from, to));
-        let o = wavetrace_within(60, &["bench", "--scaling", s(&scene), "--out", s(&out)]);
+        let o = scaling(&scene, &out, &[]);
         assert_refused(&o, &[&format!("{}{needle}", s(&scene))]);
         assert!(!out.exists(), "--out was created");
     }
@@ -261,8 +250,7 @@ fn scaling_refuses_a_study_over_max_memory_before_timing() {
         "# padding padding padding padding padding padding\n".repeat(20_000)
     );
     let scene = dir.write("big.toml", &big);
-    let args = ["bench", "--scaling", s(&scene), "--out", s(&out)];
-    let o = wavetrace_within(60, &[&args[..], &["--max-memory", "10M"]].concat());
+    let o = scaling(&scene, &out, &["--max-memory", "10M"]);
     assert_refused(
         &o,
         &[s(&scene), "of scene TOML", "--max-memory is 10.0 MiB"],
@@ -275,18 +263,7 @@ fn scaling_refuses_orbit_which_it_does_not_honour() {
     let dir = TempDir::new("scaling-orbit");
     let out = dir.path("out");
     let scene = dir.write("s.toml", FIELD);
-    let o = wavetrace_within(
-        60,
-        &[
-            "bench",
-            "--scaling",
-            s(&scene),
-            "--orbit",
-            "3",
-            "--out",
-            s(&out),
-        ],
-    );
+    let o = scaling(&scene, &out, &["--orbit", "3"]);
     assert_refused(&o, &["--orbit 3", "bench --scaling", "without --scaling"]);
     assert!(!out.exists(), "--out was created");
 }
