@@ -185,29 +185,31 @@ const FIT_MIN_CLEARANCE_ULPS: f64 = 32.0;
 
 /// Refuses a fitted perspective eye (`position`, as the camera will hold it in f32) that lies within
 /// [`FIT_MIN_CLEARANCE_ULPS`] of f32's rounding of a sphere's surface or a triangle's vertex,
-/// or inside a sphere.
+/// or inside a sphere. (A triangle's face, which can come nearer than its vertices, is not
+/// checked.)
 fn refuse_eye_on_a_surface(scene: &Scene, position: [f32; 3]) -> Result<(), String> {
     let eye = glam::DVec3::from(position.map(f64::from));
     let v64 = |a: [f32; 3]| glam::DVec3::from(a.map(f64::from));
     let (s, t) = (&scene.spheres, &scene.triangles);
     let items = (0..s.len())
-        .map(|i| (v64(s.center(i)), s.r[i] as f64, "sphere"))
-        .chain((0..t.vertex_count()).map(|v| (v64(t.position(v as u32)), 0.0, "triangle vertex")));
+        .map(|i| (v64(s.center(i)), s.r[i] as f64))
+        .chain((0..t.vertex_count()).map(|v| (v64(t.position(v as u32)), 0.0)));
     let unit = FIT_MIN_CLEARANCE_ULPS * f32::EPSILON as f64;
-    for (c, r, what) in items {
+    for (c, r) in items {
         let gap = (eye - c).length() - r;
         let scale = eye.abs().max_element().max(c.abs().max_element() + r);
         if !(gap >= unit * scale) {
+            let at = format!("[{}, {}, {}]", shown(c.x), shown(c.y), shown(c.z));
+            let what = if r > 0.0 {
+                format!("the surface of a sphere at {at} (radius {})", shown(r))
+            } else {
+                format!("a triangle's vertex at {at}")
+            };
             return Err(format!(
-                "the fitted camera would be {} from a {what}'s surface at [{}, {}, {}] (radius \
-                 {}), within f32 rounding of it, so that the image would depend on that \
-                 rounding: vfov {}° is too wide to fit this scene; a narrower one moves the \
-                 camera back",
+                "the fitted camera would be {} from {what}, within f32 rounding of it, so that \
+                 the image would depend on that rounding: vfov {}° is too wide to fit this \
+                 scene; a narrower one moves the camera back",
                 shown(gap),
-                shown(c.x),
-                shown(c.y),
-                shown(c.z),
-                shown(r),
                 scene.camera.vfov_deg
             ));
         }

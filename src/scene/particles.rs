@@ -8,7 +8,8 @@
 //!   memory budget (`--max-memory`, the memory available, `ulimit -v`) allows for its atoms
 //!   ([`inflate_limit`]).
 //! - PDB: only `ATOM`/`HETATM`, `MODEL` and `TER` records are read ([`PdbRecords`]); every other
-//!   record (headers, remarks, crystallographic records) is skipped unread, whatever it holds.
+//!   record (headers, remarks, crystallographic records) is skipped unread, whatever it holds
+//!   (but for a lone CR, refused anywhere in the file).
 //!   Atom records are ASCII in fixed columns (a tab or a non-ASCII byte is refused with its
 //!   column) and hold their coordinates (columns 31-54); a record shorter than 80 columns is
 //!   blank-filled, as the format defines.
@@ -209,7 +210,8 @@ pub fn sphere_radius(
     radius_scale: f32,
 ) -> std::result::Result<f32, String> {
     let r = base as f64 * radius_scale as f64;
-    let (b, k) = (short(base), short(radius_scale));
+    let (b, k) = (check::shown(base as f64), check::shown(radius_scale as f64));
+    // check::radius's own message would name only the product.
     if r > check::MAX_RADIUS {
         return Err(format!(
             "the radius of {symbol} ({b} × radius_scale {k} = {r:.3e}) is too large: the tracer \
@@ -223,19 +225,10 @@ pub fn sphere_radius(
     )
 }
 
-/// `x` as written in a scene: plain (`1.55`), or with an exponent when large or small (`1e30`).
-fn short(x: f32) -> String {
-    if x != 0.0 && !(1e-3..1e6).contains(&x.abs()) {
-        format!("{x:e}")
-    } else {
-        format!("{x}")
-    }
-}
-
-/// Checks that every atom's sphere (its centre ± `radius[element]`) is finite in f32, as
-/// [`check::sphere_bounds`] does for inline spheres. With centres finite in f32 (the readers
-/// check that) and radii from [`sphere_radius`] it always holds; the scene builder calls it so
-/// that particle spheres pass the same checks as every other sphere.
+/// Checks that every atom's sphere (its centre ± `radius[element]`) lies within
+/// [`check::MAX_COORDINATE`] of the origin on each axis, as [`check::sphere_bounds`] does for
+/// inline spheres: the readers check only that the centres are finite in f32. The scene builder
+/// calls it once the radii are known, for every atom of the file (dropped hydrogens too).
 pub fn check_bounds(atoms: &Atoms, radius: &[f32]) -> std::result::Result<(), String> {
     let mut extent = vec![[0f64; 3]; atoms.symbols.len()];
     for (p, &e) in atoms.position.iter().zip(&atoms.element) {
@@ -359,7 +352,8 @@ fn check_line_ends(bytes: &[u8]) -> std::result::Result<(), Located> {
                     format!(
                         "a carriage return (CR) at column {} does not end the line: lines must \
                          end with LF or CRLF (convert a file with old Mac line endings)",
-                        i - start + 1
+                        // In characters, as the scene file's messages count them.
+                        String::from_utf8_lossy(&bytes[start..i]).chars().count() + 1
                     ),
                 ));
             }
@@ -739,9 +733,8 @@ const ATOM_FIELDS: [Field; 3] = [
 ///   that is not a number is refused, since it usually means the columns are shifted. The charge
 ///   (columns 79-80, whose conventions vary) is blanked;
 /// - the element is columns 77-78 (any one to two letters: `Zz` is kept, `D` is hydrogen); when
-///   they are blank, the first letter of the atom name when that is an element's symbol, the PDB
-///   convention for the organic elements (` CA ` is a C-alpha, where pdbtbx reads calcium), else
-///   the name when it is one (`ZN` is zinc), else the name's first letter.
+///   they are blank, it comes from the atom name's alignment ([`element_from_name`]: ` CA ` is a
+///   C-alpha, carbon, `CA  ` calcium, `FE` iron, `HG21` hydrogen).
 fn atom_record(
     line: &[u8],
     serial: usize,
@@ -812,13 +805,7 @@ fn atom_record(
     }
     rec[78..80].copy_from_slice(b"  ");
     rec[6..11].copy_from_slice(format!("{serial:>5}").as_bytes());
-    let is_element = |s: &str| pdbtbx::Element::from_symbol(s).is_some();
     let column = text(&rec, 76..78);
-    let name = text(&rec, 12..16);
-    let first = name
-        .chars()
-        .find(char::is_ascii_alphabetic)
-        .map(|c| c.to_string());
     let symbol = if !column.is_empty() {
         symbol_case(column).ok_or_else(|| {
             format!(
@@ -826,24 +813,46 @@ fn atom_record(
                  `{column}`"
             )
         })?
-    } else if let Some(c) = first
-        .as_deref()
-        .and_then(symbol_case)
-        .filter(|c| is_element(c))
-    {
-        c
-    } else if let Some(n) = symbol_case(name).filter(|n| is_element(n)) {
-        n
-    } else if let Some(c) = first.as_deref().and_then(symbol_case) {
-        c
     } else {
-        return Err(format!(
-            "{record} record: no element (columns 77-78), and the atom name (columns 13-16) \
-             `{name}` gives none"
-        ));
+        element_from_name(&rec[12..16]).ok_or_else(|| {
+            format!(
+                "{record} record: no element (columns 77-78), and the atom name (columns 13-16) \
+                 `{}` gives none",
+                text(&rec, 12..16)
+            )
+        })?
     };
     out.extend_from_slice(&rec);
     Ok(symbol)
+}
+
+/// The element of a PDB atom record without one (columns 77-78 blank), from its atom name
+/// (columns 13-16, `name`), by the format's alignment rule: a name whose column 13 is blank or a
+/// digit holds a one-letter element in column 14 (` CA ` is a C-alpha, carbon; `1HB ` a
+/// hydrogen); one that starts in column 13 is a two-letter element (`FE`, `CL1 `, a left-aligned
+/// `CA  ` calcium), unless it is a four-character hydrogen name (`HG21`, `HO5'`), which
+/// starts in column 13 too. Else the name's first letter; `None` when it has none.
+fn element_from_name(name: &[u8]) -> Option<String> {
+    let known = |s: &str| elements::canonical_symbol(s);
+    fn letters(b: &[u8]) -> Option<&str> {
+        std::str::from_utf8(b).ok().map(str::trim)
+    }
+    // A letter that names no element (a dummy `X1`) is kept, drawn with the fallbacks.
+    let first_letter = || {
+        let c = name.iter().find(|b| b.is_ascii_alphabetic())?;
+        symbol_case(&(*c as char).to_string())
+    };
+    if !name[0].is_ascii_alphabetic() {
+        return first_letter();
+    }
+    let whole = letters(name)?;
+    if let Some(e) = known(whole).filter(|_| whole.len() <= 2) {
+        return Some(e);
+    }
+    if name[0].eq_ignore_ascii_case(&b'H') {
+        return Some("H".into());
+    }
+    letters(&name[..2]).and_then(known).or_else(first_letter)
 }
 
 /// An mmCIF file's bytes as `pdbtbx` is given them: every non-ASCII byte read as `?`. CIF 1.1 is
@@ -954,6 +963,7 @@ fn check_cif_atom_site(bytes: &[u8]) -> std::result::Result<HashMap<usize, Strin
         let mut chain_given = false;
         let (mut id, mut element) = (0usize, None);
         let mut k = 0usize;
+        let mut last_row_line = loop_line;
         while let Some(&(line_no, l)) = lines.peek() {
             let t = l.trim_start();
             if t.starts_with('_')
@@ -968,7 +978,19 @@ fn check_cif_atom_site(bytes: &[u8]) -> std::result::Result<HashMap<usize, Strin
             if !l.is_ascii() {
                 return Err(Located::at(line_no, non_ascii_cif(l)));
             }
-            for token in cif_tokens(l) {
+            let (tokens, comment) = cif_tokens(l);
+            if let Some(column) = comment {
+                // pdbtbx reads the comment's words as values.
+                return Err(Located::at(
+                    line_no,
+                    format!(
+                        "a comment (`#`, column {column}) after the values of an _atom_site row, \
+                         which the mmCIF reader does not take: put it on a line of its own"
+                    ),
+                ));
+            }
+            last_row_line = line_no;
+            for token in tokens {
                 let c = k % columns.len();
                 k += 1;
                 let bad = |what: &str| {
@@ -1016,9 +1038,8 @@ fn check_cif_atom_site(bytes: &[u8]) -> std::result::Result<HashMap<usize, Strin
             }
         }
         if !k.is_multiple_of(columns.len()) {
-            let line_no = lines.peek().map_or(text.lines().count(), |&(n, _)| n);
             return Err(Located::at(
-                line_no,
+                last_row_line,
                 format!(
                     "the _atom_site loop ends inside a row ({} values for {} columns)",
                     k,
@@ -1068,8 +1089,9 @@ fn non_ascii_cif(text: &str) -> String {
 }
 
 /// The CIF tokens of one line: whitespace-separated, or quoted with ' or " (a quote closes only
-/// before whitespace or the end, as CIF 1.1 has it).
-fn cif_tokens(line: &str) -> Vec<&str> {
+/// before whitespace or the end, as CIF 1.1 has it); and the 1-based column of a comment (an
+/// unquoted token that starts with `#`), where the tokens stop.
+fn cif_tokens(line: &str) -> (Vec<&str>, Option<usize>) {
     let b = line.as_bytes();
     let mut out = Vec::new();
     let mut i = 0;
@@ -1088,6 +1110,8 @@ fn cif_tokens(line: &str) -> Vec<&str> {
             }
             out.push(&line[i + 1..j.min(b.len())]);
             i = j + 1;
+        } else if q == b'#' {
+            return (out, Some(i + 1));
         } else {
             let mut j = i;
             while j < b.len() && !b[j].is_ascii_whitespace() {
@@ -1097,7 +1121,7 @@ fn cif_tokens(line: &str) -> Vec<&str> {
             i = j;
         }
     }
-    out
+    (out, None)
 }
 
 /// A `pdbtbx` error as `LINE: title: detail`, taking the line from its context.
@@ -1291,7 +1315,8 @@ mod tests {
     fn pdb_short_records_are_blank_filled_and_blank_fields_read() {
         let full = atom(1, " CA", [1.0, 2.0, 3.0], "C");
         // Cut after the temperature factor (66), after the occupancy (60) and after z (54), as
-        // trailing-space trimming or older writers leave them; the element comes from the name.
+        // trailing-space trimming or older writers leave them; below 77 columns the element
+        // comes from the name.
         for cut in [78, 76, 72, 66, 60, 54] {
             let a = pdb(&format!("{}\n", &full[..cut])).unwrap_or_else(|e| panic!("{cut}: {e}"));
             assert_eq!(a.position, [[1.0, 2.0, 3.0]], "{cut}");
@@ -1318,6 +1343,40 @@ mod tests {
             let r = format!("ATOM  {serial}{}", &full[11..]);
             assert_eq!(pdb(&r).unwrap().symbols, ["C"], "{serial}");
         }
+    }
+
+    /// Hard case: records without an element column, whose element only the atom name's
+    /// alignment gives. Taking the name's first letter first made iron fluorine, chlorine and
+    /// calcium carbon, sodium nitrogen and mercury hydrogen.
+    #[test]
+    fn pdb_element_from_the_name_follows_its_alignment() {
+        for (name, want) in [
+            (" CA ", "C"), // C-alpha: column 13 blank, the element in column 14
+            (" N  ", "N"),
+            ("1HB ", "H"),  // an old-style hydrogen: a digit in column 13
+            ("CA  ", "Ca"), // left-aligned: calcium
+            ("FE  ", "Fe"),
+            ("CL  ", "Cl"),
+            ("NA  ", "Na"),
+            ("HG  ", "Hg"),
+            ("ZN  ", "Zn"),
+            ("CL1 ", "Cl"), // a numbered ligand atom: the two letters of columns 13-14
+            ("BR2 ", "Br"),
+            ("HG21", "H"), // four-character hydrogen names start in column 13 too
+            ("HO5'", "H"),
+            ("C1' ", "C"), // no two-letter element in columns 13-14: the first letter
+            (" X1 ", "X"), // no element at all: kept, drawn with the fallbacks
+        ] {
+            assert_eq!(
+                element_from_name(name.as_bytes()).as_deref(),
+                Some(want),
+                "{name:?}"
+            );
+            let record =
+                format!("HETATM    1 {name} HEM A   1       0.000   0.000   0.000  1.00 10.00\n");
+            assert_eq!(pdb(&record).unwrap().symbols, [want], "{name:?}");
+        }
+        assert_eq!(element_from_name(b" 12 "), None);
     }
 
     /// Each atom pdbtbx returns names its record (through the rewritten serial numbers), past
@@ -1383,6 +1442,12 @@ mod tests {
             e.starts_with("w.xyz:3: a carriage return (CR) at column 8"),
             "{e}"
         );
+        // Columns count characters, as the scene file's messages do: `Å` is two bytes.
+        let e = xyz("1\nÅngström\rx\nO 0 0 0\n").unwrap_err();
+        assert!(
+            e.starts_with("w.xyz:2: a carriage return (CR) at column 9"),
+            "{e}"
+        );
     }
 
     const CIF_HEAD: &str = "data_W\nloop_\n_atom_site.group_PDB\n_atom_site.id\n\
@@ -1443,6 +1508,20 @@ mod tests {
             (
                 good.replacen("A 1 0.757", "A x 0.757", 1),
                 "c.cif:14: _atom_site.label_seq_id is not an integer: `x`",
+            ),
+            // A row cut short is named at its own line, not the one after the loop.
+            (
+                good.replacen(" 0.5 0.0\n", " 0.5\n", 1) + "#\n",
+                "c.cif:14: the _atom_site loop ends inside a row (19 values for 10 columns)",
+            ),
+            (
+                good.replacen(" 0.5 0.0\n", " 0.5\n", 1),
+                "c.cif:14: the _atom_site loop ends inside a row",
+            ),
+            // A comment after a row's values, whose words pdbtbx would read as values.
+            (
+                good.replacen("0.0 0.0 0.0\n", "0.0 0.0 0.0 # water\n", 1),
+                "c.cif:13: a comment (`#`, column 34) after the values of an _atom_site row",
             ),
         ];
         for (text, want) in cases {

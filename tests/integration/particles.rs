@@ -134,6 +134,44 @@ fn particle_options_scale_override_map_and_drop() {
     assert!(e.contains("radius_scale must be positive"), "{e}");
 }
 
+/// Particle spheres are held to the limits every sphere has, on the scene's load path: a radius
+/// at most 1e18 (the kernels square it in f32), whether it comes from `radii` or from
+/// `radius_scale` times Bondi's, and centre ± radius within 1e18 of the origin. Before, a
+/// `radius_scale` of 1e30 loaded and gave the BVH an SAH cost of NaN.
+#[test]
+fn particle_spheres_are_held_to_the_sphere_limits_when_loaded() {
+    let dir = TempDir::new("particle-limits");
+    let d = dir.path("");
+    std::fs::write(dir.path("w.xyz"), "2\nwater\nO 0 0 0\nH 0.96 0 0\n").unwrap();
+    std::fs::write(dir.path("far.xyz"), "1\nfar\nO 1e30 0 0\n").unwrap();
+    let e = load_err(&d, "path = \"w.xyz\"\nradii = { O = 1e20 }");
+    assert!(
+        e.contains("particles[0]: radii.O = 1e20 is too large"),
+        "{e}"
+    );
+    let e = load_err(&d, "path = \"w.xyz\"\nradius_scale = 1e30");
+    assert!(
+        e.contains("the radius of O (1.52 × radius_scale 1e30 = 1.520e30) is too large"),
+        "{e}"
+    );
+    let e = load_err(
+        &d,
+        "path = \"w.xyz\"\nradii = { O = 1e-30 }\nradius_scale = 1e-30",
+    );
+    assert!(
+        e.contains("the radius of O (1e-30 × radius_scale 1e-30) = 1e-60 rounds to 0"),
+        "{e}"
+    );
+    let e = load_err(&d, "path = \"far.xyz\"");
+    assert!(
+        e.contains("the O atoms: a sphere reaches 1e30 on axis 0"),
+        "{e}"
+    );
+    // Within the limits the same file loads: two spheres.
+    let s = load_in(&d, "path = \"w.xyz\"\nradius_scale = 1e17");
+    assert_eq!(s.spheres.len(), 2);
+}
+
 #[test]
 fn mmcif_xyz_and_gzip_give_the_same_atoms_as_the_pdb() {
     let dir = TempDir::new("particle-formats");
@@ -476,7 +514,7 @@ fn fit_refuses_an_eye_within_rounding_of_a_surface() {
     for vfov in ["179.9", "179.99999"] {
         let e = fitted(vfov).unwrap_err();
         assert!(
-            e.contains("from a sphere's surface at [0, 0, 0] (radius 1), within f32 rounding"),
+            e.contains("from the surface of a sphere at [0, 0, 0] (radius 1), within f32 rounding"),
             "{e}"
         );
         assert!(e.contains("is too wide to fit this scene"), "{e}");

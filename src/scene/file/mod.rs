@@ -580,7 +580,7 @@ impl<'a> Builder<'a> {
         let mut radii = HashMap::new();
         for (k, &r) in &p.radii {
             let symbol = key("radii", k)?;
-            radii.insert(symbol, positive(&format!("radii.{k}"), r)?);
+            radii.insert(symbol, check::radius(&format!("radii.{k}"), r)?);
         }
         let mut mapped = HashMap::new();
         for (k, m) in &p.materials {
@@ -592,16 +592,11 @@ impl<'a> Builder<'a> {
         // Per element of the file: its radius and material.
         let mut per_element = Vec::with_capacity(atoms.symbols.len());
         for symbol in &atoms.symbols {
-            let radius = radii
+            let base = radii
                 .get(symbol)
                 .copied()
-                .unwrap_or_else(|| elements::vdw_radius(symbol))
-                * scale;
-            if !(radius.is_finite() && radius > 0.0) {
-                return Err(format!(
-                    "the radius of {symbol} times radius_scale is not finite"
-                ));
-            }
+                .unwrap_or_else(|| elements::vdw_radius(symbol));
+            let radius = particles::sphere_radius(symbol, base, scale)?;
             let hydrogen = symbol == "H";
             let material = match mapped.get(symbol) {
                 Some(&m) => m,
@@ -617,6 +612,8 @@ impl<'a> Builder<'a> {
             };
             per_element.push((radius, material, hydrogen));
         }
+        let radius_of: Vec<f32> = per_element.iter().map(|&(r, _, _)| r).collect();
+        particles::check_bounds(&atoms, &radius_of)?;
         out.cx.reserve(atoms.len());
         out.cy.reserve(atoms.len());
         out.cz.reserve(atoms.len());
