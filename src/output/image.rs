@@ -40,21 +40,31 @@ pub enum Format {
     Exr,
 }
 
+/// Every extension the writer takes (in any case), with its format: [`format_of`]'s table, and
+/// the list a test holds the `-o` help to.
+pub const EXTENSIONS: [(&str, Format); 3] = [
+    ("png", Format::Png),
+    ("pfm", Format::Pfm),
+    ("exr", Format::Exr),
+];
+
+/// The format of `path`, from its extension ([`EXTENSIONS`]).
 pub fn format_of(path: &Path) -> Result<Format> {
-    match path
+    let ext = path
         .extension()
         .and_then(|e| e.to_str())
-        .map(|e| e.to_ascii_lowercase())
-        .as_deref()
-    {
-        Some("png") => Ok(Format::Png),
-        Some("pfm") => Ok(Format::Pfm),
-        Some("exr") => Ok(Format::Exr),
-        _ => Err(Error::input(format!(
-            "{}: unsupported output format (use .png for 8-bit sRGB, .pfm or .exr for linear float)",
-            path.display()
-        ))),
-    }
+        .map(|e| e.to_ascii_lowercase());
+    EXTENSIONS
+        .iter()
+        .find(|(e, _)| ext.as_deref() == Some(*e))
+        .map(|&(_, f)| f)
+        .ok_or_else(|| {
+            Error::input(format!(
+                "{}: unsupported output format (use .png for 8-bit sRGB, .pfm or .exr for linear \
+                 float)",
+                path.display()
+            ))
+        })
 }
 
 /// The longest file name (one path component, in bytes) the temporary name may take: `NAME_MAX`

@@ -314,7 +314,8 @@ fn render_help_names_every_output_format_the_writer_accepts() {
     let start = help.find("--out <OUT>").expect("-o in the help");
     let para = &help[start..];
     let para = &para[..para.find("\n\n").unwrap_or(para.len())];
-    for ext in ["png", "pfm", "exr"] {
+    // Every extension the writer takes, from its own table.
+    for (ext, _) in wavetrace::output::image::EXTENSIONS {
         let file = format!("out.{ext}");
         assert!(
             wavetrace::output::image::format_of(Path::new(&file)).is_ok(),
