@@ -19,7 +19,7 @@
 //!   element such as Mo) are drawn with the fallback radius and colour, and one warning per file
 //!   names them with their counts.
 
-use std::collections::HashMap;
+use std::collections::{HashMap, HashSet};
 use std::io::Read;
 use std::ops::Range;
 use std::path::Path;
@@ -492,8 +492,30 @@ fn parse_pdbtbx(bytes: &[u8], format: Format) -> std::result::Result<Atoms, Loca
     };
     let mut atoms = Atoms::default();
     atoms.position.reserve(pdb.atom_count());
+    // pdbtbx copies a residue's atoms that have no alternate location into each of its
+    // conformers, and `atoms()` yields every copy: each record is taken once, by its serial
+    // number (for PDB rewritten to count the records, see `PdbRecords`; for mmCIF
+    // `_atom_site.id`, one per row).
+    let pdb_records = if format == Format::Pdb {
+        records.element.len()
+    } else {
+        0
+    };
+    let mut seen_record = vec![false; pdb_records];
+    let mut seen_id = HashSet::new();
     for atom in pdb.atoms() {
         let serial = atom.serial_number();
+        let first = if format == Format::Pdb {
+            // (A serial beyond the records is refused by the lookup below.)
+            seen_record
+                .get_mut(serial.wrapping_sub(1))
+                .is_none_or(|seen| !std::mem::replace(seen, true))
+        } else {
+            seen_id.insert(serial)
+        };
+        if !first {
+            continue;
+        }
         let symbol = if format == Format::Pdb {
             // Serial numbers were rewritten to count the records from 1 (see `PdbRecords`).
             let e = records
@@ -1343,6 +1365,44 @@ mod tests {
             let r = format!("ATOM  {serial}{}", &full[11..]);
             assert_eq!(pdb(&r).unwrap().symbols, ["C"], "{serial}");
         }
+    }
+
+    /// Hard case: alternate locations. pdbtbx copies a residue's atoms that have none into each
+    /// of its conformers, so that its atom list holds them once per conformer; every record
+    /// must become one sphere, the alternates (`OG` at A and at B) each once.
+    #[test]
+    fn alternate_locations_give_one_sphere_per_record() {
+        let rec = |serial: u32, name: &str, alt: char, x: f32, element: &str| {
+            format!(
+                "ATOM  {serial:>5} {name:<4}{alt}SER A   1    {x:>8.3}{:>8.3}{:>8.3}  0.50 10.00          {element:>2}\n",
+                0.0, 0.0
+            )
+        };
+        let text = [
+            rec(1, " N", ' ', 1.0, "N"),
+            rec(2, " CA", ' ', 2.0, "C"),
+            rec(3, " OG", 'A', 3.0, "O"),
+            rec(4, " OG", 'B', 4.0, "O"),
+        ]
+        .concat();
+        let xs = |a: Atoms| {
+            let mut x: Vec<f32> = a.position.iter().map(|p| p[0]).collect();
+            x.sort_by(f32::total_cmp);
+            x
+        };
+        assert_eq!(xs(pdb(&text).unwrap()), [1.0, 2.0, 3.0, 4.0]);
+        // The same residue in mmCIF, its alternates in `label_alt_id`.
+        let head = CIF_HEAD.replacen(
+            "_atom_site.label_atom_id\n",
+            "_atom_site.label_atom_id\n_atom_site.label_alt_id\n",
+            1,
+        );
+        let rows = "ATOM 1 N N . SER A 1 1.0 0.0 0.0\nATOM 2 C CA . SER A 1 2.0 0.0 0.0\n\
+                    ATOM 3 O OG A SER A 1 3.0 0.0 0.0\nATOM 4 O OG B SER A 1 4.0 0.0 0.0\n";
+        assert_eq!(
+            xs(cif(&format!("{head}{rows}")).unwrap()),
+            [1.0, 2.0, 3.0, 4.0]
+        );
     }
 
     /// Hard case: records without an element column, whose element only the atom name's
