@@ -627,6 +627,13 @@ intensity = 2500.0
         };
         let fitted = source.scene(1_000, &fit, true).unwrap();
         assert_ne!(plain.camera.position, fitted.camera.position);
+        // The camera `fit` gives the same scene, as render fits it after the overrides.
+        let mut want = plain.clone();
+        want.camera.fit = true;
+        crate::render::camera::fit(&mut want).unwrap();
+        assert_eq!(fitted.camera.position, want.camera.position);
+        assert_eq!(fitted.camera.look_at, want.camera.look_at);
+        assert!(!fitted.camera.fit);
         std::fs::remove_dir_all(path.parent().unwrap()).unwrap();
     }
 
