@@ -17,7 +17,7 @@ use crate::report::table::{self, Align};
 use crate::report::timing::{median, time_frames};
 use crate::report::{machine_name, prepare_out_dir};
 use crate::scene::Scene;
-use crate::scene::budget::{self, Estimate};
+use crate::scene::budget;
 
 /// Sphere counts of the study: the decades up to the headline million.
 pub const COUNTS: [u64; 4] = [1_000, 10_000, 100_000, 1_000_000];
@@ -92,32 +92,13 @@ struct GeneratorsHead {
     generators: Vec<Spanned<GeneratorHead>>,
 }
 
-/// 1-based line and column (in characters) of byte `offset` in `text`.
-fn line_col(text: &str, offset: usize) -> (usize, usize) {
-    let before = &text[..text.floor_char_boundary(offset.min(text.len()))];
-    let line = before.bytes().filter(|&b| b == b'\n').count() + 1;
-    let line_start = before.rfind('\n').map_or(0, |p| p + 1);
-    (line, before[line_start..].chars().count() + 1)
-}
-
 impl FieldSource {
-    /// Reads `path` as `scene::load::load_with` does: a non-regular file is refused, and one
-    /// whose parse cannot fit the budget (`max_memory` and the memory available) is refused
-    /// before it is read; then checks its syntax and types, and finds its first generator.
+    /// Reads `path` as `scene::load::load_with` does (`load::read_scene_text`: a non-regular
+    /// file is refused, and one whose parse cannot fit the budget is refused before it is read);
+    /// then checks its syntax and types, and finds its first generator.
     pub fn read(path: &Path, max_memory: Option<u64>) -> Result<FieldSource> {
         let name = path.display().to_string();
-        if let Ok(m) = std::fs::metadata(path)
-            && m.is_file()
-        {
-            let text = Estimate {
-                scene_text_bytes: m.len(),
-                ..Estimate::default()
-            };
-            budget::check_memory(&name, &text, max_memory)?;
-        }
-        let bytes = crate::scene::read_input_file(path, "scene file")?;
-        let text = String::from_utf8(bytes)
-            .map_err(|_| Error::input(format!("{name}: the scene file is not UTF-8 text")))?;
+        let text = crate::scene::load::read_scene_text(path, max_memory)?;
         // The first generator's kind before the rest: a grid with a field's keys is refused for
         // being a grid. Then syntax and types, located in the user's text.
         let head = toml::from_str::<GeneratorsHead>(&text);
@@ -130,7 +111,7 @@ impl FieldSource {
         if let Some((span, kind)) = head.as_ref().ok().and_then(first_kind)
             && kind != "field"
         {
-            let (line, col) = line_col(&text, span.start);
+            let (line, col) = crate::scene::file::line_col(&text, span.start);
             return Err(Error::input(format!(
                 "{name}:{line}:{col}: {needs}; {name}'s first generator is a {kind}"
             )));
@@ -143,7 +124,7 @@ impl FieldSource {
             )));
         };
         let span = first.span();
-        let (line, col) = line_col(&text, span.start);
+        let (line, col) = crate::scene::file::line_col(&text, span.start);
         let g = first.into_inner();
         // A field's `count` is required: the parse above has checked that it is there.
         let count = g
@@ -199,8 +180,9 @@ impl FieldSource {
         Ok(center)
     }
 
-    /// Parses `text`, refuses it when its estimate exceeds the budget (as `load_with` does: the
-    /// image size is the overridden one, `(width, height)`), and returns what was parsed.
+    /// Parses `text`, refuses it when its estimate exceeds the budget (`load::check_parsed`, as
+    /// `load_with` does: the image size is the overridden one, `(width, height)`), and returns
+    /// what was parsed.
     fn checked<'a>(
         &'a self,
         text: &'a str,
@@ -208,13 +190,8 @@ impl FieldSource {
         max_memory: Option<u64>,
     ) -> Result<crate::scene::file::Parsed<'a>> {
         let parsed = crate::scene::file::parse(text, &self.name)?;
-        let (w, h) = parsed.image_size();
-        let estimate = parsed.estimate(&self.base, width.unwrap_or(w), height.unwrap_or(h));
-        let what = match parsed.largest_generator() {
-            Some((item, n)) if n >= estimate.spheres / 2 => format!("{}: {item}", self.name),
-            _ => self.name.clone(),
-        };
-        budget::check_memory(&what, &estimate, max_memory)?;
+        let sizes = (width, height);
+        crate::scene::load::check_parsed(&self.name, &parsed, &self.base, sizes, max_memory)?;
         Ok(parsed)
     }
 

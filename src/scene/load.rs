@@ -34,21 +34,7 @@ pub fn load_with(path: &Path, opts: &LoadOptions) -> Result<Scene> {
     if let Some(out) = opts.output {
         refuse_same_file(out, path, "the scene file")?;
     }
-    // A scene file is read whole and parsed at about 41 bytes per byte: refuse one that cannot be
-    // parsed within the budget before reading it. A non-regular file has no meaningful size:
-    // `read_input_file` refuses it.
-    if let Ok(m) = std::fs::metadata(path)
-        && m.is_file()
-    {
-        let text = Estimate {
-            scene_text_bytes: m.len(),
-            ..Estimate::default()
-        };
-        budget::check_memory(&name, &text, opts.max_memory)?;
-    }
-    let bytes = read_input_file(path, "scene file")?;
-    let text = String::from_utf8(bytes)
-        .map_err(|_| Error::input(format!("{name}: the scene file is not UTF-8 text")))?;
+    let text = read_scene_text(path, opts.max_memory)?;
     // `parent` of a bare file name is the empty path, which joins to the bare list name.
     let base_dir = path.parent().unwrap_or(Path::new(""));
     let parsed = file::parse(&text, &name)?;
@@ -62,14 +48,13 @@ pub fn load_with(path: &Path, opts: &LoadOptions) -> Result<Scene> {
         }
     }
 
-    let (w, h) = parsed.image_size();
-    let estimate = parsed.estimate(base_dir, opts.width.unwrap_or(w), opts.height.unwrap_or(h));
-    // Name the item when one generator holds most of the spheres, as the builder would.
-    let what = match parsed.largest_generator() {
-        Some((item, n)) if n >= estimate.spheres / 2 => format!("{name}: {item}"),
-        _ => name.clone(),
-    };
-    budget::check_memory(&what, &estimate, opts.max_memory)?;
+    check_parsed(
+        &name,
+        &parsed,
+        base_dir,
+        (opts.width, opts.height),
+        opts.max_memory,
+    )?;
 
     // The builder reads the particle files; a `.gz` one inflates within `--max-memory` too.
     let mut scene = parsed.build(base_dir, opts.max_memory)?;
@@ -81,6 +66,46 @@ pub fn load_with(path: &Path, opts: &LoadOptions) -> Result<Scene> {
     }
     budget::check_scene_memory(&name, &scene, opts.max_memory)?;
     Ok(scene)
+}
+
+/// The text of the scene file at `path`. A scene file is read whole and parsed at about 41 bytes
+/// per byte: one that cannot be parsed within the budget (`max_memory` and the memory
+/// available) is refused before it is read. A non-regular file has no meaningful size:
+/// `read_input_file` refuses it.
+pub fn read_scene_text(path: &Path, max_memory: Option<u64>) -> Result<String> {
+    let name = path.display().to_string();
+    if let Ok(m) = std::fs::metadata(path)
+        && m.is_file()
+    {
+        let text = Estimate {
+            scene_text_bytes: m.len(),
+            ..Estimate::default()
+        };
+        budget::check_memory(&name, &text, max_memory)?;
+    }
+    let bytes = read_input_file(path, "scene file")?;
+    String::from_utf8(bytes)
+        .map_err(|_| Error::input(format!("{name}: the scene file is not UTF-8 text")))
+}
+
+/// Refuses a parsed scene (`name`, its paths relative to `base_dir`) whose estimate exceeds the
+/// budget at the image size it will be rendered at (`width`, `height` where they override the
+/// file's camera), naming the generator when one holds most of the spheres, as the builder
+/// would.
+pub fn check_parsed(
+    name: &str,
+    parsed: &file::Parsed<'_>,
+    base_dir: &Path,
+    (width, height): (Option<u32>, Option<u32>),
+    max_memory: Option<u64>,
+) -> Result<()> {
+    let (w, h) = parsed.image_size();
+    let estimate = parsed.estimate(base_dir, width.unwrap_or(w), height.unwrap_or(h));
+    let what = match parsed.largest_generator() {
+        Some((item, n)) if n >= estimate.spheres / 2 => format!("{name}: {item}"),
+        _ => name.to_string(),
+    };
+    budget::check_memory(&what, &estimate, max_memory)
 }
 
 /// Refuses `output` when it names the same file as `input` (device and inode, so links and other
