@@ -184,37 +184,80 @@ impl CameraBasis<f32> {
 const FIT_MIN_CLEARANCE_ULPS: f64 = 32.0;
 
 /// Refuses a fitted perspective eye (`position`, as the camera will hold it in f32) that lies within
-/// [`FIT_MIN_CLEARANCE_ULPS`] of f32's rounding of a sphere's surface or a triangle's vertex,
-/// or inside a sphere. (A triangle's face, which can come nearer than its vertices, is not
-/// checked.)
+/// [`FIT_MIN_CLEARANCE_ULPS`] of f32's rounding of a sphere's surface or a triangle, or inside a
+/// sphere.
 fn refuse_eye_on_a_surface(scene: &Scene, position: [f32; 3]) -> Result<(), String> {
-    let eye = glam::DVec3::from(position.map(f64::from));
-    let v64 = |a: [f32; 3]| glam::DVec3::from(a.map(f64::from));
+    use glam::DVec3;
+    let eye = DVec3::from(position.map(f64::from));
     let (s, t) = (&scene.spheres, &scene.triangles);
-    let items = (0..s.len())
-        .map(|i| (v64(s.center(i)), s.r[i] as f64))
-        .chain((0..t.vertex_count()).map(|v| (v64(t.position(v as u32)), 0.0)));
+    let v64 = |v: u32| DVec3::from(t.position(v).map(f64::from));
     let unit = FIT_MIN_CLEARANCE_ULPS * f32::EPSILON as f64;
-    for (c, r) in items {
+    let too_near = |gap: f64, extent: f64| !(gap >= unit * eye.abs().max_element().max(extent));
+    let refuse = |gap: f64, what: String| {
+        Err(format!(
+            "the fitted camera would be {} from {what}, within f32 rounding of it, so that the \
+             image would depend on that rounding: vfov {}° is too wide to fit this scene; a \
+             narrower one moves the camera back",
+            shown(gap),
+            scene.camera.vfov_deg
+        ))
+    };
+    let at = |c: DVec3| format!("[{}, {}, {}]", shown(c.x), shown(c.y), shown(c.z));
+    for i in 0..s.len() {
+        let (c, r) = (DVec3::from(s.center(i).map(f64::from)), s.r[i] as f64);
         let gap = (eye - c).length() - r;
-        let scale = eye.abs().max_element().max(c.abs().max_element() + r);
-        if !(gap >= unit * scale) {
-            let at = format!("[{}, {}, {}]", shown(c.x), shown(c.y), shown(c.z));
-            let what = if r > 0.0 {
-                format!("the surface of a sphere at {at} (radius {})", shown(r))
-            } else {
-                format!("a triangle's vertex at {at}")
-            };
-            return Err(format!(
-                "the fitted camera would be {} from {what}, within f32 rounding of it, so that \
-                 the image would depend on that rounding: vfov {}° is too wide to fit this \
-                 scene; a narrower one moves the camera back",
-                shown(gap),
-                scene.camera.vfov_deg
-            ));
+        if too_near(gap, c.abs().max_element() + r) {
+            let what = format!("the surface of a sphere at {} (radius {})", at(c), shown(r));
+            return refuse(gap, what);
+        }
+    }
+    for f in 0..t.len() {
+        let [a, b, c] = [t.v0[f], t.v1[f], t.v2[f]].map(v64);
+        let gap = triangle_distance(eye, a, b, c);
+        let extent = a.abs().max(b.abs()).max(c.abs()).max_element();
+        if too_near(gap, extent) {
+            return refuse(gap, format!("a triangle with a vertex at {}", at(a)));
         }
     }
     Ok(())
+}
+
+/// The distance from `p` to the triangle `abc`, in f64: to its closest point, found by which of
+/// the Voronoi regions of the vertices, edges and face `p` lies in (Ericson, Real-Time Collision
+/// Detection, 5.1.5). A degenerate triangle (no area) gives the nearest vertex's distance.
+fn triangle_distance(p: glam::DVec3, a: glam::DVec3, b: glam::DVec3, c: glam::DVec3) -> f64 {
+    let (ab, ac, ap, bp, cp) = (b - a, c - a, p - a, p - b, p - c);
+    let (d1, d2) = (ab.dot(ap), ac.dot(ap));
+    if d1 <= 0.0 && d2 <= 0.0 {
+        return ap.length();
+    }
+    let (d3, d4) = (ab.dot(bp), ac.dot(bp));
+    if d3 >= 0.0 && d4 <= d3 {
+        return bp.length();
+    }
+    let vc = d1 * d4 - d3 * d2;
+    if vc <= 0.0 && d1 >= 0.0 && d3 <= 0.0 {
+        return (ap - ab * (d1 / (d1 - d3))).length();
+    }
+    let (d5, d6) = (ab.dot(cp), ac.dot(cp));
+    if d6 >= 0.0 && d5 <= d6 {
+        return cp.length();
+    }
+    let vb = d5 * d2 - d1 * d6;
+    if vb <= 0.0 && d2 >= 0.0 && d6 <= 0.0 {
+        return (ap - ac * (d2 / (d2 - d6))).length();
+    }
+    let va = d3 * d6 - d5 * d4;
+    if va <= 0.0 && d4 - d3 >= 0.0 && d5 - d6 >= 0.0 {
+        return (bp - (c - b) * ((d4 - d3) / ((d4 - d3) + (d5 - d6)))).length();
+    }
+    let (v, w) = (vb / (va + vb + vc), vc / (va + vb + vc));
+    let face = (ap - ab * v - ac * w).length();
+    if face.is_finite() {
+        face
+    } else {
+        ap.length().min(bp.length()).min(cp.length())
+    }
 }
 
 /// Moves `scene`'s camera so that every sphere and triangle fits in the frame with the
@@ -309,4 +352,34 @@ pub fn fit(scene: &mut Scene) -> Result<(), String> {
     }
     cam.fit = false;
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::triangle_distance;
+    use glam::DVec3;
+
+    /// Each Voronoi region of the triangle (0,0,0), (2,0,0), (0,2,0): the face, the three
+    /// edges, the three vertices; and a degenerate triangle, whose face division is 0/0.
+    #[test]
+    fn triangle_distance_takes_the_closest_point_of_each_region() {
+        let (a, b, c) = (
+            DVec3::ZERO,
+            DVec3::new(2.0, 0.0, 0.0),
+            DVec3::new(0.0, 2.0, 0.0),
+        );
+        let d = |x: f64, y: f64, z: f64| triangle_distance(DVec3::new(x, y, z), a, b, c);
+        let near = |got: f64, want: f64| assert!((got - want).abs() < 1e-12, "{got} != {want}");
+        near(d(0.5, 0.5, 3.0), 3.0); // above the face
+        near(d(1.0, -1.0, 0.0), 1.0); // beside edge ab
+        near(d(-1.0, 1.0, 0.0), 1.0); // beside edge ac
+        near(d(2.0, 2.0, 0.0), 2f64.sqrt()); // beside edge bc, closest point (1, 1, 0)
+        near(d(-1.0, -1.0, 0.0), 2f64.sqrt()); // beyond a
+        near(d(3.0, -1.0, 0.0), 2f64.sqrt()); // beyond b
+        near(d(0.0, 3.0, 1.0), 2f64.sqrt()); // beyond c
+        let line = triangle_distance(DVec3::new(1.0, 1.0, 0.0), a, b, DVec3::new(4.0, 0.0, 0.0));
+        near(line, 1.0);
+        let point = triangle_distance(DVec3::new(0.0, 0.0, 5.0), a, a, a);
+        near(point, 5.0);
+    }
 }

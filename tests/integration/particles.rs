@@ -499,12 +499,17 @@ fn fit_frames_the_geometry_with_the_margin() {
 /// the fit is kept, the eye outside the sphere.
 #[test]
 fn fit_refuses_an_eye_within_rounding_of_a_surface() {
-    let text = |vfov: &str| {
+    let camera = |vfov: &str| {
         format!(
             "[camera]\nposition = [0.0, 2.0, -10.0]\nlook_at = [0.0, 0.0, 0.0]\nvfov = {vfov}\n\
              width = 64\nheight = 36\n\n[[materials]]\nkind = \"diffuse\"\n\
-             color = [0.5, 0.5, 0.5]\n\n[[spheres]]\ncenter = [0.0, 0.0, 0.0]\nradius = 1.0\n\
-             material = 0\n"
+             color = [0.5, 0.5, 0.5]\n\n"
+        )
+    };
+    let text = |vfov: &str| {
+        format!(
+            "{}[[spheres]]\ncenter = [0.0, 0.0, 0.0]\nradius = 1.0\nmaterial = 0\n",
+            camera(vfov)
         )
     };
     let fitted = |vfov: &str| {
@@ -525,6 +530,32 @@ fn fit_refuses_an_eye_within_rounding_of_a_surface() {
         d > 1.0 + 4e-6 && d < 1.0 + 2e-5,
         "eye at {d} from the centre"
     );
+    // A square facing the camera: its face, not its vertices (about 1.4 away), comes within
+    // rounding of the eye, at 5e-7 for 179.9999°.
+    let dir = TempDir::new("fit-quad");
+    std::fs::write(
+        dir.path("q.obj"),
+        "v -1 -1 0\nv 1 -1 0\nv 1 1 0\nv -1 1 0\nf 1 2 3\nf 1 3 4\n",
+    )
+    .unwrap();
+    let quad = |vfov: &str| {
+        let text = format!(
+            "{}[[meshes]]\nobj = \"q.obj\"\nmaterial = 0\n",
+            camera(vfov).replace(
+                "position = [0.0, 2.0, -10.0]",
+                "position = [0.0, 0.0, -10.0]"
+            )
+        );
+        let mut sc = scene::load_str(&text, "t.toml", &dir.path("")).unwrap();
+        camera::fit(&mut sc).map(|()| sc.camera.position)
+    };
+    let e = quad("179.9999").unwrap_err();
+    assert!(
+        e.contains("from a triangle with a vertex at [-1, -1, 0], within f32 rounding"),
+        "{e}"
+    );
+    let p = quad("170").unwrap();
+    assert!(p[2] < -0.05, "eye at {p:?}");
 }
 
 #[test]
