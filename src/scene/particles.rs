@@ -929,7 +929,8 @@ const CIF_NUMERIC: [(&str, Kind); 9] = [
 /// loop must have the columns pdbtbx needs ([`CIF_REQUIRED`]) and be ASCII; in every row
 /// `Cartn_x`, `Cartn_y` and `Cartn_z` must be numbers, the columns of [`CIF_NEEDS_VALUE`] must
 /// not be `?` or `.` (nor the chain, `auth_asym_id` or else `label_asym_id`), and the numeric
-/// columns of [`CIF_NUMERIC`] numbers of their kind. Rows are whitespace-separated tokens (quoted
+/// columns of [`CIF_NUMERIC`] numbers of their kind, and no two rows may share an `id` (the
+/// category's key, by which [`parse_pdbtbx`] takes each record once). Rows are whitespace-separated tokens (quoted
 /// with ' or " when they hold spaces) and may span lines; the line named is the one holding the
 /// bad value.
 ///
@@ -984,6 +985,13 @@ fn check_cif_atom_site(bytes: &[u8]) -> std::result::Result<HashMap<usize, Strin
         let null = |t: &str| t == "?" || t == ".";
         let mut chain_given = false;
         let (mut id, mut element) = (0usize, None);
+        // Each (model, id)'s line, for a repeat's message: the id is the category's key, by
+        // which `parse_pdbtbx` takes each record once, so a repeated one would drop an atom
+        // unsaid. (Per model: a file whose ids restart in each model is read, as only its first
+        // model is drawn.)
+        let model_column = column("pdbx_PDB_model_num");
+        let mut id_rows: HashMap<(usize, usize), usize> = HashMap::new();
+        let (mut model, mut id_at) = (0usize, (0usize, ""));
         let mut k = 0usize;
         let mut last_row_line = loop_line;
         while let Some(&(line_no, l)) = lines.peek() {
@@ -1035,6 +1043,7 @@ fn check_cif_atom_site(bytes: &[u8]) -> std::result::Result<HashMap<usize, Strin
                 }
                 if Some(c) == id_column {
                     id = token.parse::<f64>().map_or(0, |v| v as usize);
+                    id_at = (line_no, token);
                 }
                 if Some(c) == type_column && pdbtbx::Element::from_symbol(token).is_none() {
                     element = Some(symbol_case(token).ok_or_else(|| {
@@ -1044,7 +1053,21 @@ fn check_cif_atom_site(bytes: &[u8]) -> std::result::Result<HashMap<usize, Strin
                         )
                     })?);
                 }
+                if Some(c) == model_column {
+                    model = token.parse::<f64>().map_or(0, |v| v as usize);
+                }
                 if c == columns.len() - 1 {
+                    if let Some(first) = id_rows.insert((model, id), id_at.0) {
+                        return Err(Located::at(
+                            id_at.0,
+                            format!(
+                                "_atom_site.id `{}` is also the id of the row at line {first}{}: \
+                                 each row needs its own (the id is the atom's key)",
+                                id_at.1,
+                                model_column.map_or(String::new(), |_| format!(" (model {model})")),
+                            ),
+                        ));
+                    }
                     if !chain_given {
                         return Err(Located::at(
                             line_no,
@@ -1405,6 +1428,34 @@ mod tests {
         );
     }
 
+    /// Hard case: ids that restart in each model. The id is the atom's key within its model
+    /// (only the first model is drawn), so such a file is read; a repeat within one model is
+    /// refused (see `mmcif_atom_site_is_checked_with_the_line` for a file without models).
+    #[test]
+    fn mmcif_ids_are_keys_within_their_model() {
+        let head = CIF_HEAD.replacen(
+            "_atom_site.Cartn_z\n",
+            "_atom_site.Cartn_z\n_atom_site.pdbx_PDB_model_num\n",
+            1,
+        );
+        let row = |id: u32, x: f32, model: u32| {
+            format!("ATOM {id} C CA SER A 1 {x:.1} 0.0 0.0 {model}\n")
+        };
+        let restarted = [
+            row(1, 1.0, 1),
+            row(2, 2.0, 1),
+            row(1, 3.0, 2),
+            row(2, 4.0, 2),
+        ]
+        .concat();
+        let a = cif(&format!("{head}{restarted}")).unwrap();
+        assert_eq!(a.position, [[1.0, 0.0, 0.0], [2.0, 0.0, 0.0]]);
+        let repeated = [row(1, 1.0, 1), row(2, 2.0, 1), row(1, 3.0, 1)].concat();
+        let e = cif(&format!("{head}{repeated}")).unwrap_err();
+        let want = "c.cif:16: _atom_site.id `1` is also the id of the row at line 14 (model 1)";
+        assert!(e.starts_with(want), "{e}");
+    }
+
     /// Hard case: records without an element column, whose element only the atom name's
     /// alignment gives. Taking the name's first letter first made iron fluorine, chlorine and
     /// calcium carbon, sodium nitrogen and mercury hydrogen.
@@ -1577,6 +1628,16 @@ mod tests {
             (
                 good.replacen(" 0.5 0.0\n", " 0.5\n", 1),
                 "c.cif:14: the _atom_site loop ends inside a row",
+            ),
+            // Hard case: a repeated id. The id is the category's key, by which each record is
+            // taken once (see `parse`): the repeat's atom would have been dropped unsaid.
+            (
+                good.replacen("HETATM 2", "HETATM 1", 1),
+                "c.cif:14: _atom_site.id `1` is also the id of the row at line 13",
+            ),
+            (
+                good.replacen("HETATM 2", "HETATM 01", 1),
+                "c.cif:14: _atom_site.id `01` is also the id of the row at line 13",
             ),
             // A comment after a row's values, whose words pdbtbx would read as values.
             (
