@@ -235,8 +235,7 @@ fn scaling_refuses_a_study_over_max_memory_before_timing() {
     let dir = TempDir::new("scaling-max-memory");
     let out = dir.path("out");
     let scene = scenes_dir().join("million_spheres.toml");
-    let args = ["bench", "--scaling", s(&scene), "--out", s(&out)];
-    let o = wavetrace_within(120, &[&args[..], &["--max-memory", "100M"]].concat());
+    let o = scaling(&scene, &out, &["--max-memory", "100M"]);
     assert_refused(
         &o,
         &["1000000 spheres × 176 B", "--max-memory is 100.0 MiB"],
