@@ -51,9 +51,11 @@ pub const MAX_FUZZ_TRIANGLES: u64 = 100_000;
 /// encoding (at most about 1 B per pixel beyond the raw 3 B after filtering, rounded up to 1 B).
 pub const BYTES_PER_PIXEL: u64 = 24 + 8 + 3 + 1; // 36 bytes per pixel
 
-/// Bytes one render of `count` spheres needs at peak (see [`BYTES_PER_SPHERE`]).
-pub fn estimate_sphere_bytes(count: u64) -> u64 {
-    count.saturating_mul(BYTES_PER_SPHERE)
+/// Bytes one render of `count` spheres needs at peak (see [`BYTES_PER_SPHERE`]). In u128, so
+/// that the message for an absurd count states its real size (u64 saturated at 16 EiB: a count
+/// of 10¹⁹ was said to need "17179869184.0 GiB").
+pub fn estimate_sphere_bytes(count: u64) -> u128 {
+    u128::from(count) * u128::from(BYTES_PER_SPHERE)
 }
 
 /// A sphere list's text is read whole; the parser assumes at least this many bytes per sphere line
@@ -97,15 +99,14 @@ impl Estimate {
         }
     }
 
-    pub fn bytes(&self) -> u64 {
+    /// The sum, exact (each term is a u64 count times a small constant, so it cannot overflow).
+    pub fn bytes(&self) -> u128 {
+        let times = |n: u64, each: u64| u128::from(n) * u128::from(each);
         estimate_sphere_bytes(self.spheres)
-            .saturating_add(self.list_bytes)
-            .saturating_add(
-                self.scene_text_bytes
-                    .saturating_mul(TOML_PARSE_BYTES_PER_BYTE),
-            )
-            .saturating_add(self.triangles.saturating_mul(BYTES_PER_TRIANGLE))
-            .saturating_add(self.pixels.saturating_mul(BYTES_PER_PIXEL))
+            + u128::from(self.list_bytes)
+            + times(self.scene_text_bytes, TOML_PARSE_BYTES_PER_BYTE)
+            + times(self.triangles, BYTES_PER_TRIANGLE)
+            + times(self.pixels, BYTES_PER_PIXEL)
     }
 
     /// The terms of [`Estimate::bytes`] that are not zero, so a message describes only what the
@@ -141,8 +142,9 @@ impl Estimate {
 }
 
 /// Binary units, as `--max-memory` reads them.
-pub fn format_bytes(b: u64) -> String {
+pub fn format_bytes(b: impl Into<u128>) -> String {
     const KIB: f64 = 1024.0;
+    let b: u128 = b.into();
     let f = b as f64;
     if f >= KIB * KIB * KIB {
         format!("{:.1} GiB", f / (KIB * KIB * KIB))
@@ -244,7 +246,7 @@ fn address_space_limit() -> Option<u64> {
 pub fn check_memory(what: &str, estimate: &Estimate, max_memory: Option<u64>) -> Result<()> {
     let need = estimate.bytes();
     if let Some((limit, which)) = budget(max_memory)
-        && need > limit
+        && need > u128::from(limit)
     {
         // When the text alone is too big to parse, say where large data belongs.
         let hint = if estimate
@@ -292,7 +294,7 @@ fn parse_mem_available(meminfo: &str) -> Option<u64> {
     value.checked_mul(scale)
 }
 
-fn gigabytes(bytes: u64) -> String {
+fn gigabytes(bytes: u128) -> String {
     format!("{:.1} GB", bytes as f64 / 1e9)
 }
 
@@ -307,12 +309,12 @@ pub fn check_sphere_budget(count: u64, existing: usize) -> std::result::Result<(
     };
     let need = estimate_sphere_bytes(total);
     if let Some(avail) = available_memory_bytes()
-        && need > avail
+        && need > u128::from(avail)
     {
         return Err(format!(
             "count {count} would need about {}{with}, but only {} is available",
             gigabytes(need),
-            gigabytes(avail)
+            gigabytes(avail.into())
         ));
     }
     if total > prim_id::MAX_INDEX as u64 {
@@ -369,6 +371,27 @@ mod tests {
         assert!(msg.contains("would need about 1.7 GiB"), "{msg}");
         assert!(msg.contains("--max-memory is 512.0 MiB"), "{msg}");
         assert!(msg.contains("10000000 spheres × 176 B"), "{msg}");
+    }
+
+    /// Hard case: a count whose bytes overflow u64. Saturated, 10¹⁹ spheres were said to need
+    /// 16 EiB ("17179869184.0 GiB") instead of 1.76 × 10²¹ B.
+    #[test]
+    fn an_absurd_count_is_refused_with_its_real_size() {
+        let e = Estimate {
+            spheres: 10_000_000_000_000_000_000,
+            pixels: 64 * 64,
+            ..Estimate::default()
+        };
+        assert_eq!(e.bytes(), 1_760_000_000_000_000_000_000 + 64 * 64 * 36);
+        let msg = check_memory("s.toml", &e, Some(1 << 30))
+            .unwrap_err()
+            .to_string();
+        assert!(
+            msg.contains("would need about 1639127731323.2 GiB"),
+            "{msg}"
+        );
+        let err = check_sphere_budget(10_000_000_000_000_000_000, 0).unwrap_err();
+        assert!(err.contains("would need about 1760000000000.0 GB"), "{err}");
     }
 
     #[test]

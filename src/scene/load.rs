@@ -240,7 +240,10 @@ materials = [0]
         );
         assert_eq!(e.spheres, 1 + 1000 + 24);
         assert_eq!(e.pixels, 5000);
-        assert_eq!(e.bytes(), 1025 * BYTES_PER_SPHERE + 5000 * BYTES_PER_PIXEL);
+        assert_eq!(
+            e.bytes(),
+            u128::from(1025 * BYTES_PER_SPHERE + 5000 * BYTES_PER_PIXEL)
+        );
     }
 
     #[test]
@@ -250,7 +253,7 @@ materials = [0]
         assert_eq!(e.triangles, 20 * 64);
         assert_eq!(
             e.bytes(),
-            1280 * BYTES_PER_TRIANGLE + 5000 * BYTES_PER_PIXEL
+            u128::from(1280 * BYTES_PER_TRIANGLE + 5000 * BYTES_PER_PIXEL)
         );
         assert_eq!(
             mesh("kind = \"torus\"\nsegments = 10\nrings = 5").triangles,

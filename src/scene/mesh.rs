@@ -202,7 +202,7 @@ pub fn load_obj(path: &Path) -> Result<MeshData, String> {
 
 /// Parses OBJ text (what `load_obj` reads); `name` is used in messages. Fuzzed by `fuzz/obj`.
 pub fn parse_obj(bytes: &[u8], name: &str) -> Result<MeshData, String> {
-    check_face_lines(bytes, name)?;
+    check_lines(bytes, name)?;
     let options = tobj::LoadOptions {
         triangulate: true,
         single_index: true,
@@ -265,22 +265,45 @@ pub fn parse_obj(bytes: &[u8], name: &str) -> Result<MeshData, String> {
     Ok(out)
 }
 
-/// Refuses a face line (`f ...`) with fewer than three vertices, naming its line: `tobj` turns
-/// `f 1 2` into a triangle with a repeated vertex, which renders as nothing.
-fn check_face_lines(bytes: &[u8], name: &str) -> Result<(), String> {
+/// Refuses, naming its line, what `tobj` would read without complaint but the tracer cannot
+/// draw: a face line (`f ...`) with fewer than three vertices (`tobj` turns `f 1 2` into a
+/// triangle with a repeated vertex, which renders as nothing), and a vertex or normal (`v`, `vn`)
+/// coordinate that is not a finite f32 (`nan`, `inf`, or `1e39`, which `tobj` reads as inf).
+fn check_lines(bytes: &[u8], name: &str) -> Result<(), String> {
     for (k, line) in bytes.split(|&b| b == b'\n').enumerate() {
         let mut words = line
             .split(|b| b.is_ascii_whitespace())
-            .filter(|w| !w.is_empty());
-        if words.next() != Some(b"f".as_slice()) {
-            continue;
-        }
-        let vertices = words.take_while(|w| w[0] != b'#').count();
-        if vertices < 3 {
-            return Err(format!(
-                "OBJ file {name}:{}: a face needs at least 3 vertices, found {vertices}",
-                k + 1
-            ));
+            .filter(|w| !w.is_empty())
+            .take_while(|w| w[0] != b'#');
+        let keyword = words.next();
+        if keyword == Some(b"f".as_slice()) {
+            let vertices = words.count();
+            if vertices < 3 {
+                return Err(format!(
+                    "OBJ file {name}:{}: a face needs at least 3 vertices, found {vertices}",
+                    k + 1
+                ));
+            }
+        } else if keyword == Some(b"v".as_slice()) || keyword == Some(b"vn".as_slice()) {
+            // A word that is not a number at all is `tobj`'s to refuse.
+            let what = if keyword == Some(b"v".as_slice()) {
+                "vertex"
+            } else {
+                "normal"
+            };
+            for w in words.take(3) {
+                let x = std::str::from_utf8(w)
+                    .ok()
+                    .and_then(|t| t.parse::<f64>().ok());
+                if x.is_some_and(|x| !(x as f32).is_finite()) {
+                    return Err(format!(
+                        "OBJ file {name}:{}: a {what} coordinate is not a finite number within \
+                         f32 range: `{}`",
+                        k + 1,
+                        String::from_utf8_lossy(w)
+                    ));
+                }
+            }
         }
     }
     Ok(())

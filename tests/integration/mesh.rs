@@ -431,13 +431,31 @@ fn obj_face_index_out_of_range_is_an_error() {
     );
 }
 
+/// A vertex or normal that is not a finite f32 is refused with the OBJ file and its line (the
+/// message had named neither: `meshes[0]: vertex 1 is not finite`). `1e39` is finite as text
+/// but `tobj` reads it as an f32, inf.
 #[test]
-fn obj_nan_vertex_is_an_error() {
-    expect_obj_error(
-        "nan",
-        Some("v 0 0 0\nv nan 0 0\nv 0 1 0\nf 1 2 3\n"),
-        &["vertex 1 is not finite"],
-    );
+fn obj_non_finite_vertex_or_normal_is_an_error_naming_its_line() {
+    for (obj, want) in [
+        (
+            "v 0 0 0\nv nan 0 0\nv 0 1 0\nf 1 2 3\n",
+            "m.obj:2: a vertex coordinate is not a finite number within f32 range: `nan`",
+        ),
+        (
+            "v 0 0 0\nv 1 0 0\nv 0 inf 0\nf 1 2 3\n",
+            "m.obj:3: a vertex coordinate is not a finite number within f32 range: `inf`",
+        ),
+        (
+            "v 0 0 0\nv 1 0 0\nv 0 1 -1e39 # far\nf 1 2 3\n",
+            "m.obj:3: a vertex coordinate is not a finite number within f32 range: `-1e39`",
+        ),
+        (
+            "v 0 0 0\nv 1 0 0\nv 0 1 0\nvn 0 0 NaN\nf 1//1 2//1 3//1\n",
+            "m.obj:4: a normal coordinate is not a finite number within f32 range: `NaN`",
+        ),
+    ] {
+        expect_obj_error("nan", Some(obj), &[want]);
+    }
 }
 
 #[test]
