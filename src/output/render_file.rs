@@ -36,7 +36,7 @@ pub fn run(a: &RenderArgs) -> Result<()> {
     crate::output::image::check_writable(&a.out)?;
     crate::output::interrupt::install(Some(&a.out), a.quiet);
     let start = Instant::now();
-    let scene = a.overrides.load_writing(&a.scene, Some(&a.out))?;
+    let scene = a.overrides.load_writing(&a.scene, &[a.out.as_path()])?;
     let load_time = start.elapsed();
     if !a.quiet {
         crate::scene::light_check::print_warnings(&scene);

@@ -405,18 +405,18 @@ impl SceneOverrides {
     /// Loads the scene at `path` through the one loading path (which checks the memory budget
     /// for the overridden image size), then applies the overrides.
     pub fn load(&self, path: &Path) -> Result<Scene> {
-        self.load_writing(path, None)
+        self.load_writing(path, &[])
     }
 
-    /// As [`SceneOverrides::load`], for a command that will write `output`: refused when it is
-    /// the scene or a file the scene reads.
-    pub fn load_writing(&self, path: &Path, output: Option<&Path>) -> Result<Scene> {
+    /// As [`SceneOverrides::load`], for a command that will write `outputs`: refused when one
+    /// is the scene or a file the scene reads.
+    pub fn load_writing(&self, path: &Path, outputs: &[&Path]) -> Result<Scene> {
         self.check_size()?;
         let opts = LoadOptions {
             max_memory: self.max_memory,
             width: self.width,
             height: self.height,
-            output,
+            outputs,
         };
         let mut scene = crate::scene::load::load_with(path, &opts)?;
         self.apply(&mut scene)?;

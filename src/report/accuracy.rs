@@ -707,9 +707,12 @@ pub fn run(a: &AccuracyArgs) -> Result<()> {
             render::stats::MAX_WAVES - 1
         )));
     }
-    // Bad scenes, flags or an unwritable --out fail before any rendering.
+    // Bad scenes, flags, an unwritable --out or one whose files would overwrite a scene's
+    // input fail before any rendering.
+    let files = ["accuracy.md", "accuracy.csv", "accuracy.png"].map(|f| a.out.join(f));
+    let outputs = files.each_ref().map(PathBuf::as_path);
     for path in &a.scenes {
-        overrides(a).load(path)?;
+        overrides(a).load_writing(path, &outputs)?;
     }
     crate::report::prepare_out_dir(&a.out)?;
     let machine = crate::report::machine_name();
@@ -723,10 +726,11 @@ pub fn run(a: &AccuracyArgs) -> Result<()> {
     })?;
     let md = markdown(&reports, &machine, threads);
     let png = crate::report::plot::png(&plot(&reports, &machine, threads))?;
+    let [md_file, csv_file, png_file] = files;
     crate::output::image::write_all_atomic(&[
-        (a.out.join("accuracy.md"), md.as_bytes()),
-        (a.out.join("accuracy.csv"), csv(&reports).as_bytes()),
-        (a.out.join("accuracy.png"), &png),
+        (md_file, md.as_bytes()),
+        (csv_file, csv(&reports).as_bytes()),
+        (png_file, &png),
     ])?;
     print!("{md}");
     println!(

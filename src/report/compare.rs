@@ -46,7 +46,9 @@ pub fn run(a: &CompareArgs) -> Result<()> {
     {
         return Err(Error::input(format!("--max-error {m}: must be >= 0")));
     }
-    let scene = a.overrides.load_writing(&a.scene, a.out.as_deref())?;
+    let scene = a
+        .overrides
+        .load_writing(&a.scene, a.out.as_deref().as_slice())?;
     let accel = a.overrides.accel(scene);
     let reference_mode = match a.against {
         Against::Reference => Mode::Reference,

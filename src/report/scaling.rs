@@ -96,8 +96,11 @@ impl FieldSource {
     /// Reads `path` as `scene::load::load_with` does (`load::read_scene_text`: a non-regular
     /// file is refused, and one whose parse cannot fit the budget is refused before it is read);
     /// then checks its syntax and types, and finds its first generator.
-    pub fn read(path: &Path, max_memory: Option<u64>) -> Result<FieldSource> {
+    /// `outputs`: the files the study will write, refused when one is the scene or a file it
+    /// reads, as `load_with` refuses them.
+    pub fn read(path: &Path, max_memory: Option<u64>, outputs: &[&Path]) -> Result<FieldSource> {
         let name = path.display().to_string();
+        crate::scene::load::refuse_overwriting_scene(outputs, path)?;
         let text = crate::scene::load::read_scene_text(path, max_memory)?;
         // The first generator's kind before the rest: a grid with a field's keys is refused for
         // being a grid. Then syntax and types, located in the user's text.
@@ -116,7 +119,9 @@ impl FieldSource {
                 "{name}:{line}:{col}: {needs}; {name}'s first generator is a {kind}"
             )));
         }
-        crate::scene::file::parse(&text, &name)?;
+        let parsed = crate::scene::file::parse(&text, &name)?;
+        let base = path.parent().unwrap_or(Path::new(""));
+        crate::scene::load::refuse_overwriting_inputs(outputs, &parsed, base)?;
         let head = head.map_err(|e| Error::input(format!("{name}: {}", e.message())))?;
         let Some(first) = head.generators.into_iter().next() else {
             return Err(Error::input(format!(
@@ -133,7 +138,7 @@ impl FieldSource {
             .span();
         Ok(FieldSource {
             inline: text[span.start..].starts_with('{'),
-            base: path.parent().unwrap_or(Path::new("")).to_path_buf(),
+            base: base.to_path_buf(),
             count,
             center: g.center.map(|c| c.span()),
             spacing: g.spacing.unwrap_or(1.0),
@@ -409,7 +414,9 @@ pub fn run(a: &BenchArgs) -> Result<()> {
     // Fail on a bad scene, a bad override, a study larger than the budget or an unwritable
     // --out before any timing. The probe is the user's scene with only the count changed, so
     // its errors name the user's lines.
-    let source = FieldSource::read(&path, a.overrides.max_memory)?;
+    let files = ["scaling.md", "scaling.csv", "scaling.png"].map(|f| a.out.join(f));
+    let outputs = files.each_ref().map(PathBuf::as_path);
+    let source = FieldSource::read(&path, a.overrides.max_memory, &outputs)?;
     let probe = source.scene(COUNTS[0], &a.overrides, false)?;
     let largest = *COUNTS.last().expect("counts");
     let (w, h) = (probe.camera.width, probe.camera.height);
@@ -440,10 +447,11 @@ pub fn run(a: &BenchArgs) -> Result<()> {
     };
     let md = markdown(&report);
     let png = crate::report::plot::png(&plot(&report))?;
+    let [md_file, csv_file, png_file] = files;
     crate::output::image::write_all_atomic(&[
-        (a.out.join("scaling.md"), md.as_bytes()),
-        (a.out.join("scaling.csv"), csv(&report).as_bytes()),
-        (a.out.join("scaling.png"), &png),
+        (md_file, md.as_bytes()),
+        (csv_file, csv(&report).as_bytes()),
+        (png_file, &png),
     ])?;
     if a.json {
         println!(
@@ -470,7 +478,7 @@ mod tests {
     }
 
     fn resized(path: &Path, n: u64) -> Scene {
-        let source = FieldSource::read(path, None).unwrap();
+        let source = FieldSource::read(path, None, &[]).unwrap();
         source.scene(n, &SceneOverrides::default(), true).unwrap()
     }
 
@@ -535,7 +543,7 @@ intensity = 2500.0
     #[test]
     fn the_count_is_replaced_where_it_stands_and_no_line_moves() {
         let path = write("lines", FIELD);
-        let source = FieldSource::read(&path, None).unwrap();
+        let source = FieldSource::read(&path, None, &[]).unwrap();
         let text = source.text_with(1000, None);
         let (a, b): (Vec<&str>, Vec<&str>) = (FIELD.lines().collect(), text.lines().collect());
         assert_eq!(a.len(), b.len());
@@ -594,7 +602,7 @@ intensity = 2500.0
     #[test]
     fn fit_is_honoured_as_render_honours_it() {
         let path = write("fit", FIELD);
-        let source = FieldSource::read(&path, None).unwrap();
+        let source = FieldSource::read(&path, None, &[]).unwrap();
         let plain = source
             .scene(1_000, &SceneOverrides::default(), true)
             .unwrap();

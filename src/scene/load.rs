@@ -16,9 +16,9 @@ pub struct LoadOptions<'a> {
     /// The image size the scene will be rendered at, where it overrides the file's camera.
     pub width: Option<u32>,
     pub height: Option<u32>,
-    /// The file the command will write: refused when it is the scene file or a file the scene
+    /// The files the command will write: refused when one is the scene file or a file the scene
     /// reads, which the write would destroy.
-    pub output: Option<&'a Path>,
+    pub outputs: &'a [&'a Path],
 }
 
 /// Loads the scene at `path` with no overrides; sphere-list and OBJ paths resolve against its
@@ -31,22 +31,12 @@ pub fn load(path: &Path) -> Result<Scene> {
 /// size, then by the estimate of its parsed shapes, then (after building) by its exact counts.
 pub fn load_with(path: &Path, opts: &LoadOptions) -> Result<Scene> {
     let name = path.display().to_string();
-    if let Some(out) = opts.output {
-        refuse_same_file(out, path, "the scene file")?;
-    }
+    refuse_overwriting_scene(opts.outputs, path)?;
     let text = read_scene_text(path, opts.max_memory)?;
     // `parent` of a bare file name is the empty path, which joins to the bare list name.
     let base_dir = path.parent().unwrap_or(Path::new(""));
     let parsed = file::parse(&text, &name)?;
-    if let Some(out) = opts.output {
-        let (lists, objs) = parsed.input_paths();
-        for p in lists {
-            refuse_same_file(out, &base_dir.join(p), "a sphere list the scene reads")?;
-        }
-        for p in objs {
-            refuse_same_file(out, &base_dir.join(p), "an OBJ mesh the scene reads")?;
-        }
-    }
+    refuse_overwriting_inputs(opts.outputs, &parsed, base_dir)?;
 
     check_parsed(
         &name,
@@ -110,6 +100,29 @@ pub fn check_parsed(
 
 /// Refuses `output` when it names the same file as `input` (device and inode, so links and other
 /// spellings of the path are caught): writing it would destroy the input. `what` names the input.
+/// Refuses an output that is the scene file itself (checked before the scene is read).
+pub(crate) fn refuse_overwriting_scene(outputs: &[&Path], scene: &Path) -> Result<()> {
+    for out in outputs {
+        refuse_same_file(out, scene, "the scene file")?;
+    }
+    Ok(())
+}
+
+/// Refuses an output that is a file the parsed scene reads: a sphere list, an OBJ mesh or a
+/// particle file (`base_dir`: the scene file's directory, which their paths are relative to).
+pub(crate) fn refuse_overwriting_inputs(
+    outputs: &[&Path],
+    parsed: &file::Parsed,
+    base_dir: &Path,
+) -> Result<()> {
+    for out in outputs {
+        for (p, what) in parsed.read_paths() {
+            refuse_same_file(out, &base_dir.join(p), what)?;
+        }
+    }
+    Ok(())
+}
+
 fn refuse_same_file(output: &Path, input: &Path, what: &str) -> Result<()> {
     let (Ok(o), Ok(i)) = (std::fs::metadata(output), std::fs::metadata(input)) else {
         return Ok(()); // a missing output or input cannot be the same file

@@ -451,6 +451,75 @@ fn output_that_is_an_input_file_is_refused_and_the_input_kept() {
     assert!(o.status.success(), "{}", stderr(&o));
 }
 
+/// The report commands write fixed names into `--out` (`accuracy.md`, `.csv`, `.png`;
+/// `scaling.*`), which a scene or its sphere list may bear: `accuracy` replaced a sphere list
+/// named `accuracy.csv` with its report, and the scene no longer loaded. They are refused as
+/// `render -o` is, before any rendering, and the inputs are left as they were.
+#[test]
+fn report_outputs_that_are_input_files_are_refused_and_the_inputs_kept() {
+    let dir = TempDir::new("report-out-is-input");
+    let list = dir.0.join("accuracy.csv");
+    std::fs::write(&list, "1 0.5 1 0.25 0\n").unwrap();
+    let scene = dir.0.join("s.toml");
+    let text = tiny_scene("", "[[sphere_lists]]\npath = \"accuracy.csv\"\n");
+    std::fs::write(&scene, &text).unwrap();
+    let accuracy = |scene: &Path| {
+        bin()
+            .args([
+                "accuracy",
+                scene.to_str().unwrap(),
+                "--frames",
+                "1",
+                "--out",
+            ])
+            .arg(&dir.0)
+            .output()
+            .unwrap()
+    };
+    let o = accuracy(&scene);
+    let e = stderr(&o);
+    assert_eq!(o.status.code(), Some(2), "{e}");
+    assert!(
+        e.contains("the output is a sphere list the scene reads"),
+        "{e}"
+    );
+    assert_eq!(std::fs::read(&list).unwrap(), b"1 0.5 1 0.25 0\n");
+    // The scene file itself, named as one of the report's files.
+    let md = dir.0.join("accuracy.md");
+    std::fs::write(&md, tiny_scene("", "")).unwrap();
+    let o = accuracy(&md);
+    let e = stderr(&o);
+    assert_eq!(o.status.code(), Some(2), "{e}");
+    assert!(e.contains("the output is the scene file"), "{e}");
+    assert_eq!(std::fs::read_to_string(&md).unwrap(), tiny_scene("", ""));
+    // bench --scaling, with a field scene named as its markdown report.
+    let field = std::fs::read_to_string(scenes_dir().join("dense_field_100k.toml")).unwrap();
+    let study = dir.0.join("scaling.md");
+    std::fs::write(&study, &field).unwrap();
+    let o = bin()
+        .args(["bench", "--scaling", study.to_str().unwrap(), "--out"])
+        .arg(&dir.0)
+        .output()
+        .unwrap();
+    let e = stderr(&o);
+    assert_eq!(o.status.code(), Some(2), "{e}");
+    assert!(e.contains("the output is the scene file"), "{e}");
+    assert_eq!(std::fs::read_to_string(&study).unwrap(), field);
+    // Control: another --out directory runs.
+    let o = bin()
+        .args([
+            "accuracy",
+            scene.to_str().unwrap(),
+            "--frames",
+            "1",
+            "--out",
+        ])
+        .arg(dir.0.join("elsewhere"))
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", stderr(&o));
+}
+
 /// Item 4: the temporary name added about 11 bytes, so a valid 250-byte output name failed with
 /// "File name too long".
 #[test]

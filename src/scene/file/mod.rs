@@ -105,6 +105,23 @@ impl Parsed<'_> {
         )
     }
 
+    /// Every file the scene reads besides itself, as written, with what it is: sphere lists, OBJ
+    /// meshes and particle files (for the refusal of an output that would overwrite one).
+    pub fn read_paths(&self) -> Vec<(&Path, &'static str)> {
+        let (lists, objs) = self.input_paths();
+        let particles = self
+            .def
+            .particles
+            .iter()
+            .map(|p| p.get_ref().path.as_path());
+        (lists
+            .into_iter()
+            .map(|p| (p, "a sphere list the scene reads")))
+        .chain(objs.into_iter().map(|p| (p, "an OBJ mesh the scene reads")))
+        .chain(particles.map(|p| (p, "a particle file the scene reads")))
+        .collect()
+    }
+
     /// Atoms of the `[[particles]]` files and the bytes held while reading the largest one (its
     /// text and `pdbtbx`'s structure), estimated from the files' sizes (`particles::estimate`).
     fn planned_particles(&self, base_dir: &Path) -> (u64, u64) {
