@@ -11,6 +11,31 @@
 //! - `view`: the interactive viewer (window, camera controls, overlay) and `bench --orbit`;
 //! - `cli`: arguments and dispatch.
 
+/// `println!` through `output::console::stdout`, which does not panic on a stream that cannot
+/// be written. The crate prints only through these three, never `println!` or `eprintln!`.
+macro_rules! outln {
+    () => {
+        $crate::output::console::stdout(format_args!("\n"))
+    };
+    ($($arg:tt)*) => {
+        $crate::output::console::stdout(format_args!("{}\n", format_args!($($arg)*)))
+    };
+}
+
+/// `print!` through `output::console::stdout`.
+macro_rules! out {
+    ($($arg:tt)*) => {
+        $crate::output::console::stdout(format_args!($($arg)*))
+    };
+}
+
+/// `eprintln!` through `output::console::stderr`.
+macro_rules! errln {
+    ($($arg:tt)*) => {
+        $crate::output::console::stderr(format_args!("{}\n", format_args!($($arg)*)))
+    };
+}
+
 pub mod scene;
 
 pub mod real;

@@ -49,7 +49,7 @@ fn on_interrupt() {
     } else {
         ""
     };
-    eprintln!("{fresh_line}error: interrupted{what}");
+    errln!("{fresh_line}error: interrupted{what}");
     // Exit with the lock held, so no write can start.
     std::process::exit(EXIT_INTERRUPTED);
 }

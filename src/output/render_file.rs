@@ -44,7 +44,7 @@ pub fn run(a: &RenderArgs) -> Result<()> {
     let (w, h) = (scene.camera.width, scene.camera.height);
     let say = |s: String| {
         if !a.quiet {
-            println!("{s}");
+            outln!("{s}");
         }
     };
     say(format!(
@@ -64,7 +64,7 @@ pub fn run(a: &RenderArgs) -> Result<()> {
     if !a.quiet
         && let Some(w) = accel.overlap_warning(a.overrides.build_params())
     {
-        eprintln!("warning: {w}");
+        errln!("warning: {w}");
     }
     let bar = progress_bar(h, a.quiet);
     let start = Instant::now();

@@ -428,7 +428,7 @@ fn measure_scene(path: &Path, a: &AccuracyArgs) -> Result<SceneReport> {
     }
     drop(truth_fb);
     drop(truth_ids);
-    eprintln!(
+    errln!(
         "{name}: images compared; timing {} settings",
         list.len() + 1
     );
@@ -436,9 +436,12 @@ fn measure_scene(path: &Path, a: &AccuracyArgs) -> Result<SceneReport> {
     for (r, m) in rows.iter_mut().zip(medians) {
         r.frame_ms = m;
         r.mrays_per_s = r.rays as f64 / m / 1e3;
-        eprintln!(
+        errln!(
             "{name}: {:<44} {:8.2} ms {:8.2} Mrays/s  mean abs {:.3e}",
-            r.setting, r.frame_ms, r.mrays_per_s, r.mean_abs
+            r.setting,
+            r.frame_ms,
+            r.mrays_per_s,
+            r.mean_abs
         );
     }
     let candidates: Vec<usize> = (0..rows.len())
@@ -732,8 +735,8 @@ pub fn run(a: &AccuracyArgs) -> Result<()> {
         (csv_file, csv(&reports).as_bytes()),
         (png_file, &png),
     ])?;
-    print!("{md}");
-    println!(
+    out!("{md}");
+    outln!(
         "wrote {}/accuracy.md, accuracy.csv, accuracy.png",
         a.out.display()
     );

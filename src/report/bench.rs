@@ -273,11 +273,17 @@ fn report(name: &str, scene: Scene, a: &BenchArgs) -> BenchReport {
 }
 
 fn print_report(r: &BenchReport) {
-    println!(
+    outln!(
         "scene: {} ({} spheres) at {}x{}, depth {}, mode {}, {} threads",
-        r.scene, r.spheres, r.width, r.height, r.max_depth, r.mode, r.threads
+        r.scene,
+        r.spheres,
+        r.width,
+        r.height,
+        r.max_depth,
+        r.mode,
+        r.threads
     );
-    println!(
+    outln!(
         "BVH build: median {:.1} ms over {} builds ({} nodes, depth {}, SAH cost {}; {} wide nodes)",
         r.build_ms_median,
         r.build_ms_all.len(),
@@ -293,19 +299,19 @@ fn print_report(r: &BenchReport) {
         r.grid_rest,
         r.grid_build_ms,
     ) {
-        (Some(d), Some(e), Some(eff), Some(rest), Some(ms)) => println!(
+        (Some(d), Some(e), Some(eff), Some(rest), Some(ms)) => outln!(
             "sphere grid: {}x{}x{} cells, {e:.2} entries per sphere, efficiency {eff:.2}, {rest} spheres beside it, built in {ms:.1} ms (the packet queries walk it{})",
             d[0],
             d[1],
             d[2],
             crate::report::info::prefetch_note(r.grid_prefetch == Some(true))
         ),
-        _ => println!(
+        _ => outln!(
             "sphere grid: none (the packet queries walk the BVH){}",
             crate::report::info::declined_note(r.grid_declined.as_deref())
         ),
     }
-    println!(
+    outln!(
         "frame: median {:.2} ms, min {:.2} ms, max {:.2} ms over {} frames ({:.1} fps)",
         r.frame_ms_median,
         r.frame_ms_min,
@@ -314,15 +320,16 @@ fn print_report(r: &BenchReport) {
         1e3 / r.frame_ms_median
     );
     if let Some(cpu) = r.cpu_ms_per_frame {
-        println!(
+        outln!(
             "CPU time: {cpu:.1} ms per frame over {} threads (wall x threads = {:.1} ms; more means the machine was shared)",
             r.threads,
             r.frame_ms_median * r.threads as f64
         );
     }
-    println!(
+    outln!(
         "rays: {} per frame, {:.1} Mrays/s in total",
-        r.rays_total, r.mrays_per_s_total
+        r.rays_total,
+        r.mrays_per_s_total
     );
     for c in &r.classes {
         let mut line = format!("{:>9}: {:>9} rays", c.class, c.rays);
@@ -340,21 +347,25 @@ fn print_report(r: &BenchReport) {
         if let Some(o) = c.occupancy {
             line += &format!(", {:>8} packets, occupancy {:5.1}%", c.packets, 100.0 * o);
         }
-        println!("{line}");
+        outln!("{line}");
     }
-    println!(
+    outln!(
         "nodes visited: {:.2} per closest-hit ray ({:.2} of them leaves), {:.2} per shadow ray (packet mode: node visits of a packet divided by its active lanes)",
-        r.nodes_per_closest_ray, r.leaves_per_closest_ray, r.nodes_per_shadow_ray
+        r.nodes_per_closest_ray,
+        r.leaves_per_closest_ray,
+        r.nodes_per_shadow_ray
     );
     if r.cells_per_closest_ray > 0.0 || r.cells_per_shadow_ray > 0.0 {
-        println!(
+        outln!(
             "grid cells visited: {:.2} per closest-hit ray, {:.2} per shadow ray (packet steps divided by active lanes; packets outside the grid's safe radius walk the BVH)",
-            r.cells_per_closest_ray, r.cells_per_shadow_ray
+            r.cells_per_closest_ray,
+            r.cells_per_shadow_ray
         );
     }
-    println!(
+    outln!(
         "memory: {} bytes scene + BVH (+ grid), {:.1} bytes per sphere",
-        r.memory_bytes, r.bytes_per_sphere
+        r.memory_bytes,
+        r.bytes_per_sphere
     );
 }
 

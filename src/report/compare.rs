@@ -58,36 +58,38 @@ pub fn run(a: &CompareArgs) -> Result<()> {
     let (rfb, rstats, rtime) = timed_render(&accel, reference_mode);
     let err = crate::output::metrics::compare(&pfb, &rfb);
     let mismatches = render::primary_mismatches(&accel, reference_mode);
-    println!(
+    outln!(
         "scene: {} at {}x{}, {} threads",
         a.scene.display(),
         pfb.width,
         pfb.height,
         threads_in_use()
     );
-    println!(
+    outln!(
         "packet {:.1} ms, {} {:.1} ms: speedup {:.2}x",
         ms(ptime),
         reference_mode.name(),
         ms(rtime),
         rtime.as_secs_f64() / ptime.as_secs_f64()
     );
-    println!(
+    outln!(
         "linear RGB: max abs error {:.3e}, mean abs error {:.3e}, PSNR {:.2} dB",
-        err.max_abs, err.mean_abs, err.psnr
+        err.max_abs,
+        err.mean_abs,
+        err.psnr
     );
-    println!(
+    outln!(
         "8-bit sRGB: {} pixels differ ({:.4}%), {} by more than 1",
         err.pixels_8bit_differ,
         100.0 * err.share_8bit_differ(),
         err.pixels_8bit_off_by_more_than_1
     );
-    println!(
+    outln!(
         "primary hits: {} mismatches (hit/miss or primitive) of {}",
         mismatches,
         pfb.pixels.len()
     );
-    println!(
+    outln!(
         "rays: packet {} , {} {}{}",
         pstats.total_rays(),
         reference_mode.name(),
@@ -99,13 +101,13 @@ pub fn run(a: &CompareArgs) -> Result<()> {
         }
     );
     if err.non_finite > 0 {
-        println!("non-finite pixels in the packet image: {}", err.non_finite);
+        outln!("non-finite pixels in the packet image: {}", err.non_finite);
     }
     if let Some(out) = &a.out {
         let heat = crate::output::metrics::heatmap(&pfb, &rfb);
         let png = crate::output::image::encode_png(pfb.width, pfb.height, &heat)?;
         crate::output::interrupt::write_guarded(|| crate::output::image::write_atomic(out, &png))?;
-        println!(
+        outln!(
             "wrote heatmap {}: per-pixel max channel |difference|, log scale: black <= {:.0e}, blue, magenta, red, yellow, white >= {:.0e}",
             out.display(),
             crate::output::metrics::HEAT_MIN,

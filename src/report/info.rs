@@ -48,14 +48,14 @@ pub fn run(a: &InfoArgs) -> Result<()> {
     for &m in &scene.planes.material {
         by_kind[1][kind(m)] += 1;
     }
-    println!("scene: {}", a.scene.display());
-    println!(
+    outln!("scene: {}", a.scene.display());
+    outln!(
         "spheres: {} ({} diffuse, {} mirror)",
         scene.spheres.len(),
         by_kind[0][0],
         by_kind[0][1]
     );
-    println!(
+    outln!(
         "planes: {} ({} diffuse, {} mirror)",
         scene.planes.len(),
         by_kind[1][0],
@@ -68,7 +68,7 @@ pub fn run(a: &InfoArgs) -> Result<()> {
             .iter()
             .filter(|m| m.shading == crate::scene::Shading::Smooth)
             .count();
-        println!(
+        outln!(
             "meshes: {} ({smooth} smooth, {} flat), {} triangles, {} vertices",
             t.meshes.len(),
             t.meshes.len() - smooth,
@@ -76,15 +76,17 @@ pub fn run(a: &InfoArgs) -> Result<()> {
             t.vertex_count()
         );
     }
-    println!("materials: {}", scene.materials.len());
+    outln!("materials: {}", scene.materials.len());
     for (i, m) in scene.materials.iter().enumerate() {
-        println!("  [{i}] {:?} {:?}", m.kind, m.color);
+        outln!("  [{i}] {:?} {:?}", m.kind, m.color);
     }
-    println!("lights: {}", scene.lights.len());
+    outln!("lights: {}", scene.lights.len());
     for l in &scene.lights {
-        println!(
+        outln!(
             "  at {:?}, colour {:?}, intensity {}",
-            l.position, l.color, l.intensity
+            l.position,
+            l.color,
+            l.intensity
         );
     }
     let c = &scene.camera;
@@ -94,11 +96,15 @@ pub fn run(a: &InfoArgs) -> Result<()> {
             format!("orthographic, view height {view_height}")
         }
     };
-    println!(
+    outln!(
         "camera: at {:?} looking at {:?}, up {:?}, {view}, {}x{}",
-        c.position, c.look_at, c.up, c.width, c.height
+        c.position,
+        c.look_at,
+        c.up,
+        c.width,
+        c.height
     );
-    println!(
+    outln!(
         "render: {} samples per pixel, max depth {}, background {:?}, sphere formula {:?}, offset {:?}, math {:?}, weight cutoff {}",
         scene.settings.samples,
         scene.settings.max_depth,
@@ -112,10 +118,10 @@ pub fn run(a: &InfoArgs) -> Result<()> {
     let n = scene.spheres.len();
     let accel = a.overrides.accel(scene);
     if let Some(w) = accel.overlap_warning(a.overrides.build_params()) {
-        eprintln!("warning: {w}");
+        errln!("warning: {w}");
     }
     let bvh_bytes = accel.sphere_bvh.as_ref().map_or(0, |b| b.bytes());
-    println!(
+    outln!(
         "memory: scene {} bytes, BVH {} bytes ({} nodes, depth {}), total {} bytes{}",
         scene_bytes,
         bvh_bytes,
@@ -129,13 +135,13 @@ pub fn run(a: &InfoArgs) -> Result<()> {
         }
     );
     if let Some(b) = &accel.sphere_bvh {
-        println!(
+        outln!(
             "sphere BVH: SAH cost {:.2}",
             b.sah_cost(a.overrides.build_params())
         );
     }
     match &accel.sphere_grid {
-        Some(g) => println!(
+        Some(g) => outln!(
             "sphere grid: {}x{}x{} cells, {} entries, {:.1}% of the cells occupied, efficiency {:.2}, {} spheres beside it, {} bytes (the packet queries walk it{})",
             g.dims[0],
             g.dims[1],
@@ -147,21 +153,21 @@ pub fn run(a: &InfoArgs) -> Result<()> {
             g.bytes(),
             prefetch_note(g.prefetch)
         ),
-        None => println!(
+        None => outln!(
             "sphere grid: none (the packet queries walk the BVH){}",
             declined_note(accel.grid_declined.as_deref())
         ),
     }
     if let Some(b) = &accel.triangle_bvh {
         // Its bytes are in the total above (and so in the per-sphere figure of a mixed scene).
-        println!(
+        outln!(
             "triangle BVH: {} bytes ({} nodes, depth {})",
             b.bytes(),
             b.node_count(),
             b.depth
         );
     }
-    println!(
+    outln!(
         "time: load {:.1} ms, BVH build {:.1} ms, grid build {:.1} ms",
         ms(load_time),
         ms(accel.build_time),

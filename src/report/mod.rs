@@ -48,7 +48,7 @@ pub fn machine_name() -> String {
 /// Prints a report as pretty JSON (`--json`) or through its text printer.
 pub fn print_report<R: serde::Serialize>(json: bool, report: &R, text: impl FnOnce(&R)) {
     if json {
-        println!(
+        outln!(
             "{}",
             serde_json::to_string_pretty(report).expect("report serializes")
         );

@@ -429,9 +429,11 @@ pub fn run(a: &BenchArgs) -> Result<()> {
         let scene = source.scene(n, &a.overrides, true)?;
         for &t in &threads {
             let row = with_threads(Some(t), || Ok(measure(&scene, a)))?;
-            eprintln!(
+            errln!(
                 "N = {:>7}, {t} thread(s): build {:8.1} ms, frame {:8.1} ms",
-                row.spheres, row.build_ms_median, row.frame_ms_median
+                row.spheres,
+                row.build_ms_median,
+                row.frame_ms_median
             );
             rows.push(row);
         }
@@ -454,13 +456,13 @@ pub fn run(a: &BenchArgs) -> Result<()> {
         (png_file, &png),
     ])?;
     if a.json {
-        println!(
+        outln!(
             "{}",
             serde_json::to_string_pretty(&report).expect("report serializes")
         );
     } else {
-        print!("{md}");
-        println!(
+        out!("{md}");
+        outln!(
             "\nwrote {}/scaling.md, scaling.csv, scaling.png",
             a.out.display()
         );

@@ -83,7 +83,7 @@ pub fn light_warnings(scene: &Scene) -> Vec<String> {
 /// Prints the warnings to stderr (`info` and `render`).
 pub fn print_warnings(scene: &Scene) {
     for w in light_warnings(scene) {
-        eprintln!("warning: {w}");
+        errln!("warning: {w}");
     }
 }
 

@@ -275,7 +275,7 @@ pub fn load(path: &Path, max_memory: Option<u64>) -> Result<Atoms> {
     };
     let atoms = parse(&bytes, format, &name)?;
     if let Some(w) = atoms.unknown_elements_warning(&name) {
-        eprintln!("warning: {w}");
+        errln!("warning: {w}");
     }
     Ok(atoms)
 }

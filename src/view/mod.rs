@@ -121,14 +121,14 @@ pub fn run(a: &ViewArgs) -> Result<()> {
     let load_time = start.elapsed();
     let accel = a.overrides.accel(scene);
     if let Some(w) = accel.overlap_warning(a.overrides.build_params()) {
-        eprintln!("warning: {w}");
+        errln!("warning: {w}");
     }
     let name = a
         .scene
         .file_name()
         .map(|n| n.to_string_lossy().into_owned())
         .unwrap_or_default();
-    eprintln!(
+    errln!(
         "scene: {} ({} spheres), load {:.0} ms, BVH build {:.0} ms, {} threads",
         a.scene.display(),
         accel.scene.spheres.len(),
@@ -144,6 +144,6 @@ pub fn run(a: &ViewArgs) -> Result<()> {
         screenshot: a.screenshot.clone(),
     };
     let summary = window::run(accel, pool, opts)?;
-    println!("{}", summary.line());
+    outln!("{}", summary.line());
     Ok(())
 }

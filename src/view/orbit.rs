@@ -95,16 +95,27 @@ pub fn orbit(accel: &mut Accel, mode: Mode, n: usize, scene: &str) -> Result<Orb
 }
 
 pub fn print(r: &OrbitReport) {
-    println!(
+    outln!(
         "scene: {} ({} spheres) at {}x{}, max depth {}, mode {}, {} threads",
-        r.scene, r.spheres, r.width, r.height, r.max_depth, r.mode, r.threads
+        r.scene,
+        r.spheres,
+        r.width,
+        r.height,
+        r.max_depth,
+        r.mode,
+        r.threads
     );
-    println!(
+    outln!(
         "orbit: {} frames around the look-at point: median {:.1} ms ({:.1} fps), p95 {:.1} ms, max {:.1} ms, {:.1} Mrays/s",
-        r.frames, r.frame_ms_median, r.fps_median, r.frame_ms_p95, r.frame_ms_max, r.mrays_per_s
+        r.frames,
+        r.frame_ms_median,
+        r.fps_median,
+        r.frame_ms_p95,
+        r.frame_ms_max,
+        r.mrays_per_s
     );
     if let Some(c) = r.cpu_ms_per_frame {
-        println!("cpu time per frame: {c:.1} ms over all threads");
+        outln!("cpu time per frame: {c:.1} ms over all threads");
     }
 }
 

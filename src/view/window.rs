@@ -227,7 +227,7 @@ impl App {
             && let Some(path) = self.shot.take()
         {
             match frame.write_screenshot(&path) {
-                Ok(()) => eprintln!("wrote screenshot {}", path.display()),
+                Ok(()) => errln!("wrote screenshot {}", path.display()),
                 Err(e) => return self.fail(event_loop, e),
             }
             if done {
@@ -366,7 +366,7 @@ impl App {
             KeyCode::KeyC => {
                 let mut cam = self.ctl.camera();
                 (cam.width, cam.height) = self.size;
-                print!("{}", super::camera::camera_toml(&cam));
+                out!("{}", super::camera::camera_toml(&cam));
             }
             KeyCode::KeyM => self.knobs.toggle_mode(),
             KeyCode::KeyH => {

@@ -520,6 +520,42 @@ fn report_outputs_that_are_input_files_are_refused_and_the_inputs_kept() {
     assert!(o.status.success(), "{}", stderr(&o));
 }
 
+/// Hard case: a stdout or stderr that cannot be written (a log on a full disk; `/dev/full`
+/// here). `println!` panicked there, exit 101 with a backtrace; now the message says so and the
+/// exit code is 2, and with stderr gone too the exit code still tells.
+#[cfg(target_os = "linux")]
+#[test]
+fn an_unwritable_stdout_or_stderr_is_an_error_not_a_panic() {
+    let dir = TempDir::new("dev-full");
+    let scene = dir.0.join("s.toml");
+    std::fs::write(&scene, tiny_scene("", "")).unwrap();
+    let full = || {
+        std::fs::OpenOptions::new()
+            .write(true)
+            .open("/dev/full")
+            .unwrap()
+    };
+    for args in [
+        vec!["info", scene.to_str().unwrap()],
+        vec!["bench", scene.to_str().unwrap(), "--frames", "1", "--json"],
+    ] {
+        let o = bin().args(&args).stdout(full()).output().unwrap();
+        let e = stderr(&o);
+        assert_eq!(o.status.code(), Some(2), "{args:?}: {e}");
+        assert!(
+            e.contains("error: cannot write to stdout: No space left"),
+            "{e}"
+        );
+        assert!(!e.contains("panicked"), "{e}");
+    }
+    let o = bin()
+        .args(["info", "missing.toml"])
+        .stderr(full())
+        .output()
+        .unwrap();
+    assert_eq!(o.status.code(), Some(2));
+}
+
 /// Item 4: the temporary name added about 11 bytes, so a valid 250-byte output name failed with
 /// "File name too long".
 #[test]
