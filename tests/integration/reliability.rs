@@ -863,7 +863,7 @@ fn points_beyond_1e18_are_refused_from_every_source() {
             "",
             "[[planes]]\nnormal = [0, 1, 0]\noffset = 2e18\nmaterial = 0\n",
         ),
-        "offset = 2e18 puts the plane too far from the origin",
+        "offset = 2e18 with a normal of length 1 puts the plane 2e18 from the origin",
     );
     refused(
         &tiny_scene("", "").replace("center = [0, 0.5, 0]", "center = [0, 0.5, 2e18]"),

@@ -454,14 +454,6 @@ impl<'a> Builder<'a> {
             let (normal, d, material) = (|| {
                 let n = finite3("normal", p.normal)?;
                 let offset = finite("offset", p.offset)?;
-                if p.offset.abs() > check::MAX_COORDINATE {
-                    return Err(format!(
-                        "offset = {:e} puts the plane too far from the origin: keep it within \
-                         {:e}",
-                        p.offset,
-                        check::MAX_COORDINATE
-                    ));
-                }
                 let len = length([n[0] as f64, n[1] as f64, n[2] as f64]);
                 if len == 0.0 {
                     return Err("normal must not be zero-length".to_string());
@@ -469,6 +461,18 @@ impl<'a> Builder<'a> {
                 // P·N + D = 0 is unchanged when N and D are divided by the same |N|.
                 let unit = [n[0] as f64 / len, n[1] as f64 / len, n[2] as f64 / len];
                 let d = finite("offset / |normal|", offset as f64 / len)?;
+                // The plane's distance from the origin is |D| / |N|: held to the limit after the
+                // division, or a short normal (`[0, 1e-20, 0]`, offset 1) put it at 1e20.
+                if (d as f64).abs() > check::MAX_COORDINATE {
+                    return Err(format!(
+                        "offset = {} with a normal of length {} puts the plane {} from the \
+                         origin: keep it within {:e}",
+                        check::shown(p.offset),
+                        check::shown(len),
+                        check::shown((offset as f64 / len).abs()),
+                        check::MAX_COORDINATE
+                    ));
+                }
                 Ok((
                     [unit[0] as f32, unit[1] as f32, unit[2] as f32],
                     d,
@@ -1300,6 +1304,16 @@ material = "red"
         expect_err(
             &replace(n, "normal = [0.0, 1e-40, 0.0]"),
             &["planes[0]: offset / |normal|"],
+        );
+        // Hard case: a short normal. The limit is on the plane's distance, |D| / |N|: offset 3
+        // with |N| = 1e-20 is 3e20 from the origin (it had been checked before the division).
+        expect_err(
+            &replace(n, "normal = [0.0, 1e-20, 0.0]"),
+            &["planes[0]: offset = 3 with a normal of length 1e-20 puts the plane 3e20"],
+        );
+        expect_err(
+            &replace("offset = 3.0", "offset = 3e18"),
+            &["planes[0]: offset = 3e18 with a normal of length 2 puts the plane 1.5e18"],
         );
     }
 
