@@ -315,6 +315,10 @@ pub fn parse(bytes: &[u8], format: Format, name: &str) -> Result<Atoms> {
         Some(l) => Error::input(format!("{name}:{l}: {}", e.message)),
         None => Error::input(format!("{name}: {}", e.message)),
     };
+    // A UTF-8 byte-order mark, which some Windows editors write, is not part of the first line
+    // (as in scene files and sphere lists): before it was dropped, a PDB file's first record
+    // was skipped unsaid as an unknown record type, and an XYZ count read as `\u{feff}1`.
+    let bytes = bytes.strip_prefix("\u{feff}".as_bytes()).unwrap_or(bytes);
     check_line_ends(bytes).map_err(located)?;
     let atoms = match format {
         Format::Xyz => {
@@ -1426,6 +1430,26 @@ mod tests {
             xs(cif(&format!("{head}{rows}")).unwrap()),
             [1.0, 2.0, 3.0, 4.0]
         );
+    }
+
+    /// Hard case: a UTF-8 byte-order mark before the first line. The first PDB record was
+    /// skipped unsaid (its record name read as `\u{feff}ATOM`), and an XYZ file refused for a
+    /// count of `\u{feff}2`; mmCIF too takes the file as if the mark were not there.
+    #[test]
+    fn a_byte_order_mark_is_not_part_of_the_first_line() {
+        let bom = "\u{feff}";
+        let records =
+            atom(1, " CA ", [1.0, 0.0, 0.0], "C") + &atom(2, " N  ", [2.0, 0.0, 0.0], "N");
+        assert_eq!(pdb(&format!("{bom}{records}")).unwrap().symbols, ["C", "N"]);
+        assert_eq!(pdb(&format!("{bom}{records}")).unwrap().len(), 2);
+        assert_eq!(
+            xyz(&format!("{bom}2\nc\nO 0 0 0\nH 1 0 0\n"))
+                .unwrap()
+                .len(),
+            2
+        );
+        let rows = "HETATM 1 O O HOH A 1 0.0 0.0 0.0\nHETATM 2 H H1 HOH A 1 0.757 0.5 0.0\n";
+        assert_eq!(cif(&format!("{bom}{CIF_HEAD}{rows}")).unwrap().len(), 2);
     }
 
     /// Hard case: ids that restart in each model. The id is the atom's key within its model
