@@ -77,7 +77,8 @@ pub const MAX_FUZZ_SPHERES: u64 = 100_000;
 pub struct Estimate {
     /// Spheres: inline, generated, and (before loading) estimated from sphere-list sizes.
     pub spheres: u64,
-    /// Bytes of sphere-list text, held while it is parsed.
+    /// Bytes held while sphere lists and particle files are read: a list's text, a particle
+    /// file's text and what its parse holds (`particles::estimate`).
     pub list_bytes: u64,
     /// Bytes of the scene file itself, before it is parsed (each costs
     /// [`TOML_PARSE_BYTES_PER_BYTE`]); zero once the scene has been parsed.
@@ -124,7 +125,7 @@ impl Estimate {
         }
         if self.list_bytes > 0 {
             parts.push(format!(
-                "{} of sphere-list or particle-file text",
+                "{} to read sphere lists or particle files (their text and what parsing holds)",
                 format_bytes(self.list_bytes)
             ));
         }

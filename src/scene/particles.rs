@@ -42,26 +42,38 @@ pub const PDB_BYTES_PER_ATOM: u64 = 54;
 pub const CIF_BYTES_PER_ATOM: u64 = 40;
 pub const XYZ_BYTES_PER_ATOM: u64 = 8;
 
-/// Bytes `pdbtbx` holds per atom while it parses (its `Atom` with name strings, residue and chain
-/// structure, and the text): the cost of reading, before the atoms become 20-byte spheres.
-pub const PARSED_BYTES_PER_ATOM: u64 = 400;
+/// Bytes held per atom while a file of each format is parsed (for PDB and mmCIF, `pdbtbx`'s
+/// `Atom` with its name strings and the residue and chain structure around it; the text is
+/// counted apart): the cost of reading, before the atoms become spheres. `pdbtbx` builds a
+/// residue, and in mmCIF a chain, per distinct id, so the worst case is one atom each. Peak RSS
+/// of `wavetrace info` (2026-12-25, AMD EPYC): PDB, 300,000 `ATOM` records, ten atoms per
+/// residue, 145 MB (485 B an atom, text and spheres included); one atom per residue, 385 MB
+/// (1,284 B); mmCIF, 100,000 rows, one atom per residue 192 MB (1,922 B), one per chain
+/// 240 MB (2,400 B). (All were 400 B until then, and a CA-only trace under `ulimit -v` ended
+/// in an allocation failure, exit 134, instead of the budget's refusal.) XYZ is our own reader:
+/// a symbol index and a position per atom.
+pub const PDB_PARSED_BYTES_PER_ATOM: u64 = 1400;
+pub const CIF_PARSED_BYTES_PER_ATOM: u64 = 2600;
+pub const XYZ_PARSED_BYTES_PER_ATOM: u64 = 400;
 
 /// The most text a `.gz` file of `format` may inflate to, and why when it is the memory budget:
 /// the text whose atoms the loader's estimate would have refused had the gzip trailer told the
 /// truth (each [`Format::bytes_per_atom`] bytes of text may be an atom that costs
-/// [`PARSED_BYTES_PER_ATOM`] to read and [`BYTES_PER_SPHERE`] to render, beside the text itself),
+/// [`Format::parsed_bytes_per_atom`] to read and [`BYTES_PER_SPHERE`] to render, beside the text
+/// itself),
 /// and never more than [`MAX_INFLATED_BYTES`]. `max_memory` is `--max-memory`.
 pub fn inflate_limit(format: Format, max_memory: Option<u64>) -> (u64, Option<String>) {
     let per_atom = format.bytes_per_atom();
+    let parsed = format.parsed_bytes_per_atom();
     if let Some((limit, which)) = budget::budget(max_memory) {
-        let text = limit as u128 * per_atom as u128
-            / (per_atom + PARSED_BYTES_PER_ATOM + BYTES_PER_SPHERE) as u128;
+        let text =
+            limit as u128 * per_atom as u128 / (per_atom + parsed + BYTES_PER_SPHERE) as u128;
         if text < MAX_INFLATED_BYTES as u128 {
             let why = format!(
                 "the most text that fits the memory budget ({which}; each {per_atom} B of {} \
                  text may be an atom that needs {} B to read and render)",
                 format.name(),
-                PARSED_BYTES_PER_ATOM + BYTES_PER_SPHERE
+                parsed + BYTES_PER_SPHERE
             );
             return (text as u64, Some(why));
         }
@@ -109,6 +121,16 @@ impl Format {
             Format::Pdb => PDB_BYTES_PER_ATOM,
             Format::Mmcif => CIF_BYTES_PER_ATOM,
             Format::Xyz => XYZ_BYTES_PER_ATOM,
+        }
+    }
+
+    /// Bytes held per atom while a file of this format is parsed (see
+    /// [`PDB_PARSED_BYTES_PER_ATOM`]).
+    pub fn parsed_bytes_per_atom(self) -> u64 {
+        match self {
+            Format::Pdb => PDB_PARSED_BYTES_PER_ATOM,
+            Format::Mmcif => CIF_PARSED_BYTES_PER_ATOM,
+            Format::Xyz => XYZ_PARSED_BYTES_PER_ATOM,
         }
     }
 
@@ -1205,7 +1227,8 @@ fn pdb_error(e: &pdbtbx::PDBError) -> Located {
 
 /// Atoms a particle file of `bytes` on disk may hold at most, for the memory budget before
 /// reading: a gzipped file counts its inflated size from the gzip trailer (ISIZE, the size modulo
-/// 2³²; clamped to [`MAX_INFLATED_BYTES`]). Also returns the text bytes held while parsing.
+/// 2³²; clamped to [`MAX_INFLATED_BYTES`]). Also returns the bytes held while parsing: the text
+/// and each atom's [`Format::parsed_bytes_per_atom`].
 pub fn estimate(path: &Path) -> Option<(u64, u64)> {
     let (format, gz) = Format::of(path).ok()?;
     let meta = std::fs::metadata(path).ok()?;
@@ -1220,7 +1243,9 @@ pub fn estimate(path: &Path) -> Option<(u64, u64)> {
     } else {
         meta.len()
     };
-    Some((text / format.bytes_per_atom(), text))
+    let atoms = text / format.bytes_per_atom();
+    let held = text.saturating_add(atoms.saturating_mul(format.parsed_bytes_per_atom()));
+    Some((atoms, held))
 }
 
 fn gzip_isize(path: &Path) -> Option<u64> {
@@ -1733,7 +1758,7 @@ mod tests {
 
         // The limit from --max-memory: the text whose atoms would need the budget.
         let (limit, why) = inflate_limit(Format::Pdb, Some(63 << 20));
-        assert_eq!(limit, (63 << 20) * 54 / 630);
+        assert_eq!(limit, (63 << 20) * 54 / (54 + 1400 + 176));
         let why = why.unwrap();
         assert!(why.contains("--max-memory is 63.0 MiB"), "{why}");
         assert!(why.contains("each 54 B of PDB text"), "{why}");

@@ -256,7 +256,13 @@ fn bad_particle_files_exit_2_with_file_and_line() {
             "few.xyz:5: the header promises 3 atoms, the file ends after 2",
         ),
         ("word.xyz", b"3\nc\nO 0 0 0\nH x 0 0\n".to_vec(), "word.xyz:4: x: cannot parse `x`"),
-        ("broken.pdb.gz", b"\x1f\x8b\x08\x00garbage".to_vec(), "broken.pdb.gz: cannot decompress"),
+        // (Its last four bytes are the gzip trailer's size: 16 B here. Left as the text's
+        // "bage", they said 1.7 GB, which the budget refuses where memory is short.)
+        (
+            "broken.pdb.gz",
+            b"\x1f\x8b\x08\x00garbage\x10\x00\x00\x00".to_vec(),
+            "broken.pdb.gz: cannot decompress",
+        ),
         ("empty.pdb", b"HEADER    NOTHING\nEND\n".to_vec(), "empty.pdb: No Atoms"),
         ("atoms.gro", b"x\n".to_vec(), "atoms.gro: unknown particle format"),
     ];
@@ -345,7 +351,7 @@ fn gzip_inflates_within_max_memory() {
     let err = String::from_utf8_lossy(&o.stderr);
     assert_eq!(o.status.code(), Some(2), "{err}");
     assert!(
-        err.contains("big.pdb.gz: inflates to more than 702.2 KiB, the most text that fits the memory budget (--max-memory is 8.0 MiB"),
+        err.contains("big.pdb.gz: inflates to more than 271.4 KiB, the most text that fits the memory budget (--max-memory is 8.0 MiB"),
         "{err}"
     );
     assert!(!err.contains("panicked"), "{err}");

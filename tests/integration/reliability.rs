@@ -556,6 +556,48 @@ fn an_unwritable_stdout_or_stderr_is_an_error_not_a_panic() {
     assert_eq!(o.status.code(), Some(2));
 }
 
+/// Hard case for the memory budget: a CA-only trace, one atom per residue, for which `pdbtbx`
+/// holds a residue per atom. 100,000 such records (7.9 MB) peak at about 130 MB in `info`
+/// (1,284 B an atom, measured at 300,000), which the old 400 B an atom put at 92 MB: accepted
+/// under `--max-memory 110M`, and under a `ulimit -v` of that size the load ended in an
+/// allocation failure (exit 134) instead of this refusal.
+#[test]
+fn a_trace_of_one_atom_per_residue_is_held_to_the_memory_budget() {
+    let dir = TempDir::new("ca-trace");
+    let mut pdb = String::new();
+    for i in 0..100_000u32 {
+        let (x, y, z) = (
+            (i % 100) as f32 * 3.0,
+            (i / 100 % 100) as f32 * 3.0,
+            (i / 10_000) as f32,
+        );
+        pdb += &format!(
+            "ATOM  {:5}  CA  ALA {}{:4}    {x:8.3}{y:8.3}{z:8.3}  1.00 10.00           C\n",
+            i % 99_999 + 1,
+            (b'A' + (i / 9999 % 26) as u8) as char,
+            i % 9999 + 1,
+        );
+    }
+    dir.write("ca.pdb", &pdb);
+    let scene = dir.write(
+        "s.toml",
+        &tiny_scene("fit = true", "[[particles]]\npath = \"ca.pdb\"\n"),
+    );
+    let info = |limit: &str| {
+        bin()
+            .args(["info", scene.to_str().unwrap(), "--max-memory", limit])
+            .output()
+            .unwrap()
+    };
+    let o = info("110M");
+    let e = stderr(&o);
+    assert_eq!(o.status.code(), Some(2), "{e}");
+    assert!(e.contains("to read sphere lists or particle files"), "{e}");
+    assert!(e.contains("--max-memory is 110.0 MiB"), "{e}");
+    let o = info("400M");
+    assert!(o.status.success(), "{}", stderr(&o));
+}
+
 /// Item 4: the temporary name added about 11 bytes, so a valid 250-byte output name failed with
 /// "File name too long".
 #[test]

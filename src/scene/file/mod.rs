@@ -128,10 +128,9 @@ impl Parsed<'_> {
         let mut atoms = 0u64;
         let mut held = 0u64;
         for p in &self.def.particles {
-            if let Some((n, text)) = particles::estimate(&base_dir.join(&p.get_ref().path)) {
+            if let Some((n, parse)) = particles::estimate(&base_dir.join(&p.get_ref().path)) {
                 atoms = atoms.saturating_add(n);
-                let parse = n.saturating_mul(particles::PARSED_BYTES_PER_ATOM);
-                held = held.max(text.saturating_add(parse));
+                held = held.max(parse);
             }
         }
         (atoms, held)
