@@ -186,17 +186,10 @@ pub fn torus(major_radius: f64, minor_radius: f64, segments: u32, rings: u32) ->
 /// Reads a Wavefront OBJ file, triangulating polygons. Every object in the file becomes part of
 /// the one mesh. Materials (`mtllib`) are ignored: the scene file gives the material.
 pub fn load_obj(path: &Path) -> Result<MeshData, String> {
-    // Only regular files: a FIFO or a device such as /dev/zero would be read forever.
-    let meta = std::fs::metadata(path)
+    // Only regular files, at most their size (`read_regular_file`): a FIFO or a device such as
+    // /dev/zero would be read forever.
+    let bytes = super::read_regular_file(path)
         .map_err(|e| format!("cannot read OBJ file {}: {e}", path.display()))?;
-    if !meta.is_file() {
-        return Err(format!(
-            "cannot read OBJ file {}: not a regular file",
-            path.display()
-        ));
-    }
-    let bytes =
-        std::fs::read(path).map_err(|e| format!("cannot read OBJ file {}: {e}", path.display()))?;
     parse_obj(&bytes, &path.display().to_string())
 }
 

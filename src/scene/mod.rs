@@ -24,14 +24,33 @@ pub use crate::render::policy::{ApproxMath, OffsetMode, Settings, SphereFormula}
 /// Reads a whole input file, refusing anything that is not a regular file (a FIFO or a device
 /// such as /dev/zero would otherwise be read forever). `what` names the file in messages.
 pub(crate) fn read_input_file(path: &std::path::Path, what: &str) -> crate::error::Result<Vec<u8>> {
-    let fail = |e: String| {
+    read_regular_file(path).map_err(|e| {
         crate::error::Error::input(format!("cannot read {what} {}: {e}", path.display()))
-    };
-    let meta = std::fs::metadata(path).map_err(|e| fail(e.to_string()))?;
+    })
+}
+
+/// The bytes of the regular file at `path`, at most as many as its size says: the memory budget
+/// was checked against that size, so a file that holds more (one in /proc, whose size reads as
+/// 0: `/proc/self/pagemap` holds about 256 GB) is refused once it has, instead of read on.
+/// The error is the reason alone; the caller names the file.
+pub(crate) fn read_regular_file(path: &std::path::Path) -> Result<Vec<u8>, String> {
+    use std::io::Read;
+    let meta = std::fs::metadata(path).map_err(|e| e.to_string())?;
     if !meta.is_file() {
-        return Err(fail("not a regular file".into()));
+        return Err("not a regular file".into());
     }
-    std::fs::read(path).map_err(|e| fail(e.to_string()))
+    let size = meta.len();
+    let mut bytes = Vec::with_capacity(usize::try_from(size).unwrap_or(0));
+    std::fs::File::open(path)
+        .and_then(|f| f.take(size.saturating_add(1)).read_to_end(&mut bytes))
+        .map_err(|e| e.to_string())?;
+    if bytes.len() as u64 > size {
+        return Err(format!(
+            "it holds more than the {size} bytes its size says (a file whose size is not known \
+             beforehand, such as one in /proc, cannot be read)"
+        ));
+    }
+    Ok(bytes)
 }
 
 /// The largest accepted image side, in pixels.

@@ -598,6 +598,42 @@ fn a_trace_of_one_atom_per_residue_is_held_to_the_memory_budget() {
     assert!(o.status.success(), "{}", stderr(&o));
 }
 
+/// Hard case: a regular file whose size is not its content, as in /proc (its size reads as 0,
+/// and `/proc/self/pagemap` holds about 256 GB). The budget was checked against that size and
+/// the read went on past it; now a file is read up to its size and refused if it holds more.
+#[cfg(target_os = "linux")]
+#[test]
+fn an_input_larger_than_its_size_is_refused_not_read_on() {
+    let dir = TempDir::new("proc-input");
+    let scene = dir.write(
+        "s.toml",
+        &tiny_scene("", "[[sphere_lists]]\npath = \"/proc/cpuinfo\"\n"),
+    );
+    let o = bin()
+        .args(["info", scene.to_str().unwrap()])
+        .output()
+        .unwrap();
+    let e = stderr(&o);
+    assert_eq!(o.status.code(), Some(2), "{e}");
+    assert!(
+        e.contains(
+            "cannot read sphere list /proc/cpuinfo: it holds more than the 0 bytes its size says"
+        ),
+        "{e}"
+    );
+    let mesh = tiny_scene("", "[[meshes]]\nobj = \"/proc/cpuinfo\"\nmaterial = 0\n");
+    let o = bin()
+        .args(["info", dir.write("m.toml", &mesh).to_str().unwrap()])
+        .output()
+        .unwrap();
+    let e = stderr(&o);
+    assert_eq!(o.status.code(), Some(2), "{e}");
+    assert!(
+        e.contains("cannot read OBJ file /proc/cpuinfo: it holds more than"),
+        "{e}"
+    );
+}
+
 /// Item 4: the temporary name added about 11 bytes, so a valid 250-byte output name failed with
 /// "File name too long".
 #[test]
