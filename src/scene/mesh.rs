@@ -5,6 +5,7 @@
 
 use std::path::Path;
 
+use super::budget;
 use super::check::{MAX_COORDINATE, shown};
 use super::{MeshInfo, Shading, Triangles};
 
@@ -185,17 +186,46 @@ pub fn torus(major_radius: f64, minor_radius: f64, segments: u32, rings: u32) ->
 
 /// Reads a Wavefront OBJ file, triangulating polygons. Every object in the file becomes part of
 /// the one mesh. Materials (`mtllib`) are ignored: the scene file gives the material.
-pub fn load_obj(path: &Path) -> Result<MeshData, String> {
+pub fn load_obj(path: &Path, max_memory: Option<u64>) -> Result<MeshData, String> {
     // Only regular files, at most their size (`read_regular_file`): a FIFO or a device such as
     // /dev/zero would be read forever.
     let bytes = super::read_regular_file(path)
         .map_err(|e| format!("cannot read OBJ file {}: {e}", path.display()))?;
-    parse_obj(&bytes, &path.display().to_string())
+    parse_obj_within(&bytes, &path.display().to_string(), max_memory)
 }
+
+/// Peak bytes `tobj` and the loader hold per triangle while an OBJ file is parsed, beside its
+/// text and before the triangles' own [`budget::BYTES_PER_TRIANGLE`]: the indices (`tobj`'s and
+/// the mesh's faces) and the vertices. Measured (2026-12-25, AMD EPYC, peak RSS): an OBJ of
+/// 49.8 M triangles in long polygon faces reached 1.9 GB before the after-build check refused
+/// it, about 38 B a triangle.
+pub const OBJ_PARSE_BYTES_PER_TRIANGLE: u64 = 48;
 
 /// Parses OBJ text (what `load_obj` reads); `name` is used in messages. Fuzzed by `fuzz/obj`.
 pub fn parse_obj(bytes: &[u8], name: &str) -> Result<MeshData, String> {
-    check_lines(bytes, name)?;
+    parse_obj_within(bytes, name, None)
+}
+
+/// `parse_obj`, refusing a file whose triangles, counted exactly from its face lines before
+/// `tobj` reads it, exceed the memory budget (`max_memory`: `--max-memory`). The estimate before
+/// reading takes a triangle per [`budget::OBJ_BYTES_PER_TRIANGLE`] bytes of the file, but a long
+/// polygon face (`f 1 2 3 1 2 3 …`) makes one per 2 bytes: a 100 MB file of them held 49.8 M
+/// triangles where 6.25 M were estimated, and under `ulimit -v` ended in an allocation failure.
+fn parse_obj_within(bytes: &[u8], name: &str, max_memory: Option<u64>) -> Result<MeshData, String> {
+    let triangles = check_lines(bytes, name)?;
+    let need = bytes.len() as u128
+        + u128::from(triangles)
+            * u128::from(OBJ_PARSE_BYTES_PER_TRIANGLE + budget::BYTES_PER_TRIANGLE);
+    if let Some((limit, which)) = budget::budget(max_memory)
+        && need > u128::from(limit)
+    {
+        return Err(format!(
+            "OBJ file {name}: its {triangles} triangles would need about {} to read and render \
+             ({} B each, beside the file's text), but {which}",
+            budget::format_bytes(need),
+            OBJ_PARSE_BYTES_PER_TRIANGLE + budget::BYTES_PER_TRIANGLE
+        ));
+    }
     let options = tobj::LoadOptions {
         triangulate: true,
         single_index: true,
@@ -262,7 +292,10 @@ pub fn parse_obj(bytes: &[u8], name: &str) -> Result<MeshData, String> {
 /// draw: a face line (`f ...`) with fewer than three vertices (`tobj` turns `f 1 2` into a
 /// triangle with a repeated vertex, which renders as nothing), and a vertex or normal (`v`, `vn`)
 /// coordinate that is not a finite f32 (`nan`, `inf`, or `1e39`, which `tobj` reads as inf).
-fn check_lines(bytes: &[u8], name: &str) -> Result<(), String> {
+///
+/// Returns the triangles the face lines make (a face of `n` vertices makes `n − 2`).
+fn check_lines(bytes: &[u8], name: &str) -> Result<u64, String> {
+    let mut triangles = 0u64;
     for (k, line) in bytes.split(|&b| b == b'\n').enumerate() {
         let mut words = line
             .split(|b| b.is_ascii_whitespace())
@@ -277,6 +310,7 @@ fn check_lines(bytes: &[u8], name: &str) -> Result<(), String> {
                     k + 1
                 ));
             }
+            triangles += vertices as u64 - 2;
         } else if keyword == Some(b"v".as_slice()) || keyword == Some(b"vn".as_slice()) {
             // A word that is not a number at all is `tobj`'s to refuse.
             let what = if keyword == Some(b"v".as_slice()) {
@@ -299,7 +333,7 @@ fn check_lines(bytes: &[u8], name: &str) -> Result<(), String> {
             }
         }
     }
-    Ok(())
+    Ok(triangles)
 }
 
 /// The scene file's transform: uniform `scale`, then `rotate` (degrees about x, then y, then z,

@@ -634,6 +634,36 @@ fn an_input_larger_than_its_size_is_refused_not_read_on() {
     );
 }
 
+/// Hard case for the memory budget: an OBJ of long polygon faces (`f 1 2 3 1 2 3 …`), one
+/// triangle per 2 bytes where the estimate before reading takes one per 16. Its triangles are
+/// counted from the face lines before `tobj` holds them: a 100 MB file of 49.8 M had reached
+/// 1.9 GB, or an allocation failure under `ulimit -v`, before the check after the build.
+#[test]
+fn an_obj_of_long_faces_is_held_to_the_memory_budget_before_it_is_parsed() {
+    let dir = TempDir::new("obj-fan");
+    let face = format!("f {}\n", "1 2 3 ".repeat(333));
+    dir.write(
+        "fan.obj",
+        &format!("v 0 0 0\nv 1 0 0\nv 0 1 0\n{}", face.repeat(600)),
+    );
+    let scene = dir.write(
+        "s.toml",
+        &tiny_scene("", "[[meshes]]\nobj = \"fan.obj\"\nmaterial = 0\n"),
+    );
+    let o = bin()
+        .args(["info", scene.to_str().unwrap(), "--max-memory", "100M"])
+        .output()
+        .unwrap();
+    let e = stderr(&o);
+    assert_eq!(o.status.code(), Some(2), "{e}");
+    assert!(e.contains("meshes[0]: OBJ file"), "{e}");
+    assert!(
+        e.contains("fan.obj: its 598200 triangles would need about"),
+        "{e}"
+    );
+    assert!(e.contains("but --max-memory is 100.0 MiB"), "{e}");
+}
+
 /// Item 4: the temporary name added about 11 bytes, so a valid 250-byte output name failed with
 /// "File name too long".
 #[test]

@@ -687,7 +687,7 @@ impl<'a> Builder<'a> {
             (Some(path), None) => {
                 unused("an OBJ mesh", &icosphere_keys)?;
                 unused("an OBJ mesh", &torus_keys)?;
-                mesh::load_obj(&self.base_dir.join(path))?
+                mesh::load_obj(&self.base_dir.join(path), self.max_memory)?
             }
             (None, Some(MeshKindDef::Icosphere)) => {
                 unused("an icosphere", &torus_keys)?;
