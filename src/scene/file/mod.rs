@@ -278,6 +278,8 @@ fn syntax_error(text: &str, file: &str, e: &toml::de::Error) -> Error {
             if let (true, Some(rest)) = (is_datetime, message.strip_prefix("invalid type: map")) {
                 message = format!("invalid type: date-time{rest}");
             }
+            let written = text.get(span.clone()).unwrap_or("").trim_start();
+            message = name_tables(&message, written, is_datetime);
             let (line, col) = line_col(text, span.start);
             Error::input(format!(
                 "{file}:{line}:{col}: {message}\n{}",
@@ -286,6 +288,56 @@ fn syntax_error(text: &str, file: &str, e: &toml::de::Error) -> Error {
         }
         None => Error::input(format!("{file}: {message}")),
     }
+}
+
+/// serde's words for a table, as the user wrote it: the scene's table types are serde structs
+/// (`RenderDef`), so a value where a table belongs read "expected struct RenderDef with 8
+/// elements", a date-time there "unknown field `$__toml_private_datetime`", and an array of
+/// tables (`[[render]]`) where one table belongs "invalid type: map, expected u32" (serde reads
+/// a struct from an array field by field). `written`: the text the error's span covers.
+fn name_tables(message: &str, written: &str, is_datetime: bool) -> String {
+    if written.starts_with("[[") && message.starts_with("invalid type: map") {
+        let header = written.lines().next().unwrap_or(written).trim_end();
+        let name = header.trim_start_matches('[').trim_end_matches(']').trim();
+        return format!(
+            "`{header}` is an array of tables, where one table belongs: write `[{name}]`"
+        );
+    }
+    if is_datetime && message.starts_with("unknown field `$__toml_private_datetime`") {
+        return "invalid type: date-time, expected a table".into();
+    }
+    // "struct XDef" (and " with N elements") → "a table".
+    let mut out = String::new();
+    let mut rest = message;
+    while let Some(at) = rest.find("struct ") {
+        let after = &rest[at + "struct ".len()..];
+        let ident = after
+            .find(|c: char| !(c.is_ascii_alphanumeric() || c == '_'))
+            .unwrap_or(after.len());
+        if !after[..ident].ends_with("Def") {
+            out.push_str(&rest[..at + "struct ".len()]);
+            rest = after;
+            continue;
+        }
+        out.push_str(&rest[..at]);
+        out.push_str("a table");
+        rest = &after[ident..];
+        if let Some(tail) = rest.strip_prefix(" with ")
+            && let Some(end) = tail.find(" elements")
+            && tail[..end].bytes().all(|b| b.is_ascii_digit())
+        {
+            rest = &tail[end + " elements".len()..];
+        }
+    }
+    out.push_str(rest);
+    // An array where a table belongs reached serde as a sequence of the wrong length.
+    if let Some(tail) = out.strip_prefix("invalid length ")
+        && let Some((_, expected)) = tail.split_once(", expected a table")
+        && written.starts_with('[')
+    {
+        return format!("invalid type: array, expected a table{expected}");
+    }
+    out
 }
 
 // ---------------------------------------------------------------------------------------------
@@ -1046,6 +1098,29 @@ material = "red"
 
     #[test]
     fn a_date_where_a_number_belongs_is_named_a_date_time() {
+        // serde's names for the scene's tables (`struct RenderDef`) and an array of tables
+        // where one table belongs are said in the file's words.
+        for (text, want) in [
+            (
+                "render = []\n",
+                "1:10: invalid type: array, expected a table\n",
+            ),
+            (
+                "render = 5\n",
+                "1:10: invalid type: integer `5`, expected a table\n",
+            ),
+            (
+                "render = 1979-05-27\n",
+                "1:10: invalid type: date-time, expected a table\n",
+            ),
+            (
+                "[[render]]\nmax_depth = 3\n",
+                "1:1: `[[render]]` is an array of tables, where one table belongs: write `[render]`\n",
+            ),
+        ] {
+            let e = parse(text, "t.toml").map(|_| ()).unwrap_err().to_string();
+            assert!(e.starts_with(&format!("t.toml:{want}")), "{text:?}: {e}");
+        }
         // Hard case: TOML's date-times reach serde as maps, whose message would say "map".
         for date in ["1979-05-27", "07:32:00", "1979-05-27T07:32:00Z"] {
             let text = replace("radius = 1.0\n", &format!("radius = {date}\n"));
