@@ -74,8 +74,15 @@ pub fn read_scene_text(path: &Path, max_memory: Option<u64>) -> Result<String> {
         budget::check_memory(&name, &text, max_memory)?;
     }
     let bytes = read_input_file(path, "scene file")?;
-    String::from_utf8(bytes)
-        .map_err(|_| Error::input(format!("{name}: the scene file is not UTF-8 text")))
+    String::from_utf8(bytes).map_err(|e| {
+        // The line of the first byte that is not UTF-8 (a Latin-1 comment, say).
+        let valid = &e.as_bytes()[..e.utf8_error().valid_up_to()];
+        let line = 1 + valid.iter().filter(|&&b| b == b'\n').count();
+        Error::input(format!(
+            "{name}:{line}: the scene file is not UTF-8 text (a byte 0x{:02X} here)",
+            e.as_bytes()[valid.len()]
+        ))
+    })
 }
 
 /// Refuses a parsed scene (`name`, its paths relative to `base_dir`) whose estimate exceeds the

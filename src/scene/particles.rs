@@ -173,9 +173,16 @@ impl Atoms {
             let f = p[k] as f32;
             if !f.is_finite() {
                 let axis = ["x", "y", "z"][k];
+                // A finite number beyond f32's range (`1e39`) is said so, briefly (`{}` wrote
+                // 1e300 with all its 301 digits).
+                let why = if p[k].is_finite() {
+                    "is beyond f32's range (3.4e38)"
+                } else {
+                    "must be finite"
+                };
                 return Err(Located::at(
                     line,
-                    format!("{axis} must be finite, got {}", p[k]),
+                    format!("{axis} = {} {why}", super::check::shown(p[k])),
                 ));
             }
             out[k] = f;
@@ -1064,6 +1071,11 @@ fn check_cif_atom_site(bytes: &[u8]) -> std::result::Result<HashMap<usize, Strin
                 {
                     return bad(&format!("is not {}", kind.expected()));
                 }
+                if columns[c].starts_with("Cartn_")
+                    && token.parse::<f64>().is_ok_and(|v| (v as f32).is_infinite())
+                {
+                    return bad("is beyond f32's range (3.4e38)");
+                }
                 if Some(c) == auth_chain || Some(c) == label_chain {
                     chain_given |= !null(token);
                 }
@@ -1688,6 +1700,12 @@ mod tests {
                 good.replacen("HETATM 2", "HETATM 01", 1),
                 "c.cif:14: _atom_site.id `01` is also the id of the row at line 13",
             ),
+            // A coordinate beyond f32, named with its line (it had been `atom 1: x must be
+            // finite, got 1000000000000000100000000000000000000000`).
+            (
+                good.replacen("0.757 0.5 0.0", "1e39 0.5 0.0", 1),
+                "c.cif:14: _atom_site.Cartn_x is beyond f32's range (3.4e38): `1e39`",
+            ),
             // A comment after a row's values, whose words pdbtbx would read as values.
             (
                 good.replacen("0.0 0.0 0.0\n", "0.0 0.0 0.0 # water\n", 1),
@@ -1864,10 +1882,11 @@ mod tests {
                 .unwrap_err()
                 .contains("w.xyz:3: y must be finite")
         );
+        // Finite but beyond f32, said briefly (the message had printed 1e300's 301 digits).
+        let e = xyz("1\nc\nO 0 1e300 0\n").unwrap_err();
         assert!(
-            xyz("1\nc\nO 0 1e300 0\n")
-                .unwrap_err()
-                .contains("w.xyz:3: y must be finite")
+            e.contains("w.xyz:3: y = 1e300 is beyond f32's range (3.4e38)"),
+            "{e}"
         );
         assert!(
             xyz("0\nempty\n")

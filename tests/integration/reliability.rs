@@ -664,6 +664,31 @@ fn an_obj_of_long_faces_is_held_to_the_memory_budget_before_it_is_parsed() {
     assert!(e.contains("but --max-memory is 100.0 MiB"), "{e}");
 }
 
+/// A scene file that is not UTF-8 (a Latin-1 comment) is refused with the line of its first
+/// such byte (the message had named no line).
+#[test]
+fn a_scene_file_not_in_utf8_names_the_line() {
+    let dir = TempDir::new("latin1");
+    let mut text = tiny_scene("", "").into_bytes();
+    let at = text
+        .windows(13)
+        .position(|w| w == b"[[materials]]")
+        .unwrap();
+    text.splice(at..at, b"# M\xfcller's scene\n".iter().copied());
+    let scene = dir.0.join("s.toml");
+    std::fs::write(&scene, &text).unwrap();
+    let o = bin()
+        .args(["info", scene.to_str().unwrap()])
+        .output()
+        .unwrap();
+    let e = stderr(&o);
+    assert_eq!(o.status.code(), Some(2), "{e}");
+    assert!(
+        e.contains("s.toml:8: the scene file is not UTF-8 text (a byte 0xFC here)"),
+        "{e}"
+    );
+}
+
 /// Item 4: the temporary name added about 11 bytes, so a valid 250-byte output name failed with
 /// "File name too long".
 #[test]
