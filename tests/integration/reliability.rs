@@ -14,6 +14,14 @@ fn bin() -> Command {
     Command::new(env!("CARGO_BIN_EXE_wavetrace"))
 }
 
+/// `wavetrace info SCENE ARGS…`, which must be refused (exit 2): its stderr.
+fn info_refused(scene: &Path, args: &[&str]) -> String {
+    let o = bin().arg("info").arg(scene).args(args).output().unwrap();
+    let e = stderr(&o);
+    assert_eq!(o.status.code(), Some(2), "{e}");
+    e
+}
+
 fn million() -> String {
     scenes_dir()
         .join("million_spheres.toml")
@@ -583,18 +591,15 @@ fn a_trace_of_one_atom_per_residue_is_held_to_the_memory_budget() {
         "s.toml",
         &tiny_scene("fit = true", "[[particles]]\npath = \"ca.pdb\"\n"),
     );
-    let info = |limit: &str| {
-        bin()
-            .args(["info", scene.to_str().unwrap(), "--max-memory", limit])
-            .output()
-            .unwrap()
-    };
-    let o = info("110M");
-    let e = stderr(&o);
-    assert_eq!(o.status.code(), Some(2), "{e}");
+    let e = info_refused(&scene, &["--max-memory", "110M"]);
     assert!(e.contains("to read sphere lists or particle files"), "{e}");
     assert!(e.contains("--max-memory is 110.0 MiB"), "{e}");
-    let o = info("400M");
+    let o = bin()
+        .arg("info")
+        .arg(&scene)
+        .args(["--max-memory", "400M"])
+        .output()
+        .unwrap();
     assert!(o.status.success(), "{}", stderr(&o));
 }
 
@@ -609,12 +614,7 @@ fn an_input_larger_than_its_size_is_refused_not_read_on() {
         "s.toml",
         &tiny_scene("", "[[sphere_lists]]\npath = \"/proc/cpuinfo\"\n"),
     );
-    let o = bin()
-        .args(["info", scene.to_str().unwrap()])
-        .output()
-        .unwrap();
-    let e = stderr(&o);
-    assert_eq!(o.status.code(), Some(2), "{e}");
+    let e = info_refused(&scene, &[]);
     assert!(
         e.contains(
             "cannot read sphere list /proc/cpuinfo: it holds more than the 0 bytes its size says"
@@ -622,12 +622,7 @@ fn an_input_larger_than_its_size_is_refused_not_read_on() {
         "{e}"
     );
     let mesh = tiny_scene("", "[[meshes]]\nobj = \"/proc/cpuinfo\"\nmaterial = 0\n");
-    let o = bin()
-        .args(["info", dir.write("m.toml", &mesh).to_str().unwrap()])
-        .output()
-        .unwrap();
-    let e = stderr(&o);
-    assert_eq!(o.status.code(), Some(2), "{e}");
+    let e = info_refused(&dir.write("m.toml", &mesh), &[]);
     assert!(
         e.contains("cannot read OBJ file /proc/cpuinfo: it holds more than"),
         "{e}"
@@ -650,12 +645,7 @@ fn an_obj_of_long_faces_is_held_to_the_memory_budget_before_it_is_parsed() {
         "s.toml",
         &tiny_scene("", "[[meshes]]\nobj = \"fan.obj\"\nmaterial = 0\n"),
     );
-    let o = bin()
-        .args(["info", scene.to_str().unwrap(), "--max-memory", "100M"])
-        .output()
-        .unwrap();
-    let e = stderr(&o);
-    assert_eq!(o.status.code(), Some(2), "{e}");
+    let e = info_refused(&scene, &["--max-memory", "100M"]);
     assert!(e.contains("meshes[0]: OBJ file"), "{e}");
     assert!(
         e.contains("fan.obj: its 598200 triangles would need about"),
@@ -677,12 +667,7 @@ fn a_scene_file_not_in_utf8_names_the_line() {
     text.splice(at..at, b"# M\xfcller's scene\n".iter().copied());
     let scene = dir.0.join("s.toml");
     std::fs::write(&scene, &text).unwrap();
-    let o = bin()
-        .args(["info", scene.to_str().unwrap()])
-        .output()
-        .unwrap();
-    let e = stderr(&o);
-    assert_eq!(o.status.code(), Some(2), "{e}");
+    let e = info_refused(&scene, &[]);
     assert!(
         e.contains("s.toml:8: the scene file is not UTF-8 text (a byte 0xFC here)"),
         "{e}"
