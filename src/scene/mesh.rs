@@ -213,6 +213,16 @@ pub fn parse_obj(bytes: &[u8], name: &str) -> Result<MeshData, String> {
 /// triangles where 6.25 M were estimated, and under `ulimit -v` ended in an allocation failure.
 fn parse_obj_within(bytes: &[u8], name: &str, max_memory: Option<u64>) -> Result<MeshData, String> {
     let triangles = check_lines(bytes, name)?;
+    // `tobj` reads a comment after a line's values (`f 1 2 3 # a face`) as more values: "face
+    // parse error", or for a vertex "color parse error". Such comments are cut off first (in a
+    // copy, made only when there are any); whole-line comments `tobj` skips itself.
+    let uncommented;
+    let bytes = if has_trailing_comments(bytes) {
+        uncommented = without_comments(bytes);
+        &uncommented[..]
+    } else {
+        bytes
+    };
     let need = bytes.len() as u128
         + u128::from(triangles)
             * u128::from(OBJ_PARSE_BYTES_PER_TRIANGLE + budget::BYTES_PER_TRIANGLE);
@@ -334,6 +344,27 @@ fn check_lines(bytes: &[u8], name: &str) -> Result<u64, String> {
         }
     }
     Ok(triangles)
+}
+
+/// Whether some line of OBJ text has a `#` after its first word.
+fn has_trailing_comments(bytes: &[u8]) -> bool {
+    bytes.split(|&b| b == b'\n').any(|line| {
+        let start = line.iter().position(|b| !b.is_ascii_whitespace());
+        start.is_some_and(|i| line[i] != b'#' && line[i..].contains(&b'#'))
+    })
+}
+
+/// OBJ text with every comment (`#` to the end of its line) removed, the lines kept.
+fn without_comments(bytes: &[u8]) -> Vec<u8> {
+    let mut out = Vec::with_capacity(bytes.len());
+    for (k, line) in bytes.split(|&b| b == b'\n').enumerate() {
+        if k > 0 {
+            out.push(b'\n');
+        }
+        let end = line.iter().position(|&b| b == b'#').unwrap_or(line.len());
+        out.extend_from_slice(&line[..end]);
+    }
+    out
 }
 
 /// The scene file's transform: uniform `scale`, then `rotate` (degrees about x, then y, then z,

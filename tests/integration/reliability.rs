@@ -1120,4 +1120,12 @@ fn obj_faces_need_three_vertices() {
     );
     dir.write("m.obj", "v 0 0 0\nv 1 0 0\nv 0 1 0\nv 1 1 0\nf 1 2 3 4\n");
     scene::load(&p).unwrap();
+    // Comments after a line's values are comments, not values (`tobj` had refused them: "face
+    // parse error", and "color parse error" on a vertex line); the same mesh as without them.
+    let plain = scene::load(&p).unwrap().triangles;
+    dir.write(
+        "m.obj",
+        "# a quad\nv 0 0 0 # origin\nv 1 0 0\nv 0 1 0\nv 1 1 0\nf 1 2 3 4 # one face\n",
+    );
+    assert_eq!(scene::load(&p).unwrap().triangles, plain);
 }
