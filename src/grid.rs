@@ -1204,6 +1204,20 @@ impl SphereGrid {
     /// cold recheck of done lanes) cost more than the idle lanes' steps they saved: a step's
     /// cost barely falls with fewer busy lanes, as the stream experiment above also showed.
     ///
+    /// And (2026-12-25, AMD EPYC, 2 threads, cross-binary, alternating rounds, frame medians of
+    /// 7): a packet's last busy lanes marched on alone, eight cells a step. Once at most
+    /// `k` lanes were busy, the walk handed each one's DDA state to a scalar DDA. That DDA ran
+    /// eight cells ahead with the same boundary distances and choice of axis, and the eight
+    /// cells' inline spheres were tested against the one ray, broadcast, in one 8-wide kernel.
+    /// The images were the same bit for bit. Counting a march as one step, the steps per ray
+    /// fell (primary 0.68 → 0.53, bounce 1 1.07 → 0.74 at `k` = 2). The time rose: dense field
+    /// 1M, `k` = 2, 47.4/46.7/43.8 → 65.3/66.5/67.1 ms; `k` = 1, 43.8/41.1 → 51.2/46.6 ms
+    /// (primary 0.58 cells per ray, bounce 1 0.80). A 1-thread profile put 30% of the samples
+    /// in the march, while the walk fell only from 47% to 27%. A march is one ray's serial
+    /// chain: DDA, then eight record loads, then the kernel, then the stop test. About 550
+    /// cycles each, against ~90 for a packet step, whose eight lanes overlap. The lone lanes
+    /// had too few cells left to pay for it.
+    ///
     /// And (2026-12-23, Intel Xeon, in-process pairs, 1 thread, 10 each): the loop's exit tested
     /// on the lanes a step started with instead of those it leaves, so that the exit branch
     /// does not wait on the step's own sphere test (at the price of one step with no lane per
