@@ -212,18 +212,12 @@ pub fn parse_obj(bytes: &[u8], name: &str) -> Result<MeshData, String> {
 /// polygon face (`f 1 2 3 1 2 3 …`) makes one per 2 bytes: a 100 MB file of them held 49.8 M
 /// triangles where 6.25 M were estimated, and under `ulimit -v` ended in an allocation failure.
 fn parse_obj_within(bytes: &[u8], name: &str, max_memory: Option<u64>) -> Result<MeshData, String> {
-    let triangles = check_lines(bytes, name)?;
-    // `tobj` reads a comment after a line's values (`f 1 2 3 # a face`) as more values: "face
-    // parse error", or for a vertex "color parse error". Such comments are cut off first (in a
-    // copy, made only when there are any); whole-line comments `tobj` skips itself.
-    let uncommented;
-    let bytes = if has_trailing_comments(bytes) {
-        uncommented = without_comments(bytes);
-        &uncommented[..]
-    } else {
-        bytes
-    };
-    let need = bytes.len() as u128
+    let ObjLines { triangles, rewrite } = check_lines(bytes, name)?;
+    // The text as `tobj` must see it (`obj_text`): a copy, held beside the file's, where the
+    // file's lines need rewriting (`ObjLines::rewrite`). The budget counts both texts (as at
+    // most the file's size each) before the copy is made.
+    let copies = if rewrite { 2 } else { 1 };
+    let need = copies * bytes.len() as u128
         + u128::from(triangles)
             * u128::from(OBJ_PARSE_BYTES_PER_TRIANGLE + budget::BYTES_PER_TRIANGLE);
     if let Some((limit, which)) = budget::budget(max_memory)
@@ -236,6 +230,8 @@ fn parse_obj_within(bytes: &[u8], name: &str, max_memory: Option<u64>) -> Result
             OBJ_PARSE_BYTES_PER_TRIANGLE + budget::BYTES_PER_TRIANGLE
         ));
     }
+    let copy = rewrite.then(|| obj_text(bytes));
+    let bytes = copy.as_deref().unwrap_or(bytes);
     let options = tobj::LoadOptions {
         triangulate: true,
         single_index: true,
@@ -298,71 +294,268 @@ fn parse_obj_within(bytes: &[u8], name: &str, max_memory: Option<u64>) -> Result
     Ok(out)
 }
 
-/// Refuses, naming its line, what `tobj` would read without complaint but the tracer cannot
-/// draw: a face line (`f ...`) with fewer than three vertices (`tobj` turns `f 1 2` into a
-/// triangle with a repeated vertex, which renders as nothing), and a vertex or normal (`v`, `vn`)
-/// coordinate that is not a finite f32 (`nan`, `inf`, or `1e39`, which `tobj` reads as inf).
+/// Refuses, naming its line, what `tobj` would refuse without a line (its messages are "face
+/// parse error", "position parse error", "read error" and the like), and what it would read
+/// without complaint but the tracer cannot draw:
+/// - a line that is not UTF-8 (`tobj`: "read error");
+/// - a vertex (`v`) without three numbers, or with a count of values OBJ does not have (three,
+///   four with `w`, or six with a colour), a `w` of 0, a texture coordinate (`vt`) without two
+///   numbers, a normal (`vn`) without three;
+/// - a vertex or normal coordinate that is not a finite f32 (`nan`, `inf`, or `1e39`, which
+///   `tobj` reads as inf; a vertex's after its division by `w`);
+/// - a face or line (`f`, `l`) word that is not a vertex reference (`v`, `v/vt`, `v//vn`,
+///   `v/vt/vn`), an index of 0, a negative (relative) one before the start of its list, or a
+///   positive one past the end of the list when its object ends (`tobj` resolves them then);
+/// - a face with fewer than three vertices (`tobj` turns `f 1 2` into a triangle with a
+///   repeated vertex, which renders as nothing).
 ///
-/// Returns the triangles the face lines make (a face of `n` vertices makes `n − 2`).
-fn check_lines(bytes: &[u8], name: &str) -> Result<u64, String> {
+/// Reads the lines as `tobj` reads the text it is given (`obj_text`): a comment (`#` to the
+/// end of the line) cut off, a vertex's colour left out, and a line ended by `\n`, `\r\n` or
+/// a lone `\r`.
+fn check_lines(bytes: &[u8], name: &str) -> Result<ObjLines, String> {
+    let lone_cr = |(i, &b): (usize, &u8)| b == b'\r' && bytes.get(i + 1) != Some(&b'\n');
+    let mut rewrite = bytes.iter().enumerate().any(lone_cr);
+    // Per list (positions, texture coordinates, normals): entries so far, and the largest
+    // positive index the current object's faces use, with its line.
+    let mut counts = [0usize; 3];
+    let mut used: [Option<(usize, usize)>; 3] = [None; 3];
+    // Per list, the first negative index of the object that counts back past the list's start
+    // (its line, how far back, and the entries before it): an error for positions at once, for
+    // texture coordinates and normals where the file has some when the object ends.
+    let mut back: [Option<(usize, usize, usize)>; 3] = [None; 3];
+    let mut object_has_faces = false;
     let mut triangles = 0u64;
-    for (k, line) in bytes.split(|&b| b == b'\n').enumerate() {
-        let mut words = line
-            .split(|b| b.is_ascii_whitespace())
-            .filter(|w| !w.is_empty())
-            .take_while(|w| w[0] != b'#');
-        let keyword = words.next();
-        if keyword == Some(b"f".as_slice()) {
-            let vertices = words.count();
-            if vertices < 3 {
+    // Positive indices are resolved against the lists as they stand when the object ends.
+    let what = ["vertex", "texture coordinate", "normal"];
+    let check_used = |used: &mut [Option<(usize, usize)>; 3],
+                      back: &mut [Option<(usize, usize, usize)>; 3],
+                      counts: &[usize; 3]| {
+        for list in 0..3 {
+            let n = counts[list];
+            // `tobj` ignores texture and normal indices where the file has none of them.
+            let (u, b) = (used[list].take(), back[list].take());
+            if list > 0 && n == 0 {
+                continue;
+            }
+            if let Some((index, line)) = u
+                && index > n
+            {
                 return Err(format!(
-                    "OBJ file {name}:{}: a face needs at least 3 vertices, found {vertices}",
-                    k + 1
+                    "OBJ file {name}:{line}: a face refers to {} {index}, but there are {n} by \
+                     the end of its object",
+                    what[list]
                 ));
             }
-            triangles += vertices as u64 - 2;
-        } else if keyword == Some(b"v".as_slice()) || keyword == Some(b"vn".as_slice()) {
-            // A word that is not a number at all is `tobj`'s to refuse.
-            let what = if keyword == Some(b"v".as_slice()) {
-                "vertex"
-            } else {
-                "normal"
-            };
-            for w in words.take(3) {
-                let x = std::str::from_utf8(w)
-                    .ok()
-                    .and_then(|t| t.parse::<f64>().ok());
-                if x.is_some_and(|x| !(x as f32).is_finite()) {
-                    return Err(format!(
-                        "OBJ file {name}:{}: a {what} coordinate is not a finite number within \
-                         f32 range: `{}`",
-                        k + 1,
-                        String::from_utf8_lossy(w)
-                    ));
-                }
+            if let Some((line, steps, before)) = b {
+                return Err(format!(
+                    "OBJ file {name}:{line}: a face counts back {steps} {}s, but {before} \
+                     precede it",
+                    what[list]
+                ));
             }
         }
+        Ok(())
+    };
+    for (k, line) in obj_lines(bytes).enumerate() {
+        let at = k + 1;
+        let Ok(text) = std::str::from_utf8(line) else {
+            return Err(format!("OBJ file {name}:{at}: the line is not UTF-8 text"));
+        };
+        let (text, comment) = match text.split_once('#') {
+            Some((text, _)) => (text, true),
+            None => (text, false),
+        };
+        rewrite |= comment && !text.trim().is_empty();
+        let mut words = text.split_whitespace();
+        let keyword = words.next();
+        let values: Vec<&str> = words.collect();
+        let numbers = |what: &str, n: usize| -> Result<Vec<f32>, String> {
+            let parsed: Vec<f32> = values
+                .iter()
+                .take(n)
+                .map_while(|w| w.parse().ok())
+                .collect();
+            if parsed.len() < n {
+                return Err(format!(
+                    "OBJ file {name}:{at}: a {what} needs {n} numbers, found `{}`",
+                    values.join(" ")
+                ));
+            }
+            Ok(parsed)
+        };
+        let finite = |what: &str, coordinates: &[f32], words: &[&str]| -> Result<(), String> {
+            match coordinates.iter().position(|c| !c.is_finite()) {
+                Some(i) => Err(format!(
+                    "OBJ file {name}:{at}: a {what} coordinate is not a finite number within \
+                     f32 range: `{}`",
+                    words[i.min(words.len() - 1)]
+                )),
+                None => Ok(()),
+            }
+        };
+        match keyword {
+            Some("v") => {
+                let xyz = numbers("vertex", 3)?;
+                finite("vertex", &xyz, &values)?;
+                match values.len() {
+                    3 => {}
+                    6 => rewrite = true,
+                    4 => {
+                        let w: f32 = values[3].parse().map_err(|_| {
+                            format!(
+                                "OBJ file {name}:{at}: a vertex's w is not a number: `{}`",
+                                values[3]
+                            )
+                        })?;
+                        if w == 0.0 {
+                            return Err(format!("OBJ file {name}:{at}: a vertex's w is 0"));
+                        }
+                        // `tobj` divides the coordinates by `w`.
+                        if xyz.iter().any(|c| !(c / w).is_finite()) {
+                            return Err(format!(
+                                "OBJ file {name}:{at}: a vertex coordinate divided by its w \
+                                 (`{}`) is beyond f32's range",
+                                values[3]
+                            ));
+                        }
+                    }
+                    n => {
+                        return Err(format!(
+                            "OBJ file {name}:{at}: a vertex has {n} values; OBJ's are x y z, \
+                             x y z w, or x y z r g b"
+                        ));
+                    }
+                }
+                counts[0] += 1;
+            }
+            Some("vt") => {
+                numbers("texture coordinate", 2)?;
+                counts[1] += 1;
+            }
+            Some("vn") => {
+                let n = numbers("normal", 3)?;
+                finite("normal", &n, &values)?;
+                counts[2] += 1;
+            }
+            Some(kind @ ("f" | "l")) => {
+                for word in &values {
+                    let bad = |why: &str| {
+                        format!("OBJ file {name}:{at}: `{word}` is not a vertex reference: {why}")
+                    };
+                    let parts: Vec<&str> = word.split('/').collect();
+                    if parts.len() > 3 {
+                        return Err(bad("it has more than v/vt/vn"));
+                    }
+                    if parts[0].is_empty() {
+                        return Err(bad("it has no vertex index"));
+                    }
+                    for (list, part) in parts.iter().enumerate().filter(|(_, p)| !p.is_empty()) {
+                        let index: isize = part.parse().map_err(|_| {
+                            bad("its indices must be whole numbers (v, v/vt, v//vn or v/vt/vn)")
+                        })?;
+                        if index == 0 {
+                            return Err(bad("OBJ counts from 1 (or from −1 backwards)"));
+                        }
+                        if index < 0 {
+                            let steps = index.unsigned_abs();
+                            if steps > counts[list] && list == 0 {
+                                return Err(format!(
+                                    "OBJ file {name}:{at}: a face counts back {steps} vertices, \
+                                     but {} precede it",
+                                    counts[0]
+                                ));
+                            }
+                            if steps > counts[list] && back[list].is_none() {
+                                back[list] = Some((at, steps, counts[list]));
+                            }
+                        } else if used[list].is_none_or(|(u, _)| index as usize > u) {
+                            used[list] = Some((index as usize, at));
+                        }
+                    }
+                }
+                if kind == "f" {
+                    if values.len() < 3 {
+                        return Err(format!(
+                            "OBJ file {name}:{at}: a face needs at least 3 vertices, found {}",
+                            values.len()
+                        ));
+                    }
+                    triangles += values.len() as u64 - 2;
+                }
+                object_has_faces = true;
+            }
+            // A new object or group ends the one before, if it has faces (as `tobj` does).
+            Some("o" | "g") if object_has_faces => {
+                check_used(&mut used, &mut back, &counts)?;
+                object_has_faces = false;
+            }
+            _ => {}
+        }
     }
-    Ok(triangles)
+    check_used(&mut used, &mut back, &counts)?;
+    Ok(ObjLines { triangles, rewrite })
 }
 
-/// Whether some line of OBJ text has a `#` after its first word.
-fn has_trailing_comments(bytes: &[u8]) -> bool {
-    bytes.split(|&b| b == b'\n').any(|line| {
-        let start = line.iter().position(|b| !b.is_ascii_whitespace());
-        start.is_some_and(|i| line[i] != b'#' && line[i..].contains(&b'#'))
+/// What `check_lines` found in an OBJ file's lines.
+struct ObjLines {
+    /// The triangles its faces make (a face of `n` vertices makes `n − 2`).
+    triangles: u64,
+    /// Whether `tobj` must be given other text than the file's (`obj_text`): some line has a
+    /// comment after its first word (`f 1 2 3 # a face`: `tobj` takes it for more values, "face
+    /// parse error", or for a vertex "color parse error"), or ends in a lone `\r`, or a vertex
+    /// has a colour (`v x y z r g b`: `tobj` refuses a file where some vertices have one and
+    /// others not, "face vertex color index out of bounds", and the tracer does not use them;
+    /// the scene file gives the material). Whole-line comments `tobj` skips itself.
+    rewrite: bool,
+}
+
+/// The lines of OBJ text, each ended by `\n`, `\r\n` or a lone `\r` (old Mac files; `tobj`
+/// splits at `\n` only and read such a file as one line: "color parse error"), without its
+/// ending.
+fn obj_lines(bytes: &[u8]) -> impl Iterator<Item = &[u8]> {
+    let mut rest = Some(bytes);
+    std::iter::from_fn(move || {
+        let text = rest?;
+        match text.iter().position(|&b| b == b'\n' || b == b'\r') {
+            Some(i) => {
+                let skip = if text[i] == b'\r' && text.get(i + 1) == Some(&b'\n') {
+                    2
+                } else {
+                    1
+                };
+                rest = Some(&text[i + skip..]);
+                Some(&text[..i])
+            }
+            None => {
+                rest = None;
+                Some(text)
+            }
+        }
     })
 }
 
-/// OBJ text with every comment (`#` to the end of its line) removed, the lines kept.
-fn without_comments(bytes: &[u8]) -> Vec<u8> {
+/// The file's text as `tobj` is given it where `ObjLines::rewrite` says so: every comment cut
+/// off, every vertex's colour left out, and every line ended by `\n`.
+fn obj_text(bytes: &[u8]) -> Vec<u8> {
     let mut out = Vec::with_capacity(bytes.len());
-    for (k, line) in bytes.split(|&b| b == b'\n').enumerate() {
+    for (k, line) in obj_lines(bytes).enumerate() {
         if k > 0 {
             out.push(b'\n');
         }
         let end = line.iter().position(|&b| b == b'#').unwrap_or(line.len());
-        out.extend_from_slice(&line[..end]);
+        let line = &line[..end];
+        let mut words = line
+            .split(|b| b.is_ascii_whitespace())
+            .filter(|w| !w.is_empty());
+        if words.next() == Some(b"v".as_slice()) && words.clone().count() == 6 {
+            out.push(b'v');
+            for w in words.take(3) {
+                out.push(b' ');
+                out.extend_from_slice(w);
+            }
+        } else {
+            out.extend_from_slice(line);
+        }
     }
     out
 }
@@ -470,6 +663,140 @@ impl Transform {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// Every OBJ line `tobj` refuses without a line ("face parse error", "position parse
+    /// error", "read error", "face vertex out of bounds", …) is refused here with its line.
+    #[test]
+    fn malformed_obj_lines_are_refused_with_their_line() {
+        let tri = "v 0 0 0\nv 1 0 0\nv 0 1 0\n";
+        for (tail, want) in [
+            ("f 1 2 zero\n", "m.obj:4: `zero` is not a vertex reference"),
+            (
+                "f 1 2 0\n",
+                "m.obj:4: `0` is not a vertex reference: OBJ counts from 1",
+            ),
+            (
+                "f 1/1/1/1 2 3\n",
+                "m.obj:4: `1/1/1/1` is not a vertex reference: it has more",
+            ),
+            (
+                "f //1 2 3\n",
+                "m.obj:4: `//1` is not a vertex reference: it has no vertex index",
+            ),
+            (
+                "f 1 2 7\n",
+                "m.obj:4: a face refers to vertex 7, but there are 3 by the end",
+            ),
+            (
+                "f -1 -2 -4\n",
+                "m.obj:4: a face counts back 4 vertices, but 3 precede it",
+            ),
+            (
+                "vt 0 0\nf 1/2 2/1 3/1\n",
+                "m.obj:5: a face refers to texture coordinate 2",
+            ),
+            (
+                "vn 0 0 1\nf 1//-2 2//1 3//1\n",
+                "m.obj:5: a face counts back 2 normals",
+            ),
+            (
+                "v 1 2\nf 1 2 3\n",
+                "m.obj:4: a vertex needs 3 numbers, found `1 2`",
+            ),
+            ("v 1 2 3 4 5\nf 1 2 3\n", "m.obj:4: a vertex has 5 values"),
+            ("v 1 2 3 0\nf 1 2 3\n", "m.obj:4: a vertex's w is 0"),
+            (
+                "v 1 2 3 w\nf 1 2 3\n",
+                "m.obj:4: a vertex's w is not a number: `w`",
+            ),
+            (
+                "v 3e38 0 0 0.1\nf 1 2 3\n",
+                "m.obj:4: a vertex coordinate divided by its w",
+            ),
+            (
+                "vt 0.5\nf 1 2 3\n",
+                "m.obj:4: a texture coordinate needs 2 numbers",
+            ),
+            (
+                "vn 0 1\nf 1 2 3\n",
+                "m.obj:4: a normal needs 3 numbers, found `0 1`",
+            ),
+            (
+                "f 1 2\n",
+                "m.obj:4: a face needs at least 3 vertices, found 2",
+            ),
+        ] {
+            let e = parse_obj(format!("{tri}{tail}").as_bytes(), "m.obj").expect_err(want);
+            assert!(e.contains(want), "{want:?} not in {e:?}");
+        }
+        let e = parse_obj(b"v 0 0 0\nv 1 0 0\nv 0 1 0\n\xe9\nf 1 2 3\n", "m.obj").unwrap_err();
+        assert!(e.contains("m.obj:4: the line is not UTF-8 text"), "{e}");
+    }
+
+    /// `tobj` resolves a face's positive indices when its object ends, so a face may use a
+    /// vertex given after it in the same object, but not one of a later object.
+    #[test]
+    fn obj_indices_are_resolved_when_their_object_ends() {
+        let later = parse_obj(b"v 0 0 0\nv 1 0 0\nf 1 2 3\nv 0 1 0\n", "m.obj").unwrap();
+        assert_eq!(later.faces, vec![[0, 1, 2]]);
+        let e = parse_obj(
+            b"o a\nv 0 0 0\nv 1 0 0\nf 1 2 3\no b\nv 0 1 0\nf 1 2 3\n",
+            "m.obj",
+        )
+        .unwrap_err();
+        assert!(
+            e.contains("m.obj:4: a face refers to vertex 3, but there are 2"),
+            "{e}"
+        );
+        // Texture and normal indices are not used where the file has none of them.
+        let loose = parse_obj(b"v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1/9 2/-9 3//9\n", "m.obj").unwrap();
+        assert_eq!(loose.faces, vec![[0, 1, 2]]);
+    }
+
+    /// The same mesh with CR-only line ends (old Mac files, which `tobj` read as one line:
+    /// "color parse error"), CRLF ends, trailing comments, and a colour on some vertices
+    /// (which `tobj` refused as "face vertex color index out of bounds"; the tracer uses none).
+    #[test]
+    fn obj_line_ends_comments_and_vertex_colours_read_as_plain_lines() {
+        let plain = parse_obj(b"v 0 0 0\nv 2 0 0\nv 0 2 0\nv 2 2 0\nf 1 2 3 4\n", "m.obj").unwrap();
+        for text in [
+            &b"v 0 0 0\rv 2 0 0\rv 0 2 0\rv 2 2 0\rf 1 2 3 4\r"[..],
+            b"v 0 0 0\r\nv 2 0 0\r\nv 0 2 0\r\nv 2 2 0\r\nf 1 2 3 4\r\n",
+            b"v 0 0 0 # o\nv 2 0 0\nv 0 2 0\nv 2 2 0\nf 1 2 3 4 # quad\n",
+            b"v 0 0 0 1 0 0\nv 2 0 0\nv 0 2 0 0 1 0\nv 2 2 0\nf 1 2 3 4\n",
+            b"v 0 0 0 1\nv 4 0 0 2\nv 0 2 0\nv 2 2 0\nf 1 2 3 4\n",
+        ] {
+            let m = parse_obj(text, "m.obj").unwrap_or_else(|e| panic!("{e}"));
+            assert_eq!(
+                m.positions,
+                plain.positions,
+                "{}",
+                String::from_utf8_lossy(text)
+            );
+            assert_eq!(m.faces, plain.faces);
+        }
+        // A CR-only file's lines are numbered as an editor shows them.
+        let e = parse_obj(b"v 0 0 0\rv 2 0 0\rv 0 2 0\rf 1 2\r", "m.obj").unwrap_err();
+        assert!(
+            e.contains("m.obj:4: a face needs at least 3 vertices"),
+            "{e}"
+        );
+    }
+
+    /// The memory budget counts the rewritten copy of a file (`obj_text`) beside its text.
+    #[test]
+    fn obj_budget_counts_the_rewritten_copy() {
+        let blank = "\n".repeat(100_000);
+        let plain = format!("v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\n{blank}");
+        let commented = format!("v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3 #\n{blank}");
+        let once = plain.len() as u64
+            + OBJ_PARSE_BYTES_PER_TRIANGLE
+            + super::super::budget::BYTES_PER_TRIANGLE;
+        // Without a comment the file's text is held once, and fits.
+        assert!(parse_obj_within(plain.as_bytes(), "m.obj", Some(once + 1000)).is_ok());
+        let e = parse_obj_within(commented.as_bytes(), "m.obj", Some(once + 1000)).unwrap_err();
+        assert!(e.contains("--max-memory"), "{e}");
+    }
 
     #[test]
     fn icosphere_is_closed_every_edge_shared_by_two_faces() {

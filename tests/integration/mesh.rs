@@ -413,12 +413,17 @@ fn missing_obj_is_an_input_error_naming_the_path() {
     expect_obj_error("missing", None, &["cannot read OBJ file", "m.obj"]);
 }
 
+/// A malformed OBJ line is named with its file and line (`tobj`'s own message had neither
+/// line nor value: "malformed OBJ file m.obj: position parse error").
 #[test]
-fn malformed_obj_is_an_input_error_naming_the_path() {
+fn malformed_obj_is_an_input_error_naming_the_path_and_line() {
     expect_obj_error(
         "malformed",
         Some("v 0 0 0\nv 1 0 zero\nv 0 1 0\nf 1 2 3\n"),
-        &["malformed OBJ file", "m.obj"],
+        &[
+            "OBJ file ",
+            "m.obj:2: a vertex needs 3 numbers, found `1 0 zero`",
+        ],
     );
 }
 
