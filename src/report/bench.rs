@@ -272,16 +272,30 @@ fn report(name: &str, scene: Scene, a: &BenchArgs) -> BenchReport {
     }
 }
 
-fn print_report(r: &BenchReport) {
+/// The first line of `bench`'s report and of `bench --orbit`'s (`view::orbit::print`): the
+/// scene, its size and depth, the mode and the threads.
+pub(crate) fn print_run_line(
+    scene: &str,
+    spheres: usize,
+    (width, height): (u32, u32),
+    max_depth: u32,
+    mode: &str,
+    threads: usize,
+) {
     outln!(
-        "scene: {} ({} spheres) at {}x{}, depth {}, mode {}, {} threads",
-        r.scene,
+        "scene: {scene} ({spheres} spheres) at {width}x{height}, depth {max_depth}, mode {mode}, \
+         {threads} threads"
+    );
+}
+
+fn print_report(r: &BenchReport) {
+    print_run_line(
+        &r.scene,
         r.spheres,
-        r.width,
-        r.height,
+        (r.width, r.height),
         r.max_depth,
-        r.mode,
-        r.threads
+        &r.mode,
+        r.threads,
     );
     outln!(
         "BVH build: median {:.1} ms over {} builds ({} nodes, depth {}, SAH cost {}; {} wide nodes)",

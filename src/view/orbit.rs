@@ -95,15 +95,13 @@ pub fn orbit(accel: &mut Accel, mode: Mode, n: usize, scene: &str) -> Result<Orb
 }
 
 pub fn print(r: &OrbitReport) {
-    outln!(
-        "scene: {} ({} spheres) at {}x{}, max depth {}, mode {}, {} threads",
-        r.scene,
+    crate::report::bench::print_run_line(
+        &r.scene,
         r.spheres,
-        r.width,
-        r.height,
+        (r.width, r.height),
         r.max_depth,
-        r.mode,
-        r.threads
+        &r.mode,
+        r.threads,
     );
     outln!(
         "orbit: {} frames around the look-at point: median {:.1} ms ({:.1} fps), p95 {:.1} ms, max {:.1} ms, {:.1} Mrays/s",
