@@ -89,11 +89,17 @@ pub struct Accel {
     pub sort_waves: bool,
 }
 
-/// `Accel::overlap_warning`'s bound on the sphere BVH's SAH cost. The shipped scenes are at 1
+/// `Accel::overlap_warnings`' bound on the sphere BVH's SAH cost. The shipped scenes are at 1
 /// to 463 (SCENE.md's field 9.0, million_spheres' flat layer 159, sphere_cube 463). The cost of
 /// a lattice grows with its side, so a cube of 10⁹ spheres would be near 5,000; one sphere
 /// repeated 1,000,000 times is at 2.0·10⁶.
 pub const OVERLAP_SAH_COST: f64 = 1e5;
+
+/// The triangle BVHs' SAH costs of the shipped scenes with meshes, for the warning's message
+/// (`meshes.toml`: 64.3, its mirror quad's large box beside small meshes). For scale: a height
+/// field of 977,874 triangles is at 134, and 1,000,000 copies of one triangle at 2.5·10⁵
+/// (5.8 s a frame at 128×72); the bound is `OVERLAP_SAH_COST`, as for spheres.
+const SHIPPED_TRIANGLE_SAH: &str = "64";
 
 /// The default `sort_waves`: off. Regrouping each tile's wave by direction octant (a stable
 /// counting sort, pixel order kept within an octant) measured slower on million_spheres, 2 threads,
@@ -297,21 +303,34 @@ impl Accel {
             + self.triangle_bvh.as_ref().map_or(0, Bvh::bytes)
     }
 
-    /// A warning when the sphere BVH cannot separate its spheres: its SAH cost (box and sphere
-    /// tests per ray that enters the root, `Bvh::sah_cost`) above `OVERLAP_SAH_COST`. Then the
-    /// spheres overlap heavily (coincident copies, or a lattice whose spacing is far below its
-    /// radius; the grid declines them too), and every ray into their box makes about that many
-    /// tests: a frame can take minutes where the sphere count suggests milliseconds.
-    pub fn overlap_warning(&self, params: BuildParams) -> Option<String> {
-        let cost = self.sphere_bvh.as_ref()?.sah_cost(params);
-        (cost > OVERLAP_SAH_COST).then(|| {
-            format!(
+    /// Warnings when a BVH cannot separate its primitives: its SAH cost (box and primitive
+    /// tests per ray that enters the root, `Bvh::sah_cost`) above `OVERLAP_SAH_COST`, for the
+    /// spheres' BVH and for the triangles'. Then the primitives overlap heavily (coincident
+    /// copies, a lattice of spheres whose spacing is far below its radius, which the grid
+    /// declines too, or many triangles over one place), and every ray into their box makes
+    /// about that many tests: a frame can take minutes where the count suggests milliseconds.
+    pub fn overlap_warnings(&self, params: BuildParams) -> Vec<String> {
+        let sphere = self.sphere_bvh.as_ref().map(|b| b.sah_cost(params));
+        let triangle = self.triangle_bvh.as_ref().map(|b| b.sah_cost(params));
+        let mut warnings = Vec::new();
+        if let Some(cost) = sphere.filter(|&c| c > OVERLAP_SAH_COST) {
+            warnings.push(format!(
                 "the sphere BVH's SAH cost is {cost:.3e} (box and sphere tests per ray that \
                  enters the spheres' box; the shipped scenes are at 1 to 463): the spheres \
                  overlap heavily (copies of one sphere, or a spacing far below the radius), so \
                  every ray into them makes about that many tests and frames will be slow"
-            )
-        })
+            ));
+        }
+        if let Some(cost) = triangle.filter(|&c| c > OVERLAP_SAH_COST) {
+            warnings.push(format!(
+                "the triangle BVH's SAH cost is {cost:.3e} (box and triangle tests per ray that \
+                 enters the triangles' box; the shipped meshes are at {SHIPPED_TRIANGLE_SAH}): \
+                 the triangles overlap heavily (copies of one mesh, or many triangles over one \
+                 place), so every ray into them makes about that many tests and frames will be \
+                 slow"
+            ));
+        }
+        warnings
     }
 
     /// The closest hit of `ray` in `(0, ray.tmax)`.

@@ -61,10 +61,10 @@ pub fn run(a: &RenderArgs) -> Result<()> {
         threads_in_use()
     ));
     let accel = a.overrides.accel(scene);
-    if !a.quiet
-        && let Some(w) = accel.overlap_warning(a.overrides.build_params())
-    {
-        errln!("warning: {w}");
+    if !a.quiet {
+        for w in accel.overlap_warnings(a.overrides.build_params()) {
+            errln!("warning: {w}");
+        }
     }
     let bar = progress_bar(h, a.quiet);
     let start = Instant::now();

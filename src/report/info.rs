@@ -117,7 +117,7 @@ pub fn run(a: &InfoArgs) -> Result<()> {
     let scene_bytes = scene.bytes();
     let n = scene.spheres.len();
     let accel = a.overrides.accel(scene);
-    if let Some(w) = accel.overlap_warning(a.overrides.build_params()) {
+    for w in accel.overlap_warnings(a.overrides.build_params()) {
         errln!("warning: {w}");
     }
     let bvh_bytes = accel.sphere_bvh.as_ref().map_or(0, |b| b.bytes());
@@ -161,10 +161,11 @@ pub fn run(a: &InfoArgs) -> Result<()> {
     if let Some(b) = &accel.triangle_bvh {
         // Its bytes are in the total above (and so in the per-sphere figure of a mixed scene).
         outln!(
-            "triangle BVH: {} bytes ({} nodes, depth {})",
+            "triangle BVH: {} bytes ({} nodes, depth {}, SAH cost {:.2})",
             b.bytes(),
             b.node_count(),
-            b.depth
+            b.depth,
+            b.sah_cost(a.overrides.build_params())
         );
     }
     outln!(

@@ -120,7 +120,7 @@ pub fn run(a: &ViewArgs) -> Result<()> {
     let scene = a.overrides.load(&a.scene)?;
     let load_time = start.elapsed();
     let accel = a.overrides.accel(scene);
-    if let Some(w) = accel.overlap_warning(a.overrides.build_params()) {
+    for w in accel.overlap_warnings(a.overrides.build_params()) {
         errln!("warning: {w}");
     }
     let name = a

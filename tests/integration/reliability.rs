@@ -946,6 +946,33 @@ fn heavily_overlapping_spheres_are_warned_of() {
     assert!(!warned(cube.to_str().unwrap()), "sphere_cube warned of");
 }
 
+/// The same for triangles: 400,000 copies of one triangle (a mesh written out once per
+/// instance, say) cannot be separated by the triangle BVH, whose SAH cost is then 9.2·10⁵, and
+/// `info` says so (1,000,000 copies beside meshes.toml's meshes, SAH cost 2.5·10⁵, took 5.8 s a
+/// frame at 128×72, and had no warning). The shipped mesh scene (SAH cost 64) gets none.
+#[test]
+fn heavily_overlapping_triangles_are_warned_of() {
+    let dir = TempDir::new("overlap-tri");
+    let mut obj = String::from("v 0 0 0\nv 1 0 0\nv 0 1 0\n");
+    obj.push_str(&"f 1 2 3\n".repeat(400_000));
+    dir.write("copies.obj", &obj);
+    let scene = dir.write(
+        "s.toml",
+        "[camera]\nposition = [0, 2, -10]\nlook_at = [0, 0, 0]\nvfov = 40\nwidth = 8\n\
+         height = 8\n[[materials]]\nkind = \"diffuse\"\ncolor = [0.8, 0.8, 0.8]\n\
+         [[lights]]\nposition = [5, 10, -5]\nintensity = 100\n\
+         [[meshes]]\nobj = \"copies.obj\"\nmaterial = 0\n",
+    );
+    let warned = |path: &str| {
+        let o = bin().args(["info", path]).output().unwrap();
+        assert_eq!(o.status.code(), Some(0), "{path}: {}", stderr(&o));
+        stderr(&o).contains("warning: the triangle BVH's SAH cost is")
+    };
+    assert!(warned(scene.to_str().unwrap()), "no warning for the copies");
+    let meshes = scenes_dir().join("meshes.toml");
+    assert!(!warned(meshes.to_str().unwrap()), "meshes.toml warned of");
+}
+
 /// Points beyond `MAX_COORDINATE` (1e18) are refused wherever they come from: beyond it the
 /// tracer's f32 squares overflow. Before, a camera 2e19 from its scene rendered a blank image
 /// (the view direction's squared length inf), and a sphere of radius 1e30 from a sphere list, or
