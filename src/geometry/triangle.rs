@@ -285,10 +285,28 @@ pub fn barycentrics1<R: Real>(ray: &Ray1<R>, tris: &Triangles, i: usize) -> [R; 
 }
 
 /// The unit geometric normal `normalize((p1 − p0) × (p2 − p0))` of triangle `i` (unoriented).
+///
+/// The cross product's squared length is of the order of the edges' fourth power, which leaves
+/// f32's range for edges longer than about 4·10⁹ (or shorter than about 10⁻¹¹): then the normal
+/// was 0 (or NaN), and the triangle rendered black in the f32 paths while `reference64` lit it
+/// (stability scene `scenes/stability/huge_triangle.toml`). There the cross product is first
+/// divided by its largest component, which is exact up to rounding and keeps the square in
+/// range. Elsewhere the plain form is kept, so that every other normal is as before, bit for
+/// bit.
 #[inline]
 pub fn geometric_normal1<R: Real>(tris: &Triangles, i: usize) -> R::V {
     let p = corners1::<R>(tris, i);
-    R::normalize(R::cross(p[1] - p[0], p[2] - p[0]))
+    let n = R::cross(p[1] - p[0], p[2] - p[0]);
+    let len2 = R::dot(n, n);
+    if len2.is_finite() && len2 >= R::from_f32(f32::MIN_POSITIVE) {
+        return R::normalize(n);
+    }
+    let big = n.x().abs().max(n.y().abs()).max(n.z().abs());
+    if !(big > R::ZERO) || !big.is_finite() {
+        // A degenerate triangle (no area, or not finite): as before.
+        return R::normalize(n);
+    }
+    R::normalize(R::v(n.x() / big, n.y() / big, n.z() / big))
 }
 
 /// `normalize(b0·n0 + b1·n1 + b2·n2)` for triangle `i`, or `None` when the interpolated normal
