@@ -515,7 +515,7 @@ fn parse_pdbtbx(bytes: &[u8], format: Format) -> std::result::Result<Atoms, Loca
                 .find(|e| e.level() == pdbtbx::ErrorLevel::BreakingError)
                 .or(errors.first());
             return Err(match worst {
-                Some(e) => pdb_error(e),
+                Some(e) => pdb_error(e, bytes),
                 None => Located {
                     line: None,
                     message: "the PDB/mmCIF reader rejected the file".into(),
@@ -1208,8 +1208,22 @@ fn cif_tokens(line: &str) -> (Vec<&str>, Option<usize>) {
 }
 
 /// A `pdbtbx` error as `LINE: title: detail`, taking the line from its context.
-fn pdb_error(e: &pdbtbx::PDBError) -> Located {
+fn pdb_error(e: &pdbtbx::PDBError, bytes: &[u8]) -> Located {
     use pdbtbx::Context;
+    // An mmCIF data item outside the `_atom_site` loop (`_cell.length_a abc`) comes with only
+    // its name (`Context::Show`): the message had been "Not a number", without the item or
+    // its line. The item's first line in the file is found here, and named with its value.
+    if let Context::Show { line: item } = e.context()
+        && let Some((line, value)) = cif_item_line(bytes, item)
+    {
+        return Located::at(
+            line,
+            format!(
+                "_{item} `{value}`: {}",
+                e.short_description().to_lowercase()
+            ),
+        );
+    }
     fn line_of(c: &Context) -> Option<usize> {
         match c {
             Context::FullLine { linenumber, .. } | Context::Line { linenumber, .. } => {
@@ -1235,6 +1249,32 @@ fn pdb_error(e: &pdbtbx::PDBError) -> Located {
             format!("{}: {detail}", e.short_description())
         },
     }
+}
+
+/// The line of mmCIF data item `_item` (`cell.length_a` for `_cell.length_a`) and its value,
+/// where the item is given by itself (`_cell.length_a 10.0`, or the value on the next line).
+fn cif_item_line(bytes: &[u8], item: &str) -> Option<(usize, String)> {
+    let text = String::from_utf8_lossy(bytes);
+    let mut lines = text.lines().enumerate();
+    while let Some((k, l)) = lines.next() {
+        let Some(rest) = l
+            .trim_start()
+            .strip_prefix('_')
+            .and_then(|r| r.strip_prefix(item))
+        else {
+            continue;
+        };
+        if !rest.is_empty() && !rest.starts_with(char::is_whitespace) {
+            continue;
+        }
+        let value = rest.trim();
+        if !value.is_empty() {
+            return Some((k + 1, value.to_string()));
+        }
+        let (k, next) = lines.next()?;
+        return Some((k + 1, next.trim().to_string()));
+    }
+    None
 }
 
 /// Atoms a particle file of `bytes` on disk may hold at most, for the memory budget before

@@ -230,6 +230,14 @@ fn bad_particle_files_exit_2_with_file_and_line() {
             "short.pdb:9: ATOM record is 8 columns long",
         ),
         ("w.cif", cif.as_bytes().to_vec(), "w.cif:14: _atom_site.Cartn_y is not a number: `zz`"),
+        // Outside the `_atom_site` loop the reader's message had been "Not a number" alone.
+        (
+            "cell.cif",
+            cif.replacen("data_W\n", "data_W\n_cell.length_a\n  abc\n", 1)
+                .replace("0.757 zz", "0.757 0.586")
+                .into_bytes(),
+            "cell.cif:3: _cell.length_a `abc`: not a number",
+        ),
         (
             "nogroup.cif",
             cif.replace("_atom_site.group_PDB\n", "").replace("HETATM ", "").into_bytes(),
