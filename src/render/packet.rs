@@ -29,7 +29,11 @@ use rayon::prelude::*;
 /// field (56.4/57.9/57.1 → 59.5/59.8/59.6), the same on million_spheres; 2×4 a little faster on
 /// the dense field 1M (→ 68.3/67.9/68.6 ms, steps 0.68 → 0.66) and the 100k field (→
 /// 56.3/56.5/56.7) but slower on million_spheres, whose camera looks at the horizon
-/// (38.8/39.9/40.0 → 41.4/40.8/42.4 ms, primary class 23.4 → 24.8 ms). Not changed.
+/// (38.8/39.9/40.0 → 41.4/40.8/42.4 ms, primary class 23.4 → 24.8 ms). Not changed. Measured
+/// again with the grid walk of 2026-12-25 (AMD EPYC, 2 threads, cross-binary, three alternating
+/// rounds, primary class medians of 7 frames, 4×2 → 2×4): dense field 1M 16.5/15.7/17.8 →
+/// 20.2/17.1/17.0 ms (steps per ray 0.68 → 0.66), million_spheres 18.7/18.1/19.6 →
+/// 18.1/19.7/19.5, the 100k field 15.5/14.7/18.7 → 15.6/18.4/18.6: no gain within the noise.
 ///
 /// A wavefront starts as one `TILE`×`TILE` tile (see `MIN_TILE_WAVE` for the deeper waves). Wider
 /// tiles (16 rows × 64 or 256 columns) fill the deep waves' packets better (dense_field_100k at
