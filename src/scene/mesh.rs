@@ -212,6 +212,9 @@ pub fn parse_obj(bytes: &[u8], name: &str) -> Result<MeshData, String> {
 /// polygon face (`f 1 2 3 1 2 3 …`) makes one per 2 bytes: a 100 MB file of them held 49.8 M
 /// triangles where 6.25 M were estimated, and under `ulimit -v` ended in an allocation failure.
 fn parse_obj_within(bytes: &[u8], name: &str, max_memory: Option<u64>) -> Result<MeshData, String> {
+    // A UTF-8 byte-order mark: `tobj` read `\u{feff}v` as an unknown keyword and dropped the
+    // first vertex, shifting every index after it.
+    let bytes = bytes.strip_prefix(b"\xEF\xBB\xBF").unwrap_or(bytes);
     let ObjLines { triangles, rewrite } = check_lines(bytes, name)?;
     // The text as `tobj` must see it (`obj_text`): a copy, held beside the file's, where the
     // file's lines need rewriting (`ObjLines::rewrite`). The budget counts both texts (as at
@@ -313,8 +316,7 @@ fn parse_obj_within(bytes: &[u8], name: &str, max_memory: Option<u64>) -> Result
 /// end of the line) cut off, a vertex's colour left out, and a line ended by `\n`, `\r\n` or
 /// a lone `\r`.
 fn check_lines(bytes: &[u8], name: &str) -> Result<ObjLines, String> {
-    let lone_cr = |(i, &b): (usize, &u8)| b == b'\r' && bytes.get(i + 1) != Some(&b'\n');
-    let mut rewrite = bytes.iter().enumerate().any(lone_cr);
+    let mut rewrite = !bytes.contains(&b'\n') && bytes.contains(&b'\r');
     // Per list (positions, texture coordinates, normals): entries so far, and the largest
     // positive index the current object's faces use, with its line.
     let mut counts = [0usize; 3];
@@ -361,6 +363,7 @@ fn check_lines(bytes: &[u8], name: &str) -> Result<ObjLines, String> {
         let Ok(text) = std::str::from_utf8(line) else {
             return Err(format!("OBJ file {name}:{at}: the line is not UTF-8 text"));
         };
+        let line_text = text;
         let (text, comment) = match text.split_once('#') {
             Some((text, _)) => (text, true),
             None => (text, false),
@@ -410,6 +413,12 @@ fn check_lines(bytes: &[u8], name: &str) -> Result<ObjLines, String> {
                         if w == 0.0 {
                             return Err(format!("OBJ file {name}:{at}: a vertex's w is 0"));
                         }
+                        if !w.is_finite() {
+                            return Err(format!(
+                                "OBJ file {name}:{at}: a vertex's w is not a finite number: `{}`",
+                                values[3]
+                            ));
+                        }
                         // `tobj` divides the coordinates by `w`.
                         if xyz.iter().any(|c| !(c / w).is_finite()) {
                             return Err(format!(
@@ -437,35 +446,56 @@ fn check_lines(bytes: &[u8], name: &str) -> Result<ObjLines, String> {
                 finite("normal", &n, &values)?;
                 counts[2] += 1;
             }
-            Some(kind @ ("f" | "l")) => {
+            Some("f") => {
                 for word in &values {
                     let bad = |why: &str| {
                         format!("OBJ file {name}:{at}: `{word}` is not a vertex reference: {why}")
                     };
                     let parts: Vec<&str> = word.split('/').collect();
-                    if parts.len() > 3 {
+                    // `tobj` skips empty parts, so `1/1/1/` is `1/1/1`.
+                    if parts.iter().skip(3).any(|p| !p.is_empty()) {
                         return Err(bad("it has more than v/vt/vn"));
                     }
                     if parts[0].is_empty() {
                         return Err(bad("it has no vertex index"));
                     }
-                    for (list, part) in parts.iter().enumerate().filter(|(_, p)| !p.is_empty()) {
+                    for (list, part) in parts.iter().enumerate().take(3) {
+                        if part.is_empty() {
+                            continue;
+                        }
                         let index: isize = part.parse().map_err(|_| {
-                            bad("its indices must be whole numbers (v, v/vt, v//vn or v/vt/vn)")
+                            let digits = part.trim_start_matches(['+', '-']);
+                            if !digits.is_empty() && digits.bytes().all(|b| b.is_ascii_digit()) {
+                                bad("the index is too large")
+                            } else {
+                                bad("its indices must be whole numbers (v, v/vt, v//vn or v/vt/vn)")
+                            }
                         })?;
-                        if index == 0 {
+                        // `tobj` resolves an index `i` to `i − 1`, and a negative one to the
+                        // list's length so far plus `i`. Where that is −1 (an index of 0, or
+                        // one that counts back one past the start) it is its "no index": an
+                        // error for a vertex, ignored for a texture coordinate or normal.
+                        let resolved = if index < 0 {
+                            counts[list] as isize + index
+                        } else {
+                            index - 1
+                        };
+                        if list == 0 && index == 0 {
                             return Err(bad("OBJ counts from 1 (or from −1 backwards)"));
                         }
-                        if index < 0 {
+                        if resolved == -1 && list > 0 {
+                            continue;
+                        }
+                        if resolved < 0 {
                             let steps = index.unsigned_abs();
-                            if steps > counts[list] && list == 0 {
+                            if list == 0 {
                                 return Err(format!(
                                     "OBJ file {name}:{at}: a face counts back {steps} vertices, \
                                      but {} precede it",
                                     counts[0]
                                 ));
                             }
-                            if steps > counts[list] && back[list].is_none() {
+                            if back[list].is_none() {
                                 back[list] = Some((at, steps, counts[list]));
                             }
                         } else if used[list].is_none_or(|(u, _)| index as usize > u) {
@@ -473,16 +503,27 @@ fn check_lines(bytes: &[u8], name: &str) -> Result<ObjLines, String> {
                         }
                     }
                 }
-                if kind == "f" {
-                    if values.len() < 3 {
-                        return Err(format!(
-                            "OBJ file {name}:{at}: a face needs at least 3 vertices, found {}",
-                            values.len()
-                        ));
-                    }
-                    triangles += values.len() as u64 - 2;
+                if values.len() < 3 {
+                    return Err(format!(
+                        "OBJ file {name}:{at}: a face needs at least 3 vertices, found {}",
+                        values.len()
+                    ));
                 }
+                triangles += values.len() as u64 - 2;
                 object_has_faces = true;
+            }
+            // A polyline has no surface: left out of the text `tobj` is given, which made
+            // `l 1 2 3 4` a filled quad and refused `l` alone ("invalid polygon").
+            Some("l") => rewrite = true,
+            // Materials come from the scene file: `usemtl` and `mtllib` are left out where a
+            // `usemtl` has no name by `tobj`'s reading (the text after its first space), which
+            // it refuses ("material parse error": `usemtl`, `usemtl\tred`).
+            Some("usemtl")
+                if line_text
+                    .split_once(' ')
+                    .is_none_or(|(_, m)| m.trim().is_empty()) =>
+            {
+                rewrite = true;
             }
             // A new object or group ends the one before, if it has faces (as `tobj` does).
             Some("o" | "g") if object_has_faces => {
@@ -509,52 +550,36 @@ struct ObjLines {
     rewrite: bool,
 }
 
-/// The lines of OBJ text, each ended by `\n`, `\r\n` or a lone `\r` (old Mac files; `tobj`
-/// splits at `\n` only and read such a file as one line: "color parse error"), without its
-/// ending.
-fn obj_lines(bytes: &[u8]) -> impl Iterator<Item = &[u8]> {
-    let mut rest = Some(bytes);
-    std::iter::from_fn(move || {
-        let text = rest?;
-        match text.iter().position(|&b| b == b'\n' || b == b'\r') {
-            Some(i) => {
-                let skip = if text[i] == b'\r' && text.get(i + 1) == Some(&b'\n') {
-                    2
-                } else {
-                    1
-                };
-                rest = Some(&text[i + skip..]);
-                Some(&text[..i])
-            }
-            None => {
-                rest = None;
-                Some(text)
-            }
-        }
-    })
+/// The lines of OBJ text, as `tobj` reads them: split at `\n` (a `\r` before it is whitespace
+/// to `tobj`, as to us). A file without any `\n` but with a `\r` (old Mac files, which `tobj`
+/// read as one line: "color parse error") is split at `\r` instead, and rewritten for `tobj`
+/// (`ObjLines::rewrite`).
+fn obj_lines(bytes: &[u8]) -> std::slice::Split<'_, u8, impl FnMut(&u8) -> bool> {
+    let end = if !bytes.contains(&b'\n') && bytes.contains(&b'\r') {
+        b'\r'
+    } else {
+        b'\n'
+    };
+    bytes.split(move |&b| b == end)
 }
 
 /// The file's text as `tobj` is given it where `ObjLines::rewrite` says so: every comment cut
-/// off, every vertex's colour left out, and every line ended by `\n`.
+/// off, every vertex's colour left out, polylines (`l`) and material lines (`usemtl`,
+/// `mtllib`) left out (as empty lines, so that the lines keep their numbers), and every line
+/// ended by `\n`. Words are split as `tobj` splits them (`str::split_whitespace`).
 fn obj_text(bytes: &[u8]) -> Vec<u8> {
     let mut out = Vec::with_capacity(bytes.len());
     for (k, line) in obj_lines(bytes).enumerate() {
         if k > 0 {
             out.push(b'\n');
         }
-        let end = line.iter().position(|&b| b == b'#').unwrap_or(line.len());
-        let line = &line[..end];
-        let mut words = line
-            .split(|b| b.is_ascii_whitespace())
-            .filter(|w| !w.is_empty());
-        if words.next() == Some(b"v".as_slice()) && words.clone().count() == 6 {
-            out.push(b'v');
-            for w in words.take(3) {
-                out.push(b' ');
-                out.extend_from_slice(w);
-            }
-        } else {
-            out.extend_from_slice(line);
+        let line = String::from_utf8_lossy(line);
+        let line = line.split('#').next().unwrap_or("");
+        let words: Vec<&str> = line.split_whitespace().collect();
+        match words.first().copied() {
+            Some("v") if words.len() == 7 => out.extend_from_slice(words[..4].join(" ").as_bytes()),
+            Some("l" | "usemtl" | "mtllib") => {}
+            _ => out.extend_from_slice(line.as_bytes()),
         }
     }
     out
@@ -695,9 +720,10 @@ mod tests {
                 "vt 0 0\nf 1/2 2/1 3/1\n",
                 "m.obj:5: a face refers to texture coordinate 2",
             ),
+            // −2 with one normal would be `tobj`'s "no index" (ignored); −3 is out of bounds.
             (
-                "vn 0 0 1\nf 1//-2 2//1 3//1\n",
-                "m.obj:5: a face counts back 2 normals",
+                "vn 0 0 1\nf 1//-3 2//1 3//1\n",
+                "m.obj:5: a face counts back 3 normals",
             ),
             (
                 "v 1 2\nf 1 2 3\n",
@@ -725,6 +751,18 @@ mod tests {
                 "f 1 2\n",
                 "m.obj:4: a face needs at least 3 vertices, found 2",
             ),
+            (
+                "v 1 2 3 nan\nf 1 2 3\n",
+                "m.obj:4: a vertex's w is not a finite number: `nan`",
+            ),
+            (
+                "f 1 2 99999999999999999999\n",
+                "is not a vertex reference: the index is too large",
+            ),
+            (
+                "vt 0 0\nf 1/-3 2/1 3/1\n",
+                "m.obj:5: a face counts back 3 texture coordinates",
+            ),
         ] {
             let e = parse_obj(format!("{tri}{tail}").as_bytes(), "m.obj").expect_err(want);
             assert!(e.contains(want), "{want:?} not in {e:?}");
@@ -748,14 +786,27 @@ mod tests {
             e.contains("m.obj:4: a face refers to vertex 3, but there are 2"),
             "{e}"
         );
-        // Texture and normal indices are not used where the file has none of them.
-        let loose = parse_obj(b"v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1/9 2/-9 3//9\n", "m.obj").unwrap();
-        assert_eq!(loose.faces, vec![[0, 1, 2]]);
+        // Texture and normal indices are not used where the file has none of them, nor where
+        // `tobj` resolves them to its "no index" (0, or one back past the start), and empty
+        // parts are skipped (`1/1/1/`).
+        for faces in [
+            "f 1/9 2/-9 3//9",
+            "f 1/0 2/0 3/0",
+            "vt 0 0\nf 1/0/0 2/0/0 3/0/0",
+            "vt 0 0\nf 1/-2 2/-2 3/-2",
+            "vt 0 0\nvn 0 0 1\nf 1/1/1/ 2/1/1/ 3/1/1/",
+            "f 1/// 2/// 3///",
+        ] {
+            let text = format!("v 0 0 0\nv 1 0 0\nv 0 1 0\n{faces}\n");
+            let m = parse_obj(text.as_bytes(), "m.obj").unwrap_or_else(|e| panic!("{faces}: {e}"));
+            assert_eq!(m.faces, vec![[0, 1, 2]], "{faces}");
+        }
     }
 
     /// The same mesh with CR-only line ends (old Mac files, which `tobj` read as one line:
-    /// "color parse error"), CRLF ends, trailing comments, and a colour on some vertices
-    /// (which `tobj` refused as "face vertex color index out of bounds"; the tracer uses none).
+    /// "color parse error"), CRLF ends, trailing comments, a colour on some vertices (which
+    /// `tobj` refused as "face vertex color index out of bounds"; the tracer uses none), a
+    /// byte-order mark, polylines, and material lines without a name.
     #[test]
     fn obj_line_ends_comments_and_vertex_colours_read_as_plain_lines() {
         let plain = parse_obj(b"v 0 0 0\nv 2 0 0\nv 0 2 0\nv 2 2 0\nf 1 2 3 4\n", "m.obj").unwrap();
@@ -765,6 +816,14 @@ mod tests {
             b"v 0 0 0 # o\nv 2 0 0\nv 0 2 0\nv 2 2 0\nf 1 2 3 4 # quad\n",
             b"v 0 0 0 1 0 0\nv 2 0 0\nv 0 2 0 0 1 0\nv 2 2 0\nf 1 2 3 4\n",
             b"v 0 0 0 1\nv 4 0 0 2\nv 0 2 0\nv 2 2 0\nf 1 2 3 4\n",
+            // Vertex colours split by a vertical tab (whitespace to `tobj` too).
+            b"v 0 0 0 1 0 0\nv 2 0 0\nv 0 2 0 0.5\x0b0.5\x0b0.5\nv 2 2 0\nf 1 2 3 4\n",
+            // A byte-order mark (`tobj` took `\u{feff}v` for an unknown keyword).
+            b"\xEF\xBB\xBFv 0 0 0\nv 2 0 0\nv 0 2 0\nv 2 2 0\nf 1 2 3 4\n",
+            // Polylines have no surface (`tobj` had made `l 1 2 3 4` a filled quad).
+            b"v 0 0 0\nv 2 0 0\nv 0 2 0\nv 2 2 0\nl 1 2 3 4\nl\nf 1 2 3 4\n",
+            // Material lines are the scene file's business, named or not.
+            b"mtllib m.mtl\nv 0 0 0\nv 2 0 0\nv 0 2 0\nv 2 2 0\nusemtl\nusemtl\tred\nf 1 2 3 4\n",
         ] {
             let m = parse_obj(text, "m.obj").unwrap_or_else(|e| panic!("{e}"));
             assert_eq!(
@@ -775,12 +834,18 @@ mod tests {
             );
             assert_eq!(m.faces, plain.faces);
         }
-        // A CR-only file's lines are numbered as an editor shows them.
-        let e = parse_obj(b"v 0 0 0\rv 2 0 0\rv 0 2 0\rf 1 2\r", "m.obj").unwrap_err();
-        assert!(
-            e.contains("m.obj:4: a face needs at least 3 vertices"),
-            "{e}"
-        );
+        // A CR-only file's lines are numbered as an editor shows them, and so are those of a
+        // file whose lines end in CR CR LF (as `grep -n` counts them).
+        for text in [
+            &b"v 0 0 0\rv 2 0 0\rv 0 2 0\rf 1 2\r"[..],
+            b"v 0 0 0\r\r\nv 2 0 0\r\r\nv 0 2 0\r\r\nf 1 2\r\r\n",
+        ] {
+            let e = parse_obj(text, "m.obj").unwrap_err();
+            assert!(
+                e.contains("m.obj:4: a face needs at least 3 vertices"),
+                "{e}"
+            );
+        }
     }
 
     /// The memory budget counts the rewritten copy of a file (`obj_text`) beside its text.

@@ -1267,12 +1267,30 @@ fn cif_item_line(bytes: &[u8], item: &str) -> Option<(usize, String)> {
         if !rest.is_empty() && !rest.starts_with(char::is_whitespace) {
             continue;
         }
-        let value = rest.trim();
+        // A comment (`#` after whitespace) is not part of the value.
+        let uncommented = |t: &str| {
+            let cut = t
+                .char_indices()
+                .find(|&(i, c)| c == '#' && (i == 0 || t[..i].ends_with(char::is_whitespace)))
+                .map_or(t.len(), |(i, _)| i);
+            t[..cut].trim().to_string()
+        };
+        let value = uncommented(rest);
         if !value.is_empty() {
-            return Some((k + 1, value.to_string()));
+            return Some((k + 1, value));
         }
-        let (k, next) = lines.next()?;
-        return Some((k + 1, next.trim().to_string()));
+        let (mut k, mut next) = lines.next()?;
+        // A text field (`;` at the start of a line, to the next such line): its first line of
+        // text.
+        if let Some(text) = next.strip_prefix(';') {
+            if text.trim().is_empty() {
+                (k, next) = lines.next()?;
+            } else {
+                next = text;
+            }
+            return Some((k + 1, next.trim().to_string()));
+        }
+        return Some((k + 1, uncommented(next)));
     }
     None
 }
