@@ -306,15 +306,16 @@ fn parse_obj_within(bytes: &[u8], name: &str, max_memory: Option<u64>) -> Result
 ///   numbers, a normal (`vn`) without three;
 /// - a vertex or normal coordinate that is not a finite f32 (`nan`, `inf`, or `1e39`, which
 ///   `tobj` reads as inf; a vertex's after its division by `w`);
-/// - a face or line (`f`, `l`) word that is not a vertex reference (`v`, `v/vt`, `v//vn`,
-///   `v/vt/vn`), an index of 0, a negative (relative) one before the start of its list, or a
-///   positive one past the end of the list when its object ends (`tobj` resolves them then);
+/// - a face (`f`) word that is not a vertex reference (`v`, `v/vt`, `v//vn`, `v/vt/vn`), a
+///   vertex index of 0, an index that counts back past the start of its list, or a positive
+///   one past the end of its list when its object ends (`tobj` resolves them then); texture
+///   and normal indices only where `tobj` uses them;
 /// - a face with fewer than three vertices (`tobj` turns `f 1 2` into a triangle with a
 ///   repeated vertex, which renders as nothing).
 ///
-/// Reads the lines as `tobj` reads the text it is given (`obj_text`): a comment (`#` to the
-/// end of the line) cut off, a vertex's colour left out, and a line ended by `\n`, `\r\n` or
-/// a lone `\r`.
+/// Reads the lines as `tobj` reads the text it is given (`obj_text`, `obj_lines`): a comment
+/// (`#` to the end of the line) cut off, a vertex's colour, polylines and material lines left
+/// out.
 fn check_lines(bytes: &[u8], name: &str) -> Result<ObjLines, String> {
     let mut rewrite = !bytes.contains(&b'\n') && bytes.contains(&b'\r');
     // Per list (positions, texture coordinates, normals): entries so far, and the largest
