@@ -97,8 +97,9 @@ pub const OVERLAP_SAH_COST: f64 = 1e5;
 
 /// The triangle BVHs' SAH costs of the shipped scenes with meshes, for the warning's message
 /// (`meshes.toml`: 64.3, its mirror quad's large box beside small meshes). For scale: a height
-/// field of 977,874 triangles is at 134, and 1,000,000 copies of one triangle at 2.5·10⁵
-/// (5.8 s a frame at 128×72); the bound is `OVERLAP_SAH_COST`, as for spheres.
+/// field of 977,874 triangles is at 134; 400,000 copies of one triangle alone at 9.2·10⁵, and
+/// 1,000,000 copies beside meshes.toml's meshes (whose larger box lowers the ratio) at 2.5·10⁵
+/// (5.8 s a frame at 128×72). The bound is `OVERLAP_SAH_COST`, as for spheres.
 const SHIPPED_TRIANGLE_SAH: &str = "64";
 
 /// The default `sort_waves`: off. Regrouping each tile's wave by direction octant (a stable

@@ -292,7 +292,9 @@ pub fn barycentrics1<R: Real>(ray: &Ray1<R>, tris: &Triangles, i: usize) -> [R; 
 /// (stability scene `scenes/stability/huge_triangle.toml`). There the cross product is first
 /// divided by its largest component, which is exact up to rounding and keeps the square in
 /// range. Elsewhere the plain form is kept, so that every other normal is as before, bit for
-/// bit.
+/// bit. (The bound is f32's in both widths: in f64, where the square would not leave the
+/// range, only triangles with edges below about 10⁻¹¹ take the scaled form, which can move
+/// their normal by an ulp.)
 #[inline]
 pub fn geometric_normal1<R: Real>(tris: &Triangles, i: usize) -> R::V {
     let p = corners1::<R>(tris, i);

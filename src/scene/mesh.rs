@@ -317,7 +317,7 @@ fn parse_obj_within(bytes: &[u8], name: &str, max_memory: Option<u64>) -> Result
 /// (`#` to the end of the line) cut off, a vertex's colour, polylines and material lines left
 /// out.
 fn check_lines(bytes: &[u8], name: &str) -> Result<ObjLines, String> {
-    let mut rewrite = !bytes.contains(&b'\n') && bytes.contains(&b'\r');
+    let mut rewrite = cr_only(bytes);
     // Per list (positions, texture coordinates, normals): entries so far, and the largest
     // positive index the current object's faces use, with its line.
     let mut counts = [0usize; 3];
@@ -544,10 +544,11 @@ struct ObjLines {
     triangles: u64,
     /// Whether `tobj` must be given other text than the file's (`obj_text`): some line has a
     /// comment after its first word (`f 1 2 3 # a face`: `tobj` takes it for more values, "face
-    /// parse error", or for a vertex "color parse error"), or ends in a lone `\r`, or a vertex
-    /// has a colour (`v x y z r g b`: `tobj` refuses a file where some vertices have one and
-    /// others not, "face vertex color index out of bounds", and the tracer does not use them;
-    /// the scene file gives the material). Whole-line comments `tobj` skips itself.
+    /// parse error", or for a vertex "color parse error"); the lines end in CR alone
+    /// (`cr_only`); a vertex has a colour (`v x y z r g b`: `tobj` refuses a file where some
+    /// vertices have one and others not, "face vertex color index out of bounds", and the
+    /// tracer does not use them; the scene file gives the material); or the file has a
+    /// polyline (`l`) or a `usemtl` without a name. Whole-line comments `tobj` skips itself.
     rewrite: bool,
 }
 
@@ -556,12 +557,13 @@ struct ObjLines {
 /// read as one line: "color parse error") is split at `\r` instead, and rewritten for `tobj`
 /// (`ObjLines::rewrite`).
 fn obj_lines(bytes: &[u8]) -> std::slice::Split<'_, u8, impl FnMut(&u8) -> bool> {
-    let end = if !bytes.contains(&b'\n') && bytes.contains(&b'\r') {
-        b'\r'
-    } else {
-        b'\n'
-    };
+    let end = if cr_only(bytes) { b'\r' } else { b'\n' };
     bytes.split(move |&b| b == end)
+}
+
+/// Whether OBJ text has its lines ended by CR alone: a `\r` and no `\n` (see `obj_lines`).
+fn cr_only(bytes: &[u8]) -> bool {
+    !bytes.contains(&b'\n') && bytes.contains(&b'\r')
 }
 
 /// The file's text as `tobj` is given it where `ObjLines::rewrite` says so: every comment cut
