@@ -1177,7 +1177,13 @@ impl SphereGrid {
     /// 0.57, 0.80): a lane crosses ~1.5 cells per slice, and the lanes' footprints add up. A
     /// broadcast test costs more than half a step (a step is mostly its sphere test and hit
     /// update, not its loads and DDA), so the sliced walk did more work. Larger groups of
-    /// packets would only widen the rectangles.
+    /// packets would only widen the rectangles. Measured again on the current walk
+    /// (2026-12-25, AMD EPYC Zen 5, 2 threads, cross-binary, alternating, primary class
+    /// medians of 7 frames), for primary packets only, with the ranges reduced over the busy
+    /// lanes and each cell's sphere tested branch-free: 16.1/16.2 → 24.0/24.3 ms (cells
+    /// tested per ray 0.68 → 0.93, 7.4 a packet against 5.4 steps); with the kernel's early
+    /// exit, 19.6/20.2 → 28.0/29.0 ms (the machine busier); every layer's 2×2 cells tested
+    /// without a branch on the range, 25.7/19.6 → 41.0/38.8 ms (1.90 tests per ray). Not kept.
     ///
     /// Also measured and not kept: finishing a packet's last lanes one ray at a time (once at
     /// most 1, 2 or 3 lanes were left, each walked on alone, the same DDA and stop rule with

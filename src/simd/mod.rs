@@ -734,7 +734,9 @@ const ROWS8_MAX: usize = 1 << 27;
 /// Also measured and not kept there (same day and form): four `vpgatherdd` (one per word of
 /// the half row) instead of the loads and the transpose: dense field 1M 1.220, million_spheres
 /// 1.218 (slower in every pair). What was kept instead: the offsets moved out two lanes at a
-/// time (`lane_offsets`).
+/// time (`lane_offsets`). The four gathers again on the AMD EPYC Zen 5 (2026-12-25, 2 threads,
+/// cross-binary, two alternating rounds, medians of 7 frames): dense field 1M frame 52.5/51.6
+/// → 71.3/63.8 ms, primary class 20.3/20.2 → 25.3/26.1 ms, bounce 1 12.9/13.9 → 17.7/17.1 ms.
 #[inline(always)]
 pub fn load_half_rows8<const HALF: usize>(rows: &[[u32; 8]], idx: U8) -> [U8; 4] {
     const { assert!(HALF < 2) };
