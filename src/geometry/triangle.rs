@@ -139,7 +139,7 @@ impl TriRay8 {
 /// The edge functions `(U, V, W)`, `det = U + V + W` and the scaled distance `T` of the ray
 /// against the triangle `p0 p1 p2`; `t = T / det`, barycentrics `(U, V, W) / det`.
 #[inline]
-fn edges1<R: Real>(o: R::V, pre: &TriRay1<R>, p: [R::V; 3]) -> (R, R, R, R, R) {
+fn edges1<R: Real>(o: R::V, pre: &TriRay1<R>, p: [R::V; 3]) -> (R, R, R, R, R, [R; 3]) {
     let (kx, ky, kz) = (pre.kx, pre.ky, pre.kz);
     let a = p[0] - o;
     let b = p[1] - o;
@@ -155,13 +155,14 @@ fn edges1<R: Real>(o: R::V, pre: &TriRay1<R>, p: [R::V; 3]) -> (R, R, R, R, R) {
     let v = ax * cy - ay * cx;
     let w = bx * ay - by * ax;
     let det = u + v + w;
-    let t = u * (pre.sz * az) + v * (pre.sz * bz) + w * (pre.sz * cz);
-    (u, v, w, det, t)
+    let z = [pre.sz * az, pre.sz * bz, pre.sz * cz];
+    let t = u * z[0] + v * z[1] + w * z[2];
+    (u, v, w, det, t, z)
 }
 
 /// The 8-wide `edges1` for the broadcast triangle `p`.
 #[inline]
-fn edges8(pre: &TriRay8, p: [[f32; 3]; 3]) -> (F8, F8, F8, F8, F8) {
+fn edges8(pre: &TriRay8, p: [[f32; 3]; 3]) -> (F8, F8, F8, F8, F8, [F8; 3]) {
     // (P − O)[k] is P[k] − O[k]: the same rounding as the scalar form.
     let rel = |v: [f32; 3]| {
         let v = Vec3x8::splat(v);
@@ -184,15 +185,64 @@ fn edges8(pre: &TriRay8, p: [[f32; 3]; 3]) -> (F8, F8, F8, F8, F8) {
     let v = ax * cy - ay * cx;
     let w = bx * ay - by * ax;
     let det = u + v + w;
-    let t = u * (pre.sz * az) + v * (pre.sz * bz) + w * (pre.sz * cz);
-    (u, v, w, det, t)
+    let z = [pre.sz * az, pre.sz * bz, pre.sz * cz];
+    let t = u * z[0] + v * z[1] + w * z[2];
+    (u, v, w, det, t, z)
+}
+
+/// `T` (`edges1`'s scaled distance) is trusted where its magnitude lies in `[2⁻¹⁰⁰, 2¹⁰⁰]`;
+/// outside, `t = T / det` is formed again from the edge values scaled by a power of two
+/// (`rescaled_t1`).
+const T_SAFE_MIN: f32 = 7.888_609e-31; // 2⁻¹⁰⁰
+const T_SAFE_MAX: f32 = 1.267_650_6e30; // 2¹⁰⁰
+
+/// The power of two `k = 2⁻ᵉ` for `det`'s exponent `e` (clamped to `[−126, 126]`), so that
+/// `k·det` lies in `[1, 2)` for any normal `det` in f32's range (`[2, 4)` at its largest
+/// exponent, 127, where `k` stops at 2⁻¹²⁶, the smallest normal power of two): the scale `rescaled_t1` and
+/// `rescaled_t8` give the edge values. Formed from the f64 value's exponent, which is the f32
+/// one's for a normal f32 (and below −126 for a subnormal one, clamped as `rescaled_t8`
+/// clamps f32's biased exponent 0).
+#[inline]
+fn det_scale1<R: Real>(det: R) -> R {
+    let e = ((det.to_f64().to_bits() >> 52) & 0x7ff) as i64 - 1023;
+    let e = e.clamp(-126, 126);
+    R::from_f64(f64::from_bits(((1023 - e) as u64) << 52))
+}
+
+/// `t = T / det` for a ray whose `T` left `[T_SAFE_MIN, T_SAFE_MAX]`: a triangle far below or
+/// above unit size as seen from the ray (`scenes/stability/tiny_triangle.toml`, edges of 6·10⁻¹⁴
+/// seen from 10⁻¹³). `T` is of the order of the vertices' distances cubed, and below about
+/// 2·10⁻¹³ (or above 7·10¹²) it leaves f32's normal range: it lost its bits as a subnormal (or
+/// overflowed), and the f32 paths shaded the wrong point while `reference64` did not. Here the
+/// edge values (of the order of the distances squared, still in range) are first multiplied by
+/// `k = det_scale1(det)`, a power of two, so that `k·T` is of the order of the distances. Where
+/// neither form leaves the normal range the two give the same `t` bit for bit (a power of two
+/// scales exactly), so the trigger's bounds only decide where the slower form is taken; every
+/// shipped scene but the stability scene renders byte-identically. The trigger's test, in every
+/// triangle test that has a hit lane, measured within the noise (2026-12-25, AMD EPYC Zen 5, 2
+/// threads, cross-binary, three alternating rounds, medians of 7 frames): meshes.toml
+/// 17.5/15.7/19.2 → 13.7/15.6/14.3 ms, minima 14.1/14.1/13.9 → 13.4/14.7/14.1 ms.
+#[inline]
+fn rescaled_t1<R: Real>(u: R, v: R, w: R, det: R, z: [R; 3]) -> R {
+    let k = det_scale1(det);
+    ((u * k) * z[0] + (v * k) * z[1] + (w * k) * z[2]) / (det * k)
+}
+
+/// The 8-wide `det_scale1`, from f32's biased exponent.
+#[inline]
+fn det_scale8(det: F8) -> F8 {
+    let bits: simd::U8 = wide::bytemuck::cast(det);
+    let biased = (bits >> 23u32) & simd::u_splat(0xff);
+    // Biased exponent b (e = b − 127) clamped to [1, 253]: k = 2^(127 − b), biased 254 − b.
+    let b = biased.max(simd::u_splat(1)).min(simd::u_splat(253));
+    wide::bytemuck::cast((simd::u_splat(254) - b) << 23u32)
 }
 
 /// The hit distance of the ray on triangle `i`, or `None` when the ray's line passes outside it
 /// or the triangle is degenerate as seen from the ray. The caller checks `0 < t < tmax`.
 #[inline]
 pub fn triangle_t1<R: Real>(o: R::V, pre: &TriRay1<R>, tris: &Triangles, i: usize) -> Option<R> {
-    let (u, v, w, det, t) = edges1(o, pre, corners1::<R>(tris, i));
+    let (u, v, w, det, t, zs) = edges1(o, pre, corners1::<R>(tris, i));
     let z = R::ZERO;
     if (u < z || v < z || w < z) && (u > z || v > z || w > z) {
         return None;
@@ -201,13 +251,17 @@ pub fn triangle_t1<R: Real>(o: R::V, pre: &TriRay1<R>, tris: &Triangles, i: usiz
     if det == z {
         return None;
     }
+    let magnitude = t.abs();
+    if !(magnitude >= R::from_f32(T_SAFE_MIN) && magnitude <= R::from_f32(T_SAFE_MAX)) {
+        return Some(rescaled_t1(u, v, w, det, zs));
+    }
     Some(t / det)
 }
 
 /// The 8-wide `triangle_t1`: `t` and the lanes whose line meets the triangle.
 #[inline]
 pub fn triangle_t8(pre: &TriRay8, tris: &Triangles, i: usize) -> (F8, Mask8) {
-    let (u, v, w, det, t) = edges8(pre, tris.corners(i));
+    let (u, v, w, det, t, zs) = edges8(pre, tris.corners(i));
     let z = simd::splat(0.0);
     let any_neg = simd::or(simd::or(simd::lt(u, z), simd::lt(v, z)), simd::lt(w, z));
     let any_pos = simd::or(simd::or(simd::gt(u, z), simd::gt(v, z)), simd::gt(w, z));
@@ -216,7 +270,19 @@ pub fn triangle_t8(pre: &TriRay8, tris: &Triangles, i: usize) -> (F8, Mask8) {
     if simd::none(valid) {
         return (z, valid);
     }
-    (t / det, valid)
+    // `rescaled_t1`'s lanes (none in any shipped scene but the stability scene's).
+    let magnitude = t.abs();
+    let safe = simd::and(
+        simd::ge(magnitude, simd::splat(T_SAFE_MIN)),
+        simd::le(magnitude, simd::splat(T_SAFE_MAX)),
+    );
+    let plain = t / det;
+    if simd::none(simd::and_not(valid, safe)) {
+        return (plain, valid);
+    }
+    let k = det_scale8(det);
+    let rescaled = ((u * k) * zs[0] + (v * k) * zs[1] + (w * k) * zs[2]) / (det * k);
+    (simd::select(safe, plain, rescaled), valid)
 }
 
 /// Closest hit of one ray against triangle `i`: updates `hit` when `0 < t < hit.t`.
@@ -280,7 +346,7 @@ pub fn occluded8(p: &RayPacket8, pre: &TriRay8, tris: &Triangles, i: usize) -> M
 #[inline]
 pub fn barycentrics1<R: Real>(ray: &Ray1<R>, tris: &Triangles, i: usize) -> [R; 3] {
     let pre = TriRay1::<R>::new(ray.dir);
-    let (u, v, w, det, _) = edges1(ray.origin, &pre, corners1::<R>(tris, i));
+    let (u, v, w, det, _, _) = edges1(ray.origin, &pre, corners1::<R>(tris, i));
     [u / det, v / det, w / det]
 }
 
@@ -344,4 +410,158 @@ pub fn normals1<R: Real>(ray: &Ray1<R>, tris: &Triangles, i: usize) -> (R::V, R:
         }
     };
     (shading, geo)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::real::Real;
+
+    /// One triangle with the given corners (no mesh information: the kernels read none).
+    fn one_triangle(p: [[f32; 3]; 3]) -> Triangles {
+        Triangles {
+            px: p.iter().map(|v| v[0]).collect(),
+            py: p.iter().map(|v| v[1]).collect(),
+            pz: p.iter().map(|v| v[2]).collect(),
+            v0: vec![0],
+            v1: vec![1],
+            v2: vec![2],
+            mesh: vec![0],
+            ..Triangles::default()
+        }
+    }
+
+    /// Eight rays from `eye` at the triangle's inside (barycentric points spread over it).
+    fn rays_at(eye: [f32; 3], p: [[f32; 3]; 3]) -> [[f32; 3]; 8] {
+        let weights = [
+            [0.2, 0.3, 0.5],
+            [0.6, 0.2, 0.2],
+            [0.1, 0.1, 0.8],
+            [0.34, 0.33, 0.33],
+            [0.45, 0.45, 0.1],
+            [0.05, 0.9, 0.05],
+            [0.7, 0.05, 0.25],
+            [0.25, 0.5, 0.25],
+        ];
+        weights.map(|w| {
+            let q: [f32; 3] =
+                std::array::from_fn(|k| w[0] * p[0][k] + w[1] * p[1][k] + w[2] * p[2][k]);
+            let d: [f32; 3] = std::array::from_fn(|k| q[k] - eye[k]);
+            let n = (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt();
+            d.map(|x| x / n)
+        })
+    }
+
+    /// `det_scale8` must give `det_scale1`'s power of two in every lane, the subnormal, huge,
+    /// negative and non-finite determinants included: the two widths' rescaled `t` agree only
+    /// if their scales do.
+    #[test]
+    fn det_scales_agree_in_both_widths() {
+        let dets = [
+            [
+                1.0,
+                1.5,
+                -3.0e-27,
+                1.0e-40,
+                f32::MIN_POSITIVE,
+                3.0e38,
+                -2.5e10,
+                f32::MAX,
+            ],
+            [
+                0.75,
+                f32::INFINITY,
+                f32::NAN,
+                1.0e-45,
+                -1.0e30,
+                6.1e-5,
+                2.0,
+                0.0,
+            ],
+        ];
+        for lanes in dets {
+            let k8 = simd::to_array(det_scale8(simd::from_array(lanes)));
+            for (det, k) in lanes.into_iter().zip(k8) {
+                let k1 = det_scale1::<f32>(det);
+                assert_eq!(
+                    k.to_bits(),
+                    k1.to_bits(),
+                    "det {det:e}: {k:e} against {k1:e}"
+                );
+                assert!(k.is_finite() && k > 0.0, "det {det:e}: scale {k:e}");
+                if det.is_finite() && det != 0.0 && det.abs() >= f32::MIN_POSITIVE {
+                    let m = (det * k).abs();
+                    // [1, 2), or [2, 4) for f32's largest exponent (k = 2⁻¹²⁶ at most).
+                    assert!((1.0..4.0).contains(&m), "det {det:e}: k·det = {m:e}");
+                }
+            }
+        }
+    }
+
+    /// Where `T` is in range the rescaled form must give the plain `t` bit for bit (a power of
+    /// two scales exactly), in f32 and in f64: the trigger then only decides where the slower
+    /// form runs. Triangles of unit size seen from a few units away, every lane a hit.
+    #[test]
+    fn rescaled_t_is_the_plain_t_where_t_is_in_range() {
+        let p = [[-1.0, -0.5, 4.0], [1.5, -0.25, 5.0], [0.2, 1.25, 4.5]];
+        let tris = one_triangle(p);
+        for eye in [[0.0, 0.0, 0.0], [0.3, -2.0, -1.0], [-4.0, 3.0, 9.0]] {
+            for d in rays_at(eye, p) {
+                fn check<R: Real>(eye: [f32; 3], d: [f32; 3], tris: &Triangles) {
+                    let pre = TriRay1::<R>::new(R::v_f32(d));
+                    let (u, v, w, det, t, z) = edges1(R::v_f32(eye), &pre, corners1::<R>(tris, 0));
+                    let plain = t / det;
+                    let rescaled = rescaled_t1(u, v, w, det, z);
+                    assert!(plain.to_f64() > 0.0, "a hit: {}", plain.to_f64());
+                    assert_eq!(
+                        rescaled.to_f64().to_bits(),
+                        plain.to_f64().to_bits(),
+                        "eye {eye:?}, dir {d:?}"
+                    );
+                }
+                check::<f32>(eye, d, &tris);
+                check::<f64>(eye, d, &tris);
+            }
+        }
+    }
+
+    /// Hard case: triangles far below and above unit size, seen from a distance of their own
+    /// size (`scenes/stability/tiny_triangle.toml`). `T` is of the order of that distance cubed
+    /// and left f32's normal range below a scale of about 2·10⁻¹³ (it came out subnormal or 0,
+    /// and `t` with it) and above about 7·10¹² (∞). Each lane's `t` must now equal the scalar
+    /// f32 kernel's bit for bit, and be within 2⁻¹⁸ of the f64 kernel's, relative.
+    #[test]
+    fn tiny_and_huge_triangles_hit_at_the_f64_distance() {
+        let base = [[-1.0f32, -0.5, 4.0], [1.5, -0.25, 5.0], [0.2, 1.25, 4.5]];
+        let eye0 = [0.3f32, -2.0, -1.0];
+        for scale in [1.0e-20f32, 1.0e-17, 3.0e-14, 1.0e13, 1.0e18] {
+            let p = base.map(|v| v.map(|x| x * scale));
+            let eye = eye0.map(|x| x * scale);
+            let tris = one_triangle(p);
+            let dirs = rays_at(eye, p);
+            let o = Vec3x8::splat(eye);
+            let d = Vec3x8::from_lanes(dirs);
+            let (t8, valid) = triangle_t8(&TriRay8::new(o, d), &tris, 0);
+            assert_eq!(
+                simd::mask_bits(valid),
+                0xff,
+                "scale {scale:e}: every lane hits"
+            );
+            for (lane, dir) in dirs.into_iter().enumerate() {
+                let t = simd::to_array(t8)[lane];
+                let t32 =
+                    triangle_t1::<f32>(f32::v_f32(eye), &TriRay1::new(f32::v_f32(dir)), &tris, 0)
+                        .expect("the scalar f32 kernel hits");
+                let t64 =
+                    triangle_t1::<f64>(f64::v_f32(eye), &TriRay1::new(f64::v_f32(dir)), &tris, 0)
+                        .expect("the f64 kernel hits");
+                assert_eq!(t.to_bits(), t32.to_bits(), "scale {scale:e}, lane {lane}");
+                let rel = (t as f64 - t64).abs() / t64;
+                assert!(
+                    rel < 2f64.powi(-18),
+                    "scale {scale:e}, lane {lane}: t {t:e}, f64 {t64:e}"
+                );
+            }
+        }
+    }
 }
