@@ -50,10 +50,12 @@ pub const XYZ_BYTES_PER_ATOM: u64 = 8;
 /// residue, 145 MB (485 B an atom, text and spheres included); one atom per residue, 385 MB
 /// (1,284 B); mmCIF, 100,000 rows, one atom per residue 192 MB (1,922 B), one per chain
 /// 240 MB (2,400 B). (All were 400 B until then, and a CA-only trace under `ulimit -v` ended
-/// in an allocation failure, exit 134, instead of the budget's refusal.) XYZ is our own reader:
-/// a symbol index and a position per atom.
+/// in an allocation failure, exit 134, instead of the budget's refusal.) Since mmCIF's rows
+/// reach pdbtbx as one chain and one residue ([`CIF_COLLAPSED`], later that day): 100,000 rows
+/// one per chain 94 MB (939 B, the two copies of the text included), 1,000,000 rows 872 MB
+/// (872 B). XYZ is our own reader: a symbol index and a position per atom.
 pub const PDB_PARSED_BYTES_PER_ATOM: u64 = 1400;
-pub const CIF_PARSED_BYTES_PER_ATOM: u64 = 2600;
+pub const CIF_PARSED_BYTES_PER_ATOM: u64 = 1100;
 pub const XYZ_PARSED_BYTES_PER_ATOM: u64 = 400;
 
 /// The most text a `.gz` file of `format` may inflate to, and why when it is the memory budget:
@@ -66,14 +68,15 @@ pub fn inflate_limit(format: Format, max_memory: Option<u64>) -> (u64, Option<St
     let per_atom = format.bytes_per_atom();
     let parsed = format.parsed_bytes_per_atom();
     if let Some((limit, which)) = budget::budget(max_memory) {
-        let text =
-            limit as u128 * per_atom as u128 / (per_atom + parsed + BYTES_PER_SPHERE) as u128;
+        let copies = format.text_copies();
+        let text = limit as u128 * per_atom as u128
+            / (copies * per_atom + parsed + BYTES_PER_SPHERE) as u128;
         if text < MAX_INFLATED_BYTES as u128 {
             let why = format!(
                 "the most text that fits the memory budget ({which}; each {per_atom} B of {} \
                  text may be an atom that needs {} B to read and render)",
                 format.name(),
-                parsed + BYTES_PER_SPHERE
+                (copies - 1) * per_atom + parsed + BYTES_PER_SPHERE
             );
             return (text as u64, Some(why));
         }
@@ -121,6 +124,15 @@ impl Format {
             Format::Pdb => PDB_BYTES_PER_ATOM,
             Format::Mmcif => CIF_BYTES_PER_ATOM,
             Format::Xyz => XYZ_BYTES_PER_ATOM,
+        }
+    }
+
+    /// How many copies of a file's text are held while it is parsed: an mmCIF file's and the
+    /// collapsed copy pdbtbx reads ([`CIF_COLLAPSED`]).
+    pub fn text_copies(self) -> u64 {
+        match self {
+            Format::Mmcif => 2,
+            Format::Pdb | Format::Xyz => 1,
         }
     }
 
@@ -470,13 +482,19 @@ fn parse_xyz(text: &str) -> std::result::Result<Atoms, Located> {
 /// elements and replaces any other symbol (a dummy atom's `Zz`) with a guess from the atom name
 /// (`C1` becomes carbon), where the tracer keeps the symbol and draws it with the fallbacks.
 fn parse_pdbtbx(bytes: &[u8], format: Format) -> std::result::Result<Atoms, Located> {
-    let cif_unknown = match format {
+    let CifChecked {
+        unknown: cif_unknown,
+        text: cif_text,
+    } = match format {
         Format::Mmcif => check_cif_atom_site(bytes)?,
-        _ => HashMap::new(),
+        _ => CifChecked {
+            unknown: HashMap::new(),
+            text: None,
+        },
     };
     quiet_pdbtbx_panics();
     let mut records = PdbRecords::new(bytes);
-    let mut ascii = AsciiOnly(bytes);
+    let mut ascii = AsciiOnly(cif_text.as_ref().map_or(bytes, |t| t.as_bytes()));
     let mut read = || {
         let mut options = pdbtbx::ReadOptions::new();
         options
@@ -927,6 +945,37 @@ impl Read for AsciiOnly<'_> {
     }
 }
 
+/// What [`check_cif_atom_site`] found: the element symbols pdbtbx does not know, by atom id, and
+/// the copy of the text pdbtbx is given ([`CIF_COLLAPSED`]; `None` when no row has a value to
+/// collapse).
+struct CifChecked {
+    unknown: HashMap<usize, String>,
+    text: Option<String>,
+}
+
+/// The `_atom_site` columns whose values are replaced in the copy of the file pdbtbx reads, and
+/// what by: one chain, one residue, one conformer for every atom. The tracer keeps each atom
+/// once by its id ([`parse_pdbtbx`]) and reads none of that structure, and pdbtbx builds it in
+/// quadratic time: each atom's chain is looked up among all chains before it (from the first),
+/// and each new residue among all of its chain's residues. Measured 2026-12-25 (AMD EPYC,
+/// `wavetrace info`, one atom per chain or per residue, load times): 20,000 and 50,000 chains
+/// 0.92 and 7.3 s, 20,000 and 50,000 residues in one chain 0.27 and 1.4 s, so that 1,000,000
+/// waters in one chain would have taken about ten minutes; collapsed, 50,000 atoms load in
+/// 0.19 s and 1,000,000 in 4.0 s, however they are grouped. (The alternate location is
+/// collapsed too: pdbtbx copies the atoms of a residue that have none into each of its
+/// conformers, which in one residue would copy every atom of the file.) The atoms come out in
+/// the order of their rows.
+const CIF_COLLAPSED: [(&str, &str); 8] = [
+    ("label_asym_id", "A"),
+    ("auth_asym_id", "A"),
+    ("label_seq_id", "1"),
+    ("auth_seq_id", "1"),
+    ("label_comp_id", "X"),
+    ("auth_comp_id", "X"),
+    ("label_alt_id", "."),
+    ("pdbx_PDB_ins_code", "?"),
+];
+
 /// The `_atom_site` columns pdbtbx needs (it ignores a loop without `group_PDB`, and refuses one
 /// without any of the others).
 const CIF_REQUIRED: [&str; 10] = [
@@ -970,8 +1019,9 @@ const CIF_NUMERIC: [(&str, Kind); 9] = [
 /// Returns the element symbol of each atom (by `_atom_site.id`, the category's key) whose
 /// `type_symbol` pdbtbx does not know (it would guess one from the atom name): one to three
 /// letters, such as a dummy atom's `Zz`, or `D` (hydrogen); any other is refused.
-fn check_cif_atom_site(bytes: &[u8]) -> std::result::Result<HashMap<usize, String>, Located> {
+fn check_cif_atom_site(bytes: &[u8]) -> std::result::Result<CifChecked, Located> {
     let mut unknown = HashMap::new();
+    let mut edits: Vec<LineEdits> = Vec::new();
     let text = String::from_utf8_lossy(bytes);
     let mut lines = text.lines().enumerate().map(|(i, l)| (i + 1, l)).peekable();
     while let Some((loop_line, line)) = lines.next() {
@@ -1013,6 +1063,11 @@ fn check_cif_atom_site(bytes: &[u8]) -> std::result::Result<HashMap<usize, Strin
             .iter()
             .map(|c| CIF_NEEDS_VALUE.contains(&c.as_str()))
             .collect();
+        // What each column's values become in the copy pdbtbx reads (`CifChecked::text`).
+        let collapse: Vec<Option<&'static str>> = columns
+            .iter()
+            .map(|c| CIF_COLLAPSED.iter().find(|(n, _)| n == c).map(|&(_, v)| v))
+            .collect();
         let (auth_chain, label_chain) = (column("auth_asym_id"), column("label_asym_id"));
         let (id_column, type_column) = (column("id"), column("type_symbol"));
         let null = |t: &str| t == "?" || t == ".";
@@ -1053,9 +1108,22 @@ fn check_cif_atom_site(bytes: &[u8]) -> std::result::Result<HashMap<usize, Strin
                 ));
             }
             last_row_line = line_no;
+            let mut line_edits = Vec::new();
             for token in tokens {
                 let c = k % columns.len();
                 k += 1;
+                if let Some(value) = collapse[c] {
+                    // The token's bytes in the line, with its quotes when it has them (an
+                    // unquoted token never follows a quote directly).
+                    let b = l.as_bytes();
+                    let mut start = token.as_ptr() as usize - l.as_ptr() as usize;
+                    let mut end = start + token.len();
+                    if start > 0 && matches!(b[start - 1], b'\'' | b'"') {
+                        start -= 1;
+                        end = (end + 1).min(b.len());
+                    }
+                    line_edits.push((start, end, value));
+                }
                 let bad = |what: &str| {
                     Err(Located::at(
                         line_no,
@@ -1119,6 +1187,9 @@ fn check_cif_atom_site(bytes: &[u8]) -> std::result::Result<HashMap<usize, Strin
                     chain_given = false;
                 }
             }
+            if !line_edits.is_empty() {
+                edits.push((line_no, line_edits));
+            }
         }
         if !k.is_multiple_of(columns.len()) {
             return Err(Located::at(
@@ -1131,7 +1202,37 @@ fn check_cif_atom_site(bytes: &[u8]) -> std::result::Result<HashMap<usize, Strin
             ));
         }
     }
-    Ok(unknown)
+    let text = (!edits.is_empty()).then(|| collapsed_text(&text, &edits));
+    Ok(CifChecked { unknown, text })
+}
+
+/// A line's edits: its 1-based number, and the byte ranges `(start, end)` of its values to
+/// replace, each with its replacement, in increasing order.
+type LineEdits = (usize, Vec<(usize, usize, &'static str)>);
+
+/// The text with each line's edits `(start, end, value)` (byte ranges in increasing order, by
+/// 1-based line) applied, its lines ended by `\n` as `str::lines` splits them, so that a line
+/// keeps its number.
+fn collapsed_text(text: &str, edits: &[LineEdits]) -> String {
+    let mut out = String::with_capacity(text.len());
+    let mut edits = edits.iter().peekable();
+    for (i, line) in text.lines().enumerate() {
+        match edits.peek() {
+            Some((n, e)) if *n == i + 1 => {
+                let mut at = 0;
+                for &(start, end, value) in e {
+                    out.push_str(&line[at..start]);
+                    out.push_str(value);
+                    at = end;
+                }
+                out.push_str(&line[at..]);
+                edits.next();
+            }
+            _ => out.push_str(line),
+        }
+        out.push('\n');
+    }
+    out
 }
 
 /// Whether a numeric `_atom_site` column must hold a number in every row (the coordinates and
@@ -1298,7 +1399,7 @@ fn cif_item_line(bytes: &[u8], item: &str) -> Option<(usize, String)> {
 /// Atoms a particle file of `bytes` on disk may hold at most, for the memory budget before
 /// reading: a gzipped file counts its inflated size from the gzip trailer (ISIZE, the size modulo
 /// 2³²; clamped to [`MAX_INFLATED_BYTES`]). Also returns the bytes held while parsing: the text
-/// and each atom's [`Format::parsed_bytes_per_atom`].
+/// (each of its [`Format::text_copies`]) and each atom's [`Format::parsed_bytes_per_atom`].
 pub fn estimate(path: &Path) -> Option<(u64, u64)> {
     let (format, gz) = Format::of(path).ok()?;
     let meta = std::fs::metadata(path).ok()?;
@@ -1314,7 +1415,9 @@ pub fn estimate(path: &Path) -> Option<(u64, u64)> {
         meta.len()
     };
     let atoms = text / format.bytes_per_atom();
-    let held = text.saturating_add(atoms.saturating_mul(format.parsed_bytes_per_atom()));
+    let held = text
+        .saturating_mul(format.text_copies())
+        .saturating_add(atoms.saturating_mul(format.parsed_bytes_per_atom()));
     Some((atoms, held))
 }
 
@@ -1525,6 +1628,55 @@ mod tests {
             xs(cif(&format!("{head}{rows}")).unwrap()),
             [1.0, 2.0, 3.0, 4.0]
         );
+    }
+
+    /// Hard case: many chains and residues, which pdbtbx groups in quadratic time (see
+    /// `CIF_COLLAPSED`). Its copy of the file must hold every row in one chain and one residue,
+    /// quoted values replaced with their quotes, and every other byte and line as it was, so
+    /// that the lines its errors name are the file's; and the atoms come out in row order, each
+    /// once, where pdbtbx's chains had grouped them (chain A's rows first).
+    #[test]
+    fn mmcif_rows_reach_pdbtbx_as_one_chain_and_one_residue() {
+        let head = CIF_HEAD
+            .replacen(
+                "_atom_site.label_atom_id\n",
+                "_atom_site.label_atom_id\n_atom_site.label_alt_id\n",
+                1,
+            )
+            .replacen(
+                "_atom_site.Cartn_z\n",
+                "_atom_site.Cartn_z\n_atom_site.auth_seq_id\n_atom_site.auth_asym_id\n",
+                1,
+            );
+        let rows = "ATOM 1 N N . SER A 1 1.0 0.0 0.0 7 A\n\
+                    ATOM 2 C CA . GLY 'B C' 2 2.0 0.0 0.0 8 \"B C\"\n\
+                    ATOM 3 O OG A SER A 3 3.0 0.0 0.0 9 A\n\
+                    ATOM 4 O OG B SER A 3 4.0 0.0 0.0 9 A\n";
+        let text = format!("{head}{rows}#\n_cell.length_a 10.0\n");
+        let Ok(checked) = check_cif_atom_site(text.as_bytes()) else {
+            panic!("the file is good")
+        };
+        let copy = checked.text.expect("rows to collapse");
+        let expected = format!(
+            "{head}ATOM 1 N N . X A 1 1.0 0.0 0.0 1 A\n\
+             ATOM 2 C CA . X A 1 2.0 0.0 0.0 1 A\n\
+             ATOM 3 O OG . X A 1 3.0 0.0 0.0 1 A\n\
+             ATOM 4 O OG . X A 1 4.0 0.0 0.0 1 A\n#\n_cell.length_a 10.0\n"
+        );
+        assert_eq!(copy, expected);
+        let xs: Vec<f32> = cif(&text).unwrap().position.iter().map(|p| p[0]).collect();
+        assert_eq!(xs, [1.0, 2.0, 3.0, 4.0]);
+        // Chains interleaved: A, B, A. Grouped by chain they had come out as 1, 3, 2.
+        let rows = "ATOM 1 C CA . GLY A 1 1.0 0.0 0.0 1 A\n\
+                    ATOM 2 C CA . GLY B 1 2.0 0.0 0.0 1 B\n\
+                    ATOM 3 C CA . GLY A 2 3.0 0.0 0.0 2 A\n";
+        let xs: Vec<f32> = cif(&format!("{head}{rows}"))
+            .unwrap()
+            .position
+            .iter()
+            .map(|p| p[0])
+            .collect();
+        assert_eq!(xs, [1.0, 2.0, 3.0]);
     }
 
     /// Hard case: a UTF-8 byte-order mark before the first line. The first PDB record was
