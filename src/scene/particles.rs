@@ -1014,7 +1014,10 @@ const CIF_NUMERIC: [(&str, Kind); 9] = [
 /// columns of [`CIF_NUMERIC`] numbers of their kind, and no two rows may share an `id` (the
 /// category's key, by which [`parse_pdbtbx`] takes each record once). Rows are whitespace-separated tokens (quoted
 /// with ' or " when they hold spaces) and may span lines; the line named is the one holding the
-/// bad value.
+/// bad value. The loop is `loop_` (a comment after it allowed) and its tags one a line, with
+/// comments and blank lines among them: every form pdbtbx reads must be found here, as the rows
+/// reach it only through the collapsed copy (a tag sharing a line is refused). The collapsed
+/// columns' values must be ones pdbtbx would read as values ([`cif_plain_value`]).
 ///
 /// Returns the element symbol of each atom (by `_atom_site.id`, the category's key) whose
 /// `type_symbol` pdbtbx does not know (it would guess one from the atom name): one to three
@@ -1025,19 +1028,56 @@ fn check_cif_atom_site(bytes: &[u8]) -> std::result::Result<CifChecked, Located>
     let text = String::from_utf8_lossy(bytes);
     let mut lines = text.lines().enumerate().map(|(i, l)| (i + 1, l)).peekable();
     while let Some((loop_line, line)) = lines.next() {
-        if line.trim() != "loop_" {
+        // `loop_` as a line's first word, then the loop's tags, one a line; comments and blank
+        // lines may stand between them, as pdbtbx reads them (a loop skipped here would reach
+        // it neither checked nor collapsed, see `CIF_COLLAPSED`).
+        let (words, _) = cif_tokens(line);
+        if !words
+            .first()
+            .is_some_and(|w| w.eq_ignore_ascii_case("loop_"))
+        {
+            continue;
+        }
+        let sharing = |words: &[&str]| words.iter().any(|w| w.starts_with("_atom_site."));
+        if words.len() > 1 {
+            if sharing(&words[1..]) {
+                return Err(Located::at(
+                    loop_line,
+                    "an _atom_site tag on the line of its `loop_`, which this reader does not \
+                     take: put `loop_` and each tag on a line of its own",
+                ));
+            }
             continue;
         }
         let mut columns = Vec::new();
         while let Some(&(line_no, l)) = lines.peek() {
-            match l.trim().strip_prefix("_atom_site.") {
-                Some(name) => {
+            let (words, _) = cif_tokens(l);
+            match words.first() {
+                // A blank or comment line.
+                None => {}
+                Some(w) if w.starts_with("_atom_site.") => {
                     if !l.is_ascii() {
                         return Err(Located::at(line_no, non_ascii_cif(l)));
                     }
-                    columns.push(name.to_string());
+                    if words.len() > 1 {
+                        return Err(Located::at(
+                            line_no,
+                            "two words on the line of an _atom_site tag, which this reader \
+                             does not take: put each tag on a line of its own",
+                        ));
+                    }
+                    columns.push(w["_atom_site.".len()..].to_string());
                 }
-                None => break,
+                Some(_) => {
+                    if columns.is_empty() && sharing(&words) {
+                        return Err(Located::at(
+                            line_no,
+                            "an _atom_site tag after other words, which this reader does not \
+                             take: put each tag on a line of its own",
+                        ));
+                    }
+                    break;
+                }
             }
             lines.next();
         }
@@ -1118,9 +1158,23 @@ fn check_cif_atom_site(bytes: &[u8]) -> std::result::Result<CifChecked, Located>
                     let b = l.as_bytes();
                     let mut start = token.as_ptr() as usize - l.as_ptr() as usize;
                     let mut end = start + token.len();
-                    if start > 0 && matches!(b[start - 1], b'\'' | b'"') {
+                    let quote = (start > 0 && matches!(b[start - 1], b'\'' | b'"'))
+                        .then(|| b[start - 1] as char);
+                    if quote.is_some() {
                         start -= 1;
                         end = (end + 1).min(b.len());
+                    }
+                    // The copy no longer holds the value, so what pdbtbx would have refused
+                    // in it is refused here, as it was.
+                    if !cif_plain_value(token, quote) {
+                        return Err(Located::at(
+                            line_no,
+                            format!(
+                                "_atom_site.{} `{token}` is not a value the mmCIF reader takes \
+                                 (a CIF tag or reserved word, or a quote inside its quotes)",
+                                columns[c]
+                            ),
+                        ));
                     }
                     line_edits.push((start, end, value));
                 }
@@ -1233,6 +1287,21 @@ fn collapsed_text(text: &str, edits: &[LineEdits]) -> String {
         out.push('\n');
     }
     out
+}
+
+/// Whether `token` (its `quote`, when quoted) is a value pdbtbx reads as one: not a tag (`_x`),
+/// a reserved word (`loop_`, `stop_`, `global_`, `data_…`, `save_…`), a bracket or `$` frame
+/// code, or a null (`?`, `.`) with more after it; and, quoted, without its own quote inside.
+fn cif_plain_value(token: &str, quote: Option<char>) -> bool {
+    if let Some(q) = quote {
+        return !token.contains(q);
+    }
+    let lower = token.to_ascii_lowercase();
+    let reserved = ["loop_", "stop_", "global_"].contains(&lower.as_str())
+        || lower.starts_with("data_")
+        || lower.starts_with("save_");
+    let starts = |c: &[char]| token.starts_with(c);
+    !(reserved || starts(&['_', '[', ']', '$']) || (token.len() > 1 && starts(&['?', '.'])))
 }
 
 /// Whether a numeric `_atom_site` column must hold a number in every row (the coordinates and
@@ -1677,6 +1746,35 @@ mod tests {
             .map(|p| p[0])
             .collect();
         assert_eq!(xs, [1.0, 2.0, 3.0]);
+        // A loop pdbtbx reads with a comment after `loop_`, and a blank line and a comment
+        // among its tags, is checked and collapsed as well (it was skipped: neither checked nor
+        // collapsed, while the budget counts every file as collapsed).
+        let loose = head.replacen("loop_\n", "loop_ # atoms\n\n", 1).replacen(
+            "_atom_site.id\n",
+            "_atom_site.id\n# the key\n",
+            1,
+        );
+        let Ok(checked) = check_cif_atom_site(format!("{loose}{rows}").as_bytes()) else {
+            panic!("the loose loop is good")
+        };
+        assert!(checked.text.is_some_and(|t| !t.contains(" B 1 ")));
+        // What pdbtbx refused in a collapsed column is refused here, with its line, as the copy
+        // no longer holds it.
+        let tag = rows.replacen(" GLY B ", " GLY _x ", 1);
+        let e = cif(&format!("{head}{tag}")).unwrap_err();
+        assert!(e.contains("c.cif:17:") && e.contains("`_x`"), "{e}");
+        let e = cif(&format!(
+            "{head}{}",
+            rows.replacen(" 1 A\n", " 1 'C'D'\n", 1)
+        ))
+        .unwrap_err();
+        assert!(e.contains("c.cif:16:") && e.contains("`C'D`"), "{e}");
+        // Tags sharing a line, which this checker does not read, are refused, not skipped.
+        let e = cif(&format!("{}{rows}", head.replacen("loop_\n", "loop_ ", 1))).unwrap_err();
+        assert!(
+            e.contains("c.cif:2:") && e.contains("line of its `loop_`"),
+            "{e}"
+        );
     }
 
     /// Hard case: a UTF-8 byte-order mark before the first line. The first PDB record was
