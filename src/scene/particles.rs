@@ -1014,7 +1014,7 @@ const CIF_NUMERIC: [(&str, Kind); 9] = [
 /// columns of [`CIF_NUMERIC`] numbers of their kind, and no two rows may share an `id` (the
 /// category's key, by which [`parse_pdbtbx`] takes each record once). Rows are whitespace-separated tokens (quoted
 /// with ' or " when they hold spaces) and may span lines; the line named is the one holding the
-/// bad value. The loop is `loop_` (a comment after it allowed) and its tags one a line, with
+/// bad value. The loop is `loop_` (a comment after it allowed) and its tags one per line, with
 /// comments and blank lines among them: every form pdbtbx reads must be found here, as the rows
 /// reach it only through the collapsed copy (a tag sharing a line is refused). The collapsed
 /// columns' values must be ones pdbtbx would read as values ([`cif_plain_value`]).
