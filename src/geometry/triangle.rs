@@ -198,10 +198,10 @@ const T_SAFE_MAX: f32 = 1.267_650_6e30; // 2¹⁰⁰
 
 /// The power of two `k = 2⁻ᵉ` for `det`'s exponent `e` (clamped to `[−126, 126]`), so that
 /// `k·det` lies in `[1, 2)` for any normal `det` in f32's range (`[2, 4)` at its largest
-/// exponent, 127, where `k` stops at 2⁻¹²⁶, the smallest normal power of two): the scale `rescaled_t1` and
-/// `rescaled_t8` give the edge values. Formed from the f64 value's exponent, which is the f32
-/// one's for a normal f32 (and below −126 for a subnormal one, clamped as `rescaled_t8`
-/// clamps f32's biased exponent 0).
+/// exponent, 127, where `k` stops at 2⁻¹²⁶, the smallest normal power of two): the scale
+/// `rescaled_t1` and `rescaled_t8` give the edge values. Formed from the f64 value's exponent,
+/// which is the f32 one's for a normal f32 (and below −126 for a subnormal one, clamped as
+/// `det_scale8` clamps f32's biased exponent 0).
 #[inline]
 fn det_scale1<R: Real>(det: R) -> R {
     let e = ((det.to_f64().to_bits() >> 52) & 0x7ff) as i64 - 1023;
@@ -225,6 +225,13 @@ fn det_scale1<R: Real>(det: R) -> R {
 #[inline]
 fn rescaled_t1<R: Real>(u: R, v: R, w: R, det: R, z: [R; 3]) -> R {
     let k = det_scale1(det);
+    ((u * k) * z[0] + (v * k) * z[1] + (w * k) * z[2]) / (det * k)
+}
+
+/// The 8-wide `rescaled_t1`, the same operations in the same order.
+#[inline]
+fn rescaled_t8(u: F8, v: F8, w: F8, det: F8, z: [F8; 3]) -> F8 {
+    let k = det_scale8(det);
     ((u * k) * z[0] + (v * k) * z[1] + (w * k) * z[2]) / (det * k)
 }
 
@@ -280,9 +287,10 @@ pub fn triangle_t8(pre: &TriRay8, tris: &Triangles, i: usize) -> (F8, Mask8) {
     if simd::none(simd::and_not(valid, safe)) {
         return (plain, valid);
     }
-    let k = det_scale8(det);
-    let rescaled = ((u * k) * zs[0] + (v * k) * zs[1] + (w * k) * zs[2]) / (det * k);
-    (simd::select(safe, plain, rescaled), valid)
+    (
+        simd::select(safe, plain, rescaled_t8(u, v, w, det, zs)),
+        valid,
+    )
 }
 
 /// Closest hit of one ray against triangle `i`: updates `hit` when `0 < t < hit.t`.

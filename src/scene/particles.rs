@@ -1028,7 +1028,7 @@ fn check_cif_atom_site(bytes: &[u8]) -> std::result::Result<CifChecked, Located>
     let text = String::from_utf8_lossy(bytes);
     let mut lines = text.lines().enumerate().map(|(i, l)| (i + 1, l)).peekable();
     while let Some((loop_line, line)) = lines.next() {
-        // `loop_` as a line's first word, then the loop's tags, one a line; comments and blank
+        // `loop_` as a line's first word, then the loop's tags, one per line; comments and blank
         // lines may stand between them, as pdbtbx reads them (a loop skipped here would reach
         // it neither checked nor collapsed, see `CIF_COLLAPSED`).
         let (words, _) = cif_tokens(line);
