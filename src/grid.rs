@@ -1224,6 +1224,23 @@ impl SphereGrid {
     /// cycles each, against ~90 for a packet step, whose eight lanes overlap. The lone lanes
     /// had too few cells left to pay for it.
     ///
+    /// And (2026-12-25, AMD EPYC Zen 5, 2 threads, cross-binary, alternating rounds, frame
+    /// medians of 7): the DDA moved to the integer registers, so that the step's ~40 DDA
+    /// operations would leave the FP scheduler, which a step fills (see below). Each lane's
+    /// three boundary distances were held in 64-bit fixed point, scaled by a power of two from
+    /// the lane's smallest per-cell distance, and advanced by adding that axis's distance. The
+    /// cell id moved by a per-axis stride, with a count of cells left per axis for the exit.
+    /// The eight row loads took their addresses straight from those registers. The vector side
+    /// kept the sphere test and the stop test, with the exit distance converted back
+    /// (`vcvtuqq2ps` and one multiply). The images were the same bit for bit (dense field,
+    /// million_spheres). The time doubled: dense field 1M 39.3/45.6 → 77.4/78.5 ms, primary
+    /// class 17.9/18.7 → 32.7/38.6 ms, shadow 6.1/6.4 → 13.3/15.3 ms. Its loop spanned 663
+    /// instructions with its rare paths, 418 of them scalar and 197 of them stack references;
+    /// this walk's loop spans 333 (~176 on the common path). One vector operation does a DDA
+    /// step for eight lanes. Done lane by lane, the same work is eight times the instructions,
+    /// and most of the lanes' state lives on the stack. The front end then becomes the limit,
+    /// not the FP scheduler.
+    ///
     /// And (2026-12-23, Intel Xeon, in-process pairs, 1 thread, 10 each): the loop's exit tested
     /// on the lanes a step started with instead of those it leaves, so that the exit branch
     /// does not wait on the step's own sphere test (at the price of one step with no lane per
