@@ -991,6 +991,66 @@ const CIF_REQUIRED: [&str; 10] = [
     "Cartn_z",
 ];
 
+/// The `_atom_site` tags the tracer or pdbtbx reads, as pdbtbx spells them. CIF tags are
+/// case-insensitive, but pdbtbx matches them as written (`_ATOM_SITE.CARTN_X` is no column of
+/// its, and a loop without `_atom_site.group_PDB` so spelt is no atom loop to it: such a file
+/// had given "No Atoms"). The checker reads a tag in any case, and the copy pdbtbx reads has
+/// it as spelt here ([`CifChecked::text`]); a tag not listed is left as written (neither reads
+/// it).
+const CIF_TAGS: [&str; 18] = [
+    "_atom_site.group_PDB",
+    "_atom_site.id",
+    "_atom_site.type_symbol",
+    "_atom_site.label_atom_id",
+    "_atom_site.label_alt_id",
+    "_atom_site.label_comp_id",
+    "_atom_site.auth_comp_id",
+    "_atom_site.label_asym_id",
+    "_atom_site.auth_asym_id",
+    "_atom_site.label_seq_id",
+    "_atom_site.auth_seq_id",
+    "_atom_site.pdbx_PDB_ins_code",
+    "_atom_site.Cartn_x",
+    "_atom_site.Cartn_y",
+    "_atom_site.Cartn_z",
+    "_atom_site.occupancy",
+    "_atom_site.B_iso_or_equiv",
+    "_atom_site.pdbx_PDB_model_num",
+];
+
+/// Whether `word` is an `_atom_site` tag, in any case (not `_atom_site_anisotrop.`, say).
+fn is_atom_site_tag(word: &str) -> bool {
+    let prefix = b"_atom_site.";
+    word.len() > prefix.len() && word.as_bytes()[..prefix.len()].eq_ignore_ascii_case(prefix)
+}
+
+/// Whether `word` starts with one of CIF's reserved words (in any case), as pdbtbx tests a value:
+/// `data_`, `global_`, `loop_`, `save_` or `stop_`.
+fn cif_reserved(word: &str) -> bool {
+    ["data_", "global_", "loop_", "save_", "stop_"]
+        .iter()
+        .any(|r| cif_reserved_as(word, r))
+}
+
+/// Whether `word` starts with the reserved word `reserved` (in any case), as pdbtbx reads it.
+fn cif_reserved_as(word: &str, reserved: &str) -> bool {
+    word.len() >= reserved.len()
+        && word.as_bytes()[..reserved.len()].eq_ignore_ascii_case(reserved.as_bytes())
+}
+
+/// Whether `line` (its tokens `words`, from [`cif_tokens`]) opens a text field: an unquoted
+/// word of it starts with `;`. (CIF puts that `;` in the first column; pdbtbx takes one after
+/// blanks or other words too. Either closes the field at a `;` in the first column of a later
+/// line.)
+fn opens_text_field(line: &str, words: &[&str]) -> bool {
+    let b = line.as_bytes();
+    words.iter().any(|w| {
+        let start = w.as_ptr() as usize - line.as_ptr() as usize;
+        let quoted = start > 0 && matches!(b[start - 1], b'\'' | b'"');
+        !quoted && w.starts_with(';')
+    })
+}
+
 /// The `_atom_site` columns whose value pdbtbx needs in every row (it panics on `?` or `.`), and
 /// the numeric ones it refuses the file over when they hold something else, with their kinds.
 const CIF_NEEDS_VALUE: [&str; 4] = ["id", "type_symbol", "label_atom_id", "label_comp_id"];
@@ -1016,8 +1076,11 @@ const CIF_NUMERIC: [(&str, Kind); 9] = [
 /// with ' or " when they hold spaces) and may span lines; the line named is the one holding the
 /// bad value. The loop is `loop_` (a comment after it allowed) and its tags one per line, with
 /// comments and blank lines among them: every form pdbtbx reads must be found here, as the rows
-/// reach it only through the collapsed copy (a tag sharing a line is refused). The collapsed
-/// columns' values must be ones pdbtbx would read as values ([`cif_plain_value`]).
+/// reach it only through the collapsed copy (a tag sharing a line is refused). Tags are read in
+/// any case ([`CIF_TAGS`]). Comment lines may stand among the rows; a text field is skipped
+/// outside the loop and refused among its rows, and a `loop_` without tags is refused (pdbtbx
+/// panics on it). The collapsed columns' values must be ones pdbtbx would read as values
+/// ([`cif_plain_value`]).
 ///
 /// Returns the element symbol of each atom (by `_atom_site.id`, the category's key) whose
 /// `type_symbol` pdbtbx does not know (it would guess one from the atom name): one to three
@@ -1028,17 +1091,31 @@ fn check_cif_atom_site(bytes: &[u8]) -> std::result::Result<CifChecked, Located>
     let text = String::from_utf8_lossy(bytes);
     let mut lines = text.lines().enumerate().map(|(i, l)| (i + 1, l)).peekable();
     while let Some((loop_line, line)) = lines.next() {
+        let (words, _) = cif_tokens(line);
+        // A text field's lines are text, whatever words they hold (`loop_` and tags among them).
+        if opens_text_field(line, &words) {
+            while lines.next_if(|(_, l)| !l.starts_with(';')).is_some() {}
+            lines.next();
+            continue;
+        }
         // `loop_` as a line's first word, then the loop's tags, one per line; comments and blank
         // lines may stand between them, as pdbtbx reads them (a loop skipped here would reach
         // it neither checked nor collapsed, see `CIF_COLLAPSED`).
-        let (words, _) = cif_tokens(line);
-        if !words
-            .first()
-            .is_some_and(|w| w.eq_ignore_ascii_case("loop_"))
-        {
+        let Some(first) = words.first().filter(|w| cif_reserved_as(w, "loop_")) else {
             continue;
+        };
+        // A loop without tags (`loop_` and then a value, or `loop_x`, which pdbtbx reads as
+        // `loop_` and `x`) makes pdbtbx panic, dividing its values among no columns.
+        let no_tags = || {
+            Err(Located::at(
+                loop_line,
+                "a `loop_` without tags, which the mmCIF reader does not take",
+            ))
+        };
+        if first.len() > "loop_".len() || words.get(1).is_some_and(|w| !w.starts_with('_')) {
+            return no_tags();
         }
-        let sharing = |words: &[&str]| words.iter().any(|w| w.starts_with("_atom_site."));
+        let sharing = |words: &[&str]| words.iter().any(|w| is_atom_site_tag(w));
         if words.len() > 1 {
             if sharing(&words[1..]) {
                 return Err(Located::at(
@@ -1050,12 +1127,14 @@ fn check_cif_atom_site(bytes: &[u8]) -> std::result::Result<CifChecked, Located>
             continue;
         }
         let mut columns = Vec::new();
+        // Whether the loop has a tag of another category (it is then no `_atom_site` loop).
+        let mut other_tags = false;
         while let Some(&(line_no, l)) = lines.peek() {
             let (words, _) = cif_tokens(l);
             match words.first() {
                 // A blank or comment line.
                 None => {}
-                Some(w) if w.starts_with("_atom_site.") => {
+                Some(w) if is_atom_site_tag(w) => {
                     if !l.is_ascii() {
                         return Err(Located::at(line_no, non_ascii_cif(l)));
                     }
@@ -1066,9 +1145,22 @@ fn check_cif_atom_site(bytes: &[u8]) -> std::result::Result<CifChecked, Located>
                              does not take: put each tag on a line of its own",
                         ));
                     }
-                    columns.push(w["_atom_site.".len()..].to_string());
+                    // As pdbtbx spells it, in the copy too (see `CIF_TAGS`).
+                    let tag = match CIF_TAGS.iter().find(|t| t.eq_ignore_ascii_case(w)) {
+                        Some(&spelt) if spelt != *w => {
+                            let start = w.as_ptr() as usize - l.as_ptr() as usize;
+                            edits.push((line_no, vec![(start, start + w.len(), spelt)]));
+                            spelt
+                        }
+                        _ => w,
+                    };
+                    columns.push(tag["_atom_site.".len()..].to_string());
                 }
-                Some(_) => {
+                Some(w) => {
+                    if columns.is_empty() && !other_tags && !w.starts_with('_') {
+                        return no_tags();
+                    }
+                    other_tags |= w.starts_with('_');
                     if columns.is_empty() && sharing(&words) {
                         return Err(Located::at(
                             line_no,
@@ -1082,6 +1174,9 @@ fn check_cif_atom_site(bytes: &[u8]) -> std::result::Result<CifChecked, Located>
             lines.next();
         }
         if columns.is_empty() {
+            if !other_tags {
+                return no_tags();
+            }
             continue;
         }
         let column = |c: &str| columns.iter().position(|n| n == c);
@@ -1124,19 +1219,26 @@ fn check_cif_atom_site(bytes: &[u8]) -> std::result::Result<CifChecked, Located>
         let mut last_row_line = loop_line;
         while let Some(&(line_no, l)) = lines.peek() {
             let t = l.trim_start();
-            if t.starts_with('_')
-                || t.starts_with("loop_")
-                || t.starts_with("data_")
-                || t.starts_with('#')
-                || t.starts_with(';')
-            {
+            // The rows end at a tag or a reserved word; comment lines among them are skipped,
+            // as pdbtbx skips them (the rows after one had reached it unchecked).
+            if t.starts_with('_') || cif_reserved(t) {
                 break;
             }
             lines.next();
+            if t.starts_with('#') {
+                continue;
+            }
             if !l.is_ascii() {
                 return Err(Located::at(line_no, non_ascii_cif(l)));
             }
             let (tokens, comment) = cif_tokens(l);
+            if opens_text_field(l, &tokens) {
+                return Err(Located::at(
+                    line_no,
+                    "a text field (`;`) among the _atom_site rows, which this reader does not \
+                     take: quote the value instead",
+                ));
+            }
             if let Some(column) = comment {
                 // pdbtbx reads the comment's words as values.
                 return Err(Located::at(
@@ -1296,12 +1398,10 @@ fn cif_plain_value(token: &str, quote: Option<char>) -> bool {
     if let Some(q) = quote {
         return !token.contains(q);
     }
-    let lower = token.to_ascii_lowercase();
-    let reserved = ["loop_", "stop_", "global_"].contains(&lower.as_str())
-        || lower.starts_with("data_")
-        || lower.starts_with("save_");
     let starts = |c: &[char]| token.starts_with(c);
-    !(reserved || starts(&['_', '[', ']', '$']) || (token.len() > 1 && starts(&['?', '.'])))
+    !(cif_reserved(token)
+        || starts(&['_', '[', ']', '$'])
+        || (token.len() > 1 && starts(&['?', '.'])))
 }
 
 /// Whether a numeric `_atom_site` column must hold a number in every row (the coordinates and
@@ -1775,6 +1875,92 @@ mod tests {
             e.contains("c.cif:2:") && e.contains("line of its `loop_`"),
             "{e}"
         );
+    }
+
+    /// Hard case: `_atom_site` tags in another case. CIF tags are case-insensitive, pdbtbx
+    /// matches them as written: the file gave "No Atoms". Now they are read in any case, and
+    /// the copy pdbtbx reads spells them as it does.
+    #[test]
+    fn mmcif_tags_are_read_in_any_case() {
+        let rows = "HETATM 1 O O HOH A 1 0.0 0.0 0.0\nHETATM 2 H H1 HOH B 2 0.757 0.5 0.0\n";
+        let lower = cif(&format!("{CIF_HEAD}{rows}")).unwrap();
+        let upper_head = CIF_HEAD.replace("_atom_site.", "_ATOM_SITE.");
+        let mixed_head = CIF_HEAD
+            .replace("_atom_site.Cartn_", "_Atom_Site.CARTN_")
+            .replace("_atom_site.group_PDB", "_atom_site.GROUP_pdb");
+        for head in [upper_head, mixed_head] {
+            let text = format!("{head}{rows}");
+            let got = cif(&text).unwrap_or_else(|e| panic!("{e}\n{text}"));
+            assert_eq!(got.position, lower.position);
+            assert_eq!(got.symbols, lower.symbols);
+            let Ok(checked) = check_cif_atom_site(text.as_bytes()) else {
+                panic!("the file is good")
+            };
+            let copy = checked.text.expect("rows to collapse");
+            assert!(copy.starts_with(CIF_HEAD), "{copy}");
+        }
+        // Another category's tags in capitals stay what they are: not an atom loop.
+        let other = CIF_HEAD.replace("_atom_site.", "_ATOM_SITE_ANISOTROP.");
+        let e = cif(&format!("{other}{rows}")).unwrap_err();
+        assert!(e.contains("No Atoms"), "{e}");
+    }
+
+    /// Hard cases around a loop's rows and text fields, each read as pdbtbx reads it:
+    /// - a comment line among the rows, after which the rows were no longer checked (nor
+    ///   collapsed): a bad value after it reached pdbtbx, which named no line;
+    /// - a text field (`;` … `;`) holding `loop_` and `_atom_site` lines, which were read as a
+    ///   loop (and refused for its missing columns), with the `;` first on its line or after a
+    ///   tag;
+    /// - a text field among the rows, which pdbtbx reads as a value: refused with its line;
+    /// - a `loop_` without tags, on which pdbtbx panics (its values divided among no columns).
+    #[test]
+    fn mmcif_comment_lines_text_fields_and_empty_loops() {
+        let rows =
+            "HETATM 1 O O HOH A 1 0.0 0.0 0.0\n# water 2\n\nHETATM 2 H H1 HOH B 2 0.757 0.5 0.0\n";
+        let text = format!("{CIF_HEAD}{rows}");
+        assert_eq!(cif(&text).unwrap().len(), 2);
+        let Ok(checked) = check_cif_atom_site(text.as_bytes()) else {
+            panic!("the file is good")
+        };
+        let copy = checked.text.expect("rows to collapse");
+        assert!(
+            copy.ends_with("HETATM 2 H H1 X A 1 0.757 0.5 0.0\n"),
+            "{copy}"
+        );
+        let e = cif(&format!(
+            "{CIF_HEAD}{}",
+            rows.replace("0.757 0.5", "0.757 zz")
+        ))
+        .unwrap_err();
+        assert!(
+            e.contains("c.cif:16: _atom_site.Cartn_y is not a number: `zz`"),
+            "{e}"
+        );
+
+        let one = "HETATM 1 O O HOH A 1 0.0 0.0 0.0\n";
+        let loop_text = ";\nloop_\n_atom_site.id\n1\n;\n";
+        for title in [
+            format!("_struct.title\n{loop_text}"),
+            format!("_struct.title {loop_text}"),
+        ] {
+            let text = CIF_HEAD.replacen("data_W\n", &format!("data_W\n{title}"), 1) + one;
+            assert_eq!(
+                cif(&text).unwrap_or_else(|e| panic!("{e}\n{text}")).len(),
+                1
+            );
+        }
+
+        let in_rows = format!("{CIF_HEAD}{one}HETATM 2 O O HOH\n;\nA\n;\n1 0.0 0.0 0.0\n");
+        let e = cif(&in_rows).unwrap_err();
+        assert!(e.contains("c.cif:15: a text field"), "{e}");
+
+        for empty in ["loop_\n1 2\n", "loop_\n", "loop_abc\n_x.y\n1\n"] {
+            let e = cif(&format!("{CIF_HEAD}{one}#\n{empty}")).unwrap_err();
+            assert!(
+                e.contains("c.cif:15: a `loop_` without tags"),
+                "{empty:?}: {e}"
+            );
+        }
     }
 
     /// Hard case: a UTF-8 byte-order mark before the first line. The first PDB record was
