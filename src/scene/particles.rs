@@ -494,7 +494,7 @@ fn parse_pdbtbx(bytes: &[u8], format: Format) -> std::result::Result<Atoms, Loca
     };
     quiet_pdbtbx_panics();
     let mut records = PdbRecords::new(bytes);
-    let mut ascii = AsciiOnly(cif_text.as_ref().map_or(bytes, |t| t.as_bytes()));
+    let mut ascii = AsciiOnly(cif_text.as_deref().unwrap_or(bytes));
     let mut read = || {
         let mut options = pdbtbx::ReadOptions::new();
         options
@@ -946,11 +946,11 @@ impl Read for AsciiOnly<'_> {
 }
 
 /// What [`check_cif_atom_site`] found: the element symbols pdbtbx does not know, by atom id, and
-/// the copy of the text pdbtbx is given ([`CIF_COLLAPSED`]; `None` when no row has a value to
-/// collapse).
+/// the copy of the text pdbtbx is given ([`CIF_COLLAPSED`], [`CIF_TAGS`]; `None` when it would
+/// equal the file).
 struct CifChecked {
     unknown: HashMap<usize, String>,
-    text: Option<String>,
+    text: Option<Vec<u8>>,
 }
 
 /// The `_atom_site` columns whose values are replaced in the copy of the file pdbtbx reads, and
@@ -1018,37 +1018,218 @@ const CIF_TAGS: [&str; 18] = [
     "_atom_site.pdbx_PDB_model_num",
 ];
 
-/// Whether `word` is an `_atom_site` tag, in any case (not `_atom_site_anisotrop.`, say).
-fn is_atom_site_tag(word: &str) -> bool {
-    let prefix = b"_atom_site.";
-    word.len() > prefix.len() && word.as_bytes()[..prefix.len()].eq_ignore_ascii_case(prefix)
+/// Whether `name` (a tag without its `_`) is an `_atom_site` tag, in any case (not
+/// `_atom_site_anisotrop.…`, say).
+fn is_atom_site_name(name: &[u8]) -> bool {
+    let prefix = b"atom_site.";
+    name.len() > prefix.len() && name[..prefix.len()].eq_ignore_ascii_case(prefix)
 }
 
-/// Whether `word` starts with one of CIF's reserved words (in any case), as pdbtbx tests a value:
-/// `data_`, `global_`, `loop_`, `save_` or `stop_`.
-fn cif_reserved(word: &str) -> bool {
-    ["data_", "global_", "loop_", "save_", "stop_"]
-        .iter()
-        .any(|r| cif_reserved_as(word, r))
+/// What a CIF value is, as pdbtbx's lexer reads it.
+#[derive(Clone, Copy, PartialEq, Eq, Debug)]
+enum CifValueKind {
+    /// `?`.
+    Unknown,
+    /// `.` where no number starts with it.
+    Inapplicable,
+    /// A word up to whitespace: a number or text.
+    Plain,
+    /// `'…'` or `"…"`, closed by the next such quote wherever it stands (pdbtbx does not ask for
+    /// whitespace after it, as CIF 1.1 does).
+    Quoted,
+    /// `;…;`: from a `;` to the next `;` that begins a line.
+    TextField,
 }
 
-/// Whether `word` starts with the reserved word `reserved` (in any case), as pdbtbx reads it.
-fn cif_reserved_as(word: &str, reserved: &str) -> bool {
-    word.len() >= reserved.len()
-        && word.as_bytes()[..reserved.len()].eq_ignore_ascii_case(reserved.as_bytes())
+/// One value of a CIF file.
+#[derive(Clone, Copy, Debug)]
+struct CifValue<'a> {
+    kind: CifValueKind,
+    /// The value, without its quotes or semicolons.
+    text: &'a [u8],
+    /// Its bytes in the file, quotes included.
+    start: usize,
+    end: usize,
+    /// The line it starts on (1-based).
+    line: usize,
 }
 
-/// Whether `line` (its tokens `words`, from [`cif_tokens`]) opens a text field: an unquoted
-/// word of it starts with `;`. (CIF puts that `;` in the first column; pdbtbx takes one after
-/// blanks or other words too. Either closes the field at a `;` in the first column of a later
-/// line.)
-fn opens_text_field(line: &str, words: &[&str]) -> bool {
-    let b = line.as_bytes();
-    words.iter().any(|w| {
-        let start = w.as_ptr() as usize - line.as_ptr() as usize;
-        let quoted = start > 0 && matches!(b[start - 1], b'\'' | b'"');
-        !quoted && w.starts_with(';')
-    })
+/// A CIF file read as pdbtbx 0.12's lexer reads it (`read/mmcif/lexer.rs`), so that the checker
+/// sees every loop pdbtbx sees, with the same values in the same columns. A line-by-line reading
+/// could not: pdbtbx takes `loop_` anywhere a data item may start, tags and values anywhere on a
+/// line, and a text field opened after other words. The bytes are read as pdbtbx receives them
+/// through [`AsciiOnly`], each non-ASCII byte as `?`. Whitespace is space, tab, LF and CR (a word
+/// also ends at a form feed); a comment runs from a `#` where a token would start to the end of
+/// its line; the reserved words (`data_`, `global_`, `loop_`, `save_`, `stop_`) are matched as
+/// prefixes in any case, so `loop_x` is `loop_` and then `x`.
+struct CifLexer<'a> {
+    s: &'a [u8],
+    i: usize,
+    line: usize,
+}
+
+impl<'a> CifLexer<'a> {
+    fn bytes(&self) -> &'a [u8] {
+        self.s
+    }
+
+    fn at_end(&self) -> bool {
+        self.i >= self.s.len()
+    }
+
+    fn next_byte(&self) -> Option<u8> {
+        self.bytes().get(self.i).copied()
+    }
+
+    /// Skips whitespace and comments.
+    fn skip(&mut self) {
+        let b = self.bytes();
+        while let Some(&c) = b.get(self.i) {
+            match c {
+                b'\n' => {
+                    self.line += 1;
+                    self.i += 1;
+                }
+                b' ' | b'\t' | b'\r' => self.i += 1,
+                b'#' => {
+                    while self.i < b.len() && !matches!(b[self.i], b'\n' | b'\r') {
+                        self.i += 1;
+                    }
+                }
+                _ => return,
+            }
+        }
+    }
+
+    /// Whether the text at the position starts with `word`, in any case.
+    fn starts_with(&self, word: &str) -> bool {
+        let rest = &self.bytes()[self.i..];
+        rest.len() >= word.len() && rest[..word.len()].eq_ignore_ascii_case(word.as_bytes())
+    }
+
+    fn reserved(&self) -> bool {
+        ["data_", "global_", "loop_", "save_", "stop_"]
+            .iter()
+            .any(|w| self.starts_with(w))
+    }
+
+    /// The word at the position, up to whitespace (pdbtbx's `parse_identifier`).
+    fn word(&mut self) -> &'a [u8] {
+        let b = self.bytes();
+        let start = self.i;
+        while self.i < b.len() && !b[self.i].is_ascii_whitespace() {
+            self.i += 1;
+        }
+        &self.s[start..self.i]
+    }
+
+    /// The next value, or `None` where pdbtbx's `parse_value` fails: at the end, a reserved
+    /// word, a tag, a character no value starts with, or an unclosed quote or text field (on
+    /// which pdbtbx then refuses the file).
+    fn value(&mut self) -> Option<CifValue<'a>> {
+        use CifValueKind::*;
+        self.skip();
+        if self.at_end() || self.reserved() {
+            return None;
+        }
+        let b = self.bytes();
+        let (start, line) = (self.i, self.line);
+        let (kind, text) = match b[start] {
+            b'.' => {
+                let w = self.word();
+                if pdbtbx_number(w).is_some() {
+                    (Plain, w)
+                } else {
+                    self.i = start + 1;
+                    (Inapplicable, &self.s[start..start + 1])
+                }
+            }
+            // `AsciiOnly` gives pdbtbx a `?` for each non-ASCII byte.
+            c if c == b'?' || !c.is_ascii() => {
+                self.i = start + 1;
+                (Unknown, &self.s[start..start + 1])
+            }
+            q @ (b'\'' | b'"') => {
+                let len = b[start + 1..]
+                    .iter()
+                    .position(|&c| matches!(c, b'\n' | b'\r') || c == q)?;
+                if b[start + 1 + len] != q {
+                    return None;
+                }
+                self.i = start + len + 2;
+                (Quoted, &self.s[start + 1..start + 1 + len])
+            }
+            b';' => {
+                let (mut j, mut eol, mut lines) = (start + 1, false, 0);
+                loop {
+                    let c = *b.get(j)?;
+                    if eol && c == b';' {
+                        break;
+                    }
+                    eol = matches!(c, b'\n' | b'\r');
+                    lines += usize::from(c == b'\n');
+                    j += 1;
+                }
+                self.line += lines;
+                self.i = j + 1;
+                (TextField, &self.s[start + 1..j])
+            }
+            c if c.is_ascii_graphic()
+                && !matches!(c, b'#' | b'$' | b'\'' | b'"' | b'_' | b'[' | b']' | b';') =>
+            {
+                (Plain, self.word())
+            }
+            _ => return None,
+        };
+        Some(CifValue {
+            kind,
+            text,
+            start,
+            end: self.i,
+            line,
+        })
+    }
+}
+
+/// How pdbtbx reads `word` as a number (its `parse_numeric`): `None` if not a number, else
+/// whether it carries an uncertainty (`1.5(2)`, which no coordinate may: pdbtbx refuses it
+/// there). A number is an optional sign, digits with an optional fraction (digits on at least
+/// one side of the point), an optional exponent (`e` or `E`, then an optional sign and digits),
+/// an optional uncertainty (digits in parentheses), and nothing after.
+fn pdbtbx_number(word: &[u8]) -> Option<bool> {
+    let b = word;
+    let mut i = usize::from(matches!(b.first(), Some(b'+' | b'-')));
+    let digits = |i: &mut usize| {
+        let from = *i;
+        while b.get(*i).is_some_and(u8::is_ascii_digit) {
+            *i += 1;
+        }
+        *i > from
+    };
+    let whole = digits(&mut i);
+    let mut fraction = false;
+    if b.get(i) == Some(&b'.') {
+        i += 1;
+        fraction = digits(&mut i);
+    }
+    if matches!(b.get(i), Some(b'e' | b'E')) {
+        i += 1;
+        if i == b.len() {
+            return None;
+        }
+        i += usize::from(matches!(b[i], b'+' | b'-'));
+        digits(&mut i);
+    }
+    let uncertain = b.get(i) == Some(&b'(');
+    if uncertain {
+        i += 1;
+        digits(&mut i);
+        if b.get(i) != Some(&b')') {
+            return None;
+        }
+        i += 1;
+    }
+    ((whole || fraction) && i == b.len()).then_some(uncertain)
 }
 
 /// The `_atom_site` columns whose value pdbtbx needs in every row (it panics on `?` or `.`), and
@@ -1068,116 +1249,172 @@ const CIF_NUMERIC: [(&str, Kind); 9] = [
 
 /// Checks the `_atom_site` loop of an mmCIF file before `pdbtbx` reads it, which would otherwise
 /// panic, or refuse the file without saying where, on a malformed one; this gives the line. The
-/// loop must have the columns pdbtbx needs ([`CIF_REQUIRED`]) and be ASCII; in every row
-/// `Cartn_x`, `Cartn_y` and `Cartn_z` must be numbers, the columns of [`CIF_NEEDS_VALUE`] must
-/// not be `?` or `.` (nor the chain, `auth_asym_id` or else `label_asym_id`), and the numeric
-/// columns of [`CIF_NUMERIC`] numbers of their kind, and no two rows may share an `id` (the
-/// category's key, by which [`parse_pdbtbx`] takes each record once). Rows are whitespace-separated tokens (quoted
-/// with ' or " when they hold spaces) and may span lines; the line named is the one holding the
-/// bad value. The loop is `loop_` (a comment after it allowed) and its tags one per line, with
-/// comments and blank lines among them: every form pdbtbx reads must be found here, as the rows
-/// reach it only through the collapsed copy (a tag sharing a line is refused). Tags are read in
-/// any case ([`CIF_TAGS`]). Comment lines may stand among the rows; a text field is skipped
-/// outside the loop and refused among its rows, and a `loop_` without tags is refused (pdbtbx
-/// panics on it). The collapsed columns' values must be ones pdbtbx would read as values
-/// ([`cif_plain_value`]).
+/// file is read as pdbtbx reads it ([`CifLexer`]), so every loop pdbtbx takes for the atoms (any
+/// loop with an `_atom_site` tag, in any case) is checked here. It must have the columns pdbtbx
+/// needs ([`CIF_REQUIRED`]) and be ASCII; in every row `Cartn_x`, `Cartn_y` and `Cartn_z` must be
+/// numbers, the columns of [`CIF_NEEDS_VALUE`] must not be `?` or `.` (nor the chain,
+/// `auth_asym_id` or else `label_asym_id`), and the numeric columns of [`CIF_NUMERIC`] numbers of
+/// their kind, and no two rows may share an `id` (the category's key, by which [`parse_pdbtbx`]
+/// takes each record once). The line named is the one holding the bad value. Its tags are
+/// spelt in the copy pdbtbx reads as pdbtbx spells them ([`CIF_TAGS`]), and its collapsed
+/// columns' values replaced ([`CIF_COLLAPSED`]); a value so replaced must stand between
+/// whitespace, so that the replacement is one value too. A text field among its rows is refused
+/// (the copy keeps the file's lines), and so is a `loop_` without tags anywhere (pdbtbx panics on
+/// it). What pdbtbx itself refuses outside the atom loop (an unclosed quote, a loop whose values
+/// do not fill its rows) is left to it.
 ///
 /// Returns the element symbol of each atom (by `_atom_site.id`, the category's key) whose
 /// `type_symbol` pdbtbx does not know (it would guess one from the atom name): one to three
 /// letters, such as a dummy atom's `Zz`, or `D` (hydrogen); any other is refused.
 fn check_cif_atom_site(bytes: &[u8]) -> std::result::Result<CifChecked, Located> {
-    let mut unknown = HashMap::new();
-    let mut edits: Vec<LineEdits> = Vec::new();
-    let text = String::from_utf8_lossy(bytes);
-    let mut lines = text.lines().enumerate().map(|(i, l)| (i + 1, l)).peekable();
-    while let Some((loop_line, line)) = lines.next() {
-        let (words, _) = cif_tokens(line);
-        // A text field's lines are text, whatever words they hold (`loop_` and tags among them).
-        if opens_text_field(line, &words) {
-            while lines.next_if(|(_, l)| !l.starts_with(';')).is_some() {}
-            lines.next();
-            continue;
-        }
-        // `loop_` as a line's first word, then the loop's tags, one per line; comments and blank
-        // lines may stand between them, as pdbtbx reads them (a loop skipped here would reach
-        // it neither checked nor collapsed, see `CIF_COLLAPSED`).
-        let Some(first) = words.first().filter(|w| cif_reserved_as(w, "loop_")) else {
-            continue;
-        };
-        // A loop without tags (`loop_` and then a value, or `loop_x`, which pdbtbx reads as
-        // `loop_` and `x`) makes pdbtbx panic, dividing its values among no columns.
-        let no_tags = || {
-            Err(Located::at(
-                loop_line,
-                "a `loop_` without tags, which the mmCIF reader does not take",
-            ))
-        };
-        if first.len() > "loop_".len() || words.get(1).is_some_and(|w| !w.starts_with('_')) {
-            return no_tags();
-        }
-        let sharing = |words: &[&str]| words.iter().any(|w| is_atom_site_tag(w));
-        if words.len() > 1 {
-            if sharing(&words[1..]) {
-                return Err(Located::at(
-                    loop_line,
-                    "an _atom_site tag on the line of its `loop_`, which this reader does not \
-                     take: put `loop_` and each tag on a line of its own",
-                ));
+    let mut checker = AtomSiteCheck {
+        original: bytes,
+        unknown: HashMap::new(),
+        edits: Vec::new(),
+    };
+    let mut lx = CifLexer {
+        s: bytes,
+        i: 0,
+        line: 1,
+    };
+    // pdbtbx's `parse_main`: one data block, its items and save frames. Where pdbtbx would
+    // refuse the file (no `data_`, an item that is none, an unclosed frame), the check stops and
+    // pdbtbx says so.
+    lx.skip();
+    if lx.starts_with("data_") {
+        lx.i += "data_".len();
+        lx.word();
+        loop {
+            lx.skip();
+            if lx.at_end() {
+                break;
             }
-            continue;
-        }
-        let mut columns = Vec::new();
-        // Whether the loop has a tag of another category (it is then no `_atom_site` loop).
-        let mut other_tags = false;
-        while let Some(&(line_no, l)) = lines.peek() {
-            let (words, _) = cif_tokens(l);
-            match words.first() {
-                // A blank or comment line.
-                None => {}
-                Some(w) if is_atom_site_tag(w) => {
-                    if !l.is_ascii() {
-                        return Err(Located::at(line_no, non_ascii_cif(l)));
-                    }
-                    if words.len() > 1 {
-                        return Err(Located::at(
-                            line_no,
-                            "two words on the line of an _atom_site tag, which this reader \
-                             does not take: put each tag on a line of its own",
-                        ));
-                    }
-                    // As pdbtbx spells it, in the copy too (see `CIF_TAGS`).
-                    let tag = match CIF_TAGS.iter().find(|t| t.eq_ignore_ascii_case(w)) {
-                        Some(&spelt) if spelt != *w => {
-                            let start = w.as_ptr() as usize - l.as_ptr() as usize;
-                            edits.push((line_no, vec![(start, start + w.len(), spelt)]));
-                            spelt
-                        }
-                        _ => w,
-                    };
-                    columns.push(tag["_atom_site.".len()..].to_string());
-                }
-                Some(w) => {
-                    if columns.is_empty() && !other_tags && !w.starts_with('_') {
-                        return no_tags();
-                    }
-                    other_tags |= w.starts_with('_');
-                    if columns.is_empty() && sharing(&words) {
-                        return Err(Located::at(
-                            line_no,
-                            "an _atom_site tag after other words, which this reader does not \
-                             take: put each tag on a line of its own",
-                        ));
-                    }
+            if lx.starts_with("save_") {
+                lx.i += "save_".len();
+                lx.word();
+                while checker.data_item(&mut lx)? {}
+                lx.skip();
+                if !lx.starts_with("save_") {
                     break;
                 }
+                lx.i += "save_".len();
+            } else if !checker.data_item(&mut lx)? {
+                break;
             }
-            lines.next();
         }
-        if columns.is_empty() {
-            if !other_tags {
-                return no_tags();
+    }
+    let AtomSiteCheck { unknown, edits, .. } = checker;
+    let text = (!edits.is_empty()).then(|| edited_text(bytes, &edits));
+    Ok(CifChecked { unknown, text })
+}
+
+/// The state of [`check_cif_atom_site`]: what it found and what the copy will change.
+struct AtomSiteCheck<'a> {
+    /// The file as given, for the messages about its non-ASCII bytes.
+    original: &'a [u8],
+    unknown: HashMap<usize, String>,
+    /// Byte ranges of the text to replace, in increasing order, each with its replacement.
+    edits: Vec<(usize, usize, &'static str)>,
+}
+
+impl AtomSiteCheck<'_> {
+    /// One data item (a loop, or a tag and its value) as pdbtbx's `parse_data_item` reads it,
+    /// checking an atom loop; `false` where there is none (pdbtbx refuses the file, or a frame
+    /// ends).
+    fn data_item(&mut self, lx: &mut CifLexer) -> std::result::Result<bool, Located> {
+        lx.skip();
+        if lx.starts_with("loop_") {
+            let loop_line = lx.line;
+            lx.i += "loop_".len();
+            lx.skip();
+            let mut tags = Vec::new();
+            while lx.next_byte() == Some(b'_') {
+                let (start, line) = (lx.i, lx.line);
+                lx.i += 1;
+                tags.push((lx.word(), start, line));
+                lx.skip();
             }
-            continue;
+            if tags.is_empty() {
+                // pdbtbx divides the values among no columns, and panics.
+                return Err(Located::at(
+                    loop_line,
+                    "a `loop_` without tags, which the mmCIF reader does not take",
+                ));
+            }
+            if tags.iter().any(|(name, ..)| is_atom_site_name(name)) {
+                self.atom_loop(lx, loop_line, &tags)?;
+                return Ok(true);
+            }
+            let mut values = 0usize;
+            while lx.value().is_some() {
+                values += 1;
+            }
+            return Ok(values.is_multiple_of(tags.len()));
+        }
+        if lx.next_byte() == Some(b'_') {
+            lx.i += 1;
+            lx.word();
+            return Ok(lx.value().is_some());
+        }
+        Ok(false)
+    }
+
+    /// The line of the file as given that holds byte `at`, for a message.
+    fn line_text(&self, at: usize) -> String {
+        let b = self.original;
+        let start = b[..at]
+            .iter()
+            .rposition(|&c| c == b'\n')
+            .map_or(0, |k| k + 1);
+        let end = b[at..]
+            .iter()
+            .position(|&c| c == b'\n')
+            .map_or(b.len(), |k| at + k);
+        String::from_utf8_lossy(&b[start..end]).into_owned()
+    }
+
+    /// Refuses a token of the atom loop (bytes `start..end`) that holds a non-ASCII byte.
+    fn ascii_only(
+        &self,
+        start: usize,
+        end: usize,
+        line: usize,
+    ) -> std::result::Result<(), Located> {
+        if self.original[start..end].is_ascii() {
+            return Ok(());
+        }
+        Err(Located::at(line, non_ascii_cif(&self.line_text(start))))
+    }
+
+    /// Checks the values of an `_atom_site` loop whose tags are `tags` (each a name without its
+    /// `_`, its byte offset and line), and records the copy's edits.
+    fn atom_loop(
+        &mut self,
+        lx: &mut CifLexer,
+        loop_line: usize,
+        tags: &[(&[u8], usize, usize)],
+    ) -> std::result::Result<(), Located> {
+        // Each column's name: after `_atom_site.` as pdbtbx spells it (`CIF_TAGS`), or the
+        // whole tag for another category's (which no list below names).
+        let mut columns = Vec::with_capacity(tags.len());
+        for &(name, start, line) in tags {
+            self.ascii_only(start, start + 1 + name.len(), line)?;
+            // ASCII, as just checked.
+            let written = String::from_utf8_lossy(&lx.s[start..start + 1 + name.len()]);
+            if !is_atom_site_name(&written.as_bytes()[1..]) {
+                columns.push(written.into_owned());
+                continue;
+            }
+            let spelt = match CIF_TAGS.iter().find(|t| t.eq_ignore_ascii_case(&written)) {
+                Some(&spelt) => {
+                    if spelt != written {
+                        self.edits.push((start, start + written.len(), spelt));
+                    }
+                    spelt
+                }
+                None => &written,
+            };
+            columns.push(spelt["_atom_site.".len()..].to_string());
         }
         let column = |c: &str| columns.iter().position(|n| n == c);
         if let Some(missing) = CIF_REQUIRED.iter().find(|c| column(c).is_none()) {
@@ -1205,7 +1442,8 @@ fn check_cif_atom_site(bytes: &[u8]) -> std::result::Result<CifChecked, Located>
             .collect();
         let (auth_chain, label_chain) = (column("auth_asym_id"), column("label_asym_id"));
         let (id_column, type_column) = (column("id"), column("type_symbol"));
-        let null = |t: &str| t == "?" || t == ".";
+        let null =
+            |v: &CifValue| matches!(v.kind, CifValueKind::Unknown | CifValueKind::Inapplicable);
         let mut chain_given = false;
         let (mut id, mut element) = (0usize, None);
         // Each (model, id)'s line, for a repeat's message: the id is the category's key, by
@@ -1216,192 +1454,143 @@ fn check_cif_atom_site(bytes: &[u8]) -> std::result::Result<CifChecked, Located>
         let mut id_rows: HashMap<(usize, usize), usize> = HashMap::new();
         let (mut model, mut id_at) = (0usize, (0usize, ""));
         let mut k = 0usize;
-        let mut last_row_line = loop_line;
-        while let Some(&(line_no, l)) = lines.peek() {
-            let t = l.trim_start();
-            // The rows end at a tag or a reserved word; comment lines among them are skipped,
-            // as pdbtbx skips them (the rows after one had reached it unchecked).
-            if t.starts_with('_') || cif_reserved(t) {
-                break;
-            }
-            lines.next();
-            if t.starts_with('#') {
-                continue;
-            }
-            if !l.is_ascii() {
-                return Err(Located::at(line_no, non_ascii_cif(l)));
-            }
-            let (tokens, comment) = cif_tokens(l);
-            if opens_text_field(l, &tokens) {
+        let mut last_line = loop_line;
+        let text = lx.s;
+        let spaced = |at: Option<&u8>| at.is_none_or(|c| c.is_ascii_whitespace());
+        while let Some(v) = lx.value() {
+            let (c, line_no) = (k % columns.len(), v.line);
+            k += 1;
+            last_line = line_no;
+            self.ascii_only(v.start, v.end, line_no)?;
+            // ASCII, as just checked, so never the `?`.
+            let token = std::str::from_utf8(v.text).unwrap_or("?");
+            if v.kind == CifValueKind::TextField {
                 return Err(Located::at(
                     line_no,
                     "a text field (`;`) among the _atom_site rows, which this reader does not \
                      take: quote the value instead",
                 ));
             }
-            if let Some(column) = comment {
-                // pdbtbx reads the comment's words as values.
-                return Err(Located::at(
+            let bad = |what: &str| {
+                Err(Located::at(
                     line_no,
-                    format!(
-                        "a comment (`#`, column {column}) after the values of an _atom_site row, \
-                         which the mmCIF reader does not take: put it on a line of its own"
-                    ),
-                ));
-            }
-            last_row_line = line_no;
-            let mut line_edits = Vec::new();
-            for token in tokens {
-                let c = k % columns.len();
-                k += 1;
-                if let Some(value) = collapse[c] {
-                    // The token's bytes in the line, with its quotes when it has them (an
-                    // unquoted token never follows a quote directly).
-                    let b = l.as_bytes();
-                    let mut start = token.as_ptr() as usize - l.as_ptr() as usize;
-                    let mut end = start + token.len();
-                    let quote = (start > 0 && matches!(b[start - 1], b'\'' | b'"'))
-                        .then(|| b[start - 1] as char);
-                    if quote.is_some() {
-                        start -= 1;
-                        end = (end + 1).min(b.len());
+                    format!("_atom_site.{} {what}: `{token}`", columns[c]),
+                ))
+            };
+            if let Some(value) = collapse[c] {
+                // The copy no longer holds the value; replaced, it must still be one value.
+                if !(spaced(v.start.checked_sub(1).map(|k| &text[k])) && spaced(text.get(v.end))) {
+                    let mut end = v.end;
+                    while text.get(end).is_some_and(|c| !c.is_ascii_whitespace()) {
+                        end += 1;
                     }
-                    // The copy no longer holds the value, so what pdbtbx would have refused
-                    // in it is refused here, as it was.
-                    if !cif_plain_value(token, quote) {
-                        return Err(Located::at(
-                            line_no,
-                            format!(
-                                "_atom_site.{} `{token}` is not a value the mmCIF reader takes \
-                                 (a CIF tag or reserved word, or a quote inside its quotes)",
-                                columns[c]
-                            ),
-                        ));
-                    }
-                    line_edits.push((start, end, value));
-                }
-                let bad = |what: &str| {
-                    Err(Located::at(
+                    return Err(Located::at(
                         line_no,
-                        format!("_atom_site.{} {what}: `{token}`", columns[c]),
-                    ))
-                };
-                if needs_value[c] && null(token) {
-                    return bad("has no value, which the mmCIF reader needs in every row");
+                        format!(
+                            "_atom_site.{} `{}`: a value that runs into the one before or after \
+                             it without a space, which this reader does not take",
+                            columns[c],
+                            String::from_utf8_lossy(&text[v.start..end])
+                        ),
+                    ));
                 }
-                if let Some(kind) = numeric[c]
-                    && (!null(token) || kind_needs_value(&columns[c]))
-                    && !cif_number(kind, token)
-                {
-                    return bad(&format!("is not {}", kind.expected()));
-                }
-                if columns[c].starts_with("Cartn_")
-                    && token.parse::<f64>().is_ok_and(|v| (v as f32).is_infinite())
-                {
-                    return bad("is beyond f32's range (3.4e38)");
-                }
-                if Some(c) == auth_chain || Some(c) == label_chain {
-                    chain_given |= !null(token);
-                }
-                if Some(c) == id_column {
-                    id = token.parse::<f64>().map_or(0, |v| v as usize);
-                    id_at = (line_no, token);
-                }
-                if Some(c) == type_column && pdbtbx::Element::from_symbol(token).is_none() {
-                    element = Some(symbol_case(token).ok_or_else(|| {
-                        Located::at(
-                            line_no,
-                            format!("_atom_site.type_symbol is not an element symbol: `{token}`"),
-                        )
-                    })?);
-                }
-                if Some(c) == model_column {
-                    model = token.parse::<f64>().map_or(0, |v| v as usize);
-                }
-                if c == columns.len() - 1 {
-                    if let Some(first) = id_rows.insert((model, id), id_at.0) {
-                        return Err(Located::at(
-                            id_at.0,
-                            format!(
-                                "_atom_site.id `{}` is also the id of the row at line {first}{}: \
-                                 each row needs its own (the id is the atom's key)",
-                                id_at.1,
-                                model_column.map_or(String::new(), |_| format!(" (model {model})")),
-                            ),
-                        ));
-                    }
-                    if !chain_given {
-                        return Err(Located::at(
-                            line_no,
-                            "the row has no chain (_atom_site.auth_asym_id or label_asym_id), \
-                             which the mmCIF reader needs",
-                        ));
-                    }
-                    if let Some(e) = element.take() {
-                        unknown.insert(id, e);
-                    }
-                    chain_given = false;
-                }
+                self.edits.push((v.start, v.end, value));
             }
-            if !line_edits.is_empty() {
-                edits.push((line_no, line_edits));
+            if needs_value[c] && null(&v) {
+                return bad("has no value, which the mmCIF reader needs in every row");
+            }
+            if let Some(kind) = numeric[c]
+                && (!null(&v) || kind_needs_value(&columns[c]))
+                && !(v.kind == CifValueKind::Plain
+                    && pdbtbx_number(v.text) == Some(false)
+                    && cif_number(kind, token))
+            {
+                return bad(&format!("is not {}", kind.expected()));
+            }
+            if columns[c].starts_with("Cartn_")
+                && token.parse::<f64>().is_ok_and(|v| (v as f32).is_infinite())
+            {
+                return bad("is beyond f32's range (3.4e38)");
+            }
+            if Some(c) == auth_chain || Some(c) == label_chain {
+                chain_given |= !null(&v);
+            }
+            if Some(c) == id_column {
+                id = token.parse::<f64>().map_or(0, |v| v as usize);
+                id_at = (line_no, token);
+            }
+            if Some(c) == type_column && pdbtbx::Element::from_symbol(token).is_none() {
+                element = Some(symbol_case(token).ok_or_else(|| {
+                    Located::at(
+                        line_no,
+                        format!("_atom_site.type_symbol is not an element symbol: `{token}`"),
+                    )
+                })?);
+            }
+            if Some(c) == model_column {
+                model = token.parse::<f64>().map_or(0, |v| v as usize);
+            }
+            if c == columns.len() - 1 {
+                if let Some(first) = id_rows.insert((model, id), id_at.0) {
+                    return Err(Located::at(
+                        id_at.0,
+                        format!(
+                            "_atom_site.id `{}` is also the id of the row at line {first}{}: \
+                             each row needs its own (the id is the atom's key)",
+                            id_at.1,
+                            model_column.map_or(String::new(), |_| format!(" (model {model})")),
+                        ),
+                    ));
+                }
+                if !chain_given {
+                    return Err(Located::at(
+                        line_no,
+                        "the row has no chain (_atom_site.auth_asym_id or label_asym_id), \
+                         which the mmCIF reader needs",
+                    ));
+                }
+                if let Some(e) = element.take() {
+                    self.unknown.insert(id, e);
+                }
+                chain_given = false;
             }
         }
         if !k.is_multiple_of(columns.len()) {
+            // What ended the values, where it is a word (a tag, say, or a reserved word).
+            lx.skip();
+            let at = lx.i;
+            let next = String::from_utf8_lossy(lx.word()).into_owned();
+            lx.i = at;
+            let before = if next.is_empty() {
+                String::new()
+            } else {
+                format!(", before `{next}`")
+            };
             return Err(Located::at(
-                last_row_line,
+                last_line,
                 format!(
-                    "the _atom_site loop ends inside a row ({} values for {} columns)",
+                    "the _atom_site loop ends inside a row ({} values for {} columns{before})",
                     k,
                     columns.len()
                 ),
             ));
         }
+        Ok(())
     }
-    let text = (!edits.is_empty()).then(|| collapsed_text(&text, &edits));
-    Ok(CifChecked { unknown, text })
 }
 
-/// A line's edits: its 1-based number, and the byte ranges `(start, end)` of its values to
-/// replace, each with its replacement, in increasing order.
-type LineEdits = (usize, Vec<(usize, usize, &'static str)>);
-
-/// The text with each line's edits `(start, end, value)` (byte ranges in increasing order, by
-/// 1-based line) applied, its lines ended by `\n` as `str::lines` splits them, so that a line
-/// keeps its number.
-fn collapsed_text(text: &str, edits: &[LineEdits]) -> String {
-    let mut out = String::with_capacity(text.len());
-    let mut edits = edits.iter().peekable();
-    for (i, line) in text.lines().enumerate() {
-        match edits.peek() {
-            Some((n, e)) if *n == i + 1 => {
-                let mut at = 0;
-                for &(start, end, value) in e {
-                    out.push_str(&line[at..start]);
-                    out.push_str(value);
-                    at = end;
-                }
-                out.push_str(&line[at..]);
-                edits.next();
-            }
-            _ => out.push_str(line),
-        }
-        out.push('\n');
+/// `text` with the byte ranges of `edits` (in increasing order) replaced. The replacements hold
+/// no line break, and no replaced range holds one, so every line keeps its number.
+fn edited_text(text: &[u8], edits: &[(usize, usize, &'static str)]) -> Vec<u8> {
+    let mut out = Vec::with_capacity(text.len());
+    let mut at = 0;
+    for &(start, end, value) in edits {
+        out.extend_from_slice(&text[at..start]);
+        out.extend_from_slice(value.as_bytes());
+        at = end;
     }
+    out.extend_from_slice(&text[at..]);
     out
-}
-
-/// Whether `token` (its `quote`, when quoted) is a value pdbtbx reads as one: not a tag (`_x`),
-/// a reserved word (`loop_`, `stop_`, `global_`, `data_…`, `save_…`), a bracket or `$` frame
-/// code, or a null (`?`, `.`) with more after it; and, quoted, without its own quote inside.
-fn cif_plain_value(token: &str, quote: Option<char>) -> bool {
-    if let Some(q) = quote {
-        return !token.contains(q);
-    }
-    let starts = |c: &[char]| token.starts_with(c);
-    !(cif_reserved(token)
-        || starts(&['_', '[', ']', '$'])
-        || (token.len() > 1 && starts(&['?', '.'])))
 }
 
 /// Whether a numeric `_atom_site` column must hold a number in every row (the coordinates and
@@ -1439,42 +1628,6 @@ fn non_ascii_cif(text: &str) -> String {
         "{what} at column {} in the _atom_site loop: mmCIF (CIF 1.1) is ASCII",
         column + 1
     )
-}
-
-/// The CIF tokens of one line: whitespace-separated, or quoted with ' or " (a quote closes only
-/// before whitespace or the end, as CIF 1.1 has it); and the 1-based column of a comment (an
-/// unquoted token that starts with `#`), where the tokens stop.
-fn cif_tokens(line: &str) -> (Vec<&str>, Option<usize>) {
-    let b = line.as_bytes();
-    let mut out = Vec::new();
-    let mut i = 0;
-    while i < b.len() {
-        if b[i].is_ascii_whitespace() {
-            i += 1;
-            continue;
-        }
-        let q = b[i];
-        if q == b'\'' || q == b'"' {
-            let mut j = i + 1;
-            while j < b.len()
-                && !(b[j] == q && (j + 1 == b.len() || b[j + 1].is_ascii_whitespace()))
-            {
-                j += 1;
-            }
-            out.push(&line[i + 1..j.min(b.len())]);
-            i = j + 1;
-        } else if q == b'#' {
-            return (out, Some(i + 1));
-        } else {
-            let mut j = i;
-            while j < b.len() && !b[j].is_ascii_whitespace() {
-                j += 1;
-            }
-            out.push(&line[i..j]);
-            i = j;
-        }
-    }
-    (out, None)
 }
 
 /// A `pdbtbx` error as `LINE: title: detail`, taking the line from its context.
@@ -1825,7 +1978,7 @@ mod tests {
         let Ok(checked) = check_cif_atom_site(text.as_bytes()) else {
             panic!("the file is good")
         };
-        let copy = checked.text.expect("rows to collapse");
+        let copy = String::from_utf8(checked.text.expect("rows to collapse")).unwrap();
         let expected = format!(
             "{head}ATOM 1 N N . X A 1 1.0 0.0 0.0 1 A\n\
              ATOM 2 C CA . X A 1 2.0 0.0 0.0 1 A\n\
@@ -1857,24 +2010,39 @@ mod tests {
         let Ok(checked) = check_cif_atom_site(format!("{loose}{rows}").as_bytes()) else {
             panic!("the loose loop is good")
         };
-        assert!(checked.text.is_some_and(|t| !t.contains(" B 1 ")));
+        assert!(
+            checked
+                .text
+                .is_some_and(|t| !String::from_utf8(t).unwrap().contains(" B 1 "))
+        );
         // What pdbtbx refused in a collapsed column is refused here, with its line, as the copy
-        // no longer holds it.
+        // no longer holds it: a tag ends the loop's values (inside a row here), and a value
+        // that runs into the next one would run into it in the copy too (`'C'D'` is two values
+        // to pdbtbx, `C` and `D'`).
         let tag = rows.replacen(" GLY B ", " GLY _x ", 1);
         let e = cif(&format!("{head}{tag}")).unwrap_err();
-        assert!(e.contains("c.cif:17:") && e.contains("`_x`"), "{e}");
+        assert!(
+            e.contains("c.cif:17: the _atom_site loop ends inside a row") && e.contains("`_x`"),
+            "{e}"
+        );
         let e = cif(&format!(
             "{head}{}",
             rows.replacen(" 1 A\n", " 1 'C'D'\n", 1)
         ))
         .unwrap_err();
-        assert!(e.contains("c.cif:16:") && e.contains("`C'D`"), "{e}");
-        // Tags sharing a line, which this checker does not read, are refused, not skipped.
-        let e = cif(&format!("{}{rows}", head.replacen("loop_\n", "loop_ ", 1))).unwrap_err();
         assert!(
-            e.contains("c.cif:2:") && e.contains("line of its `loop_`"),
+            e.contains("c.cif:16: _atom_site.auth_asym_id `'C'D'`: a value that runs into"),
             "{e}"
         );
+        // Tags and values anywhere on a line, as pdbtbx reads them: the loop on one line.
+        let one_line = format!("{}{}", head.replace('\n', " "), rows.replace('\n', " "));
+        let xs: Vec<f32> = cif(&one_line)
+            .unwrap_or_else(|e| panic!("{e}"))
+            .position
+            .iter()
+            .map(|p| p[0])
+            .collect();
+        assert_eq!(xs, [1.0, 2.0, 3.0]);
     }
 
     /// Hard case: `_atom_site` tags in another case. CIF tags are case-insensitive, pdbtbx
@@ -1896,7 +2064,7 @@ mod tests {
             let Ok(checked) = check_cif_atom_site(text.as_bytes()) else {
                 panic!("the file is good")
             };
-            let copy = checked.text.expect("rows to collapse");
+            let copy = String::from_utf8(checked.text.expect("rows to collapse")).unwrap();
             assert!(copy.starts_with(CIF_HEAD), "{copy}");
         }
         // Another category's tags in capitals stay what they are: not an atom loop.
@@ -1922,7 +2090,7 @@ mod tests {
         let Ok(checked) = check_cif_atom_site(text.as_bytes()) else {
             panic!("the file is good")
         };
-        let copy = checked.text.expect("rows to collapse");
+        let copy = String::from_utf8(checked.text.expect("rows to collapse")).unwrap();
         assert!(
             copy.ends_with("HETATM 2 H H1 X A 1 0.757 0.5 0.0\n"),
             "{copy}"
@@ -1959,6 +2127,54 @@ mod tests {
             assert!(
                 e.contains("c.cif:15: a `loop_` without tags"),
                 "{empty:?}: {e}"
+            );
+        }
+    }
+
+    /// Hard case: loops that pdbtbx read as the atoms but the line-by-line checker before this
+    /// one did not see, so that their rows reached pdbtbx unchecked and uncollapsed (a bad
+    /// value then came back without its line, and 20,000 chains behind one of them loaded in
+    /// 0.62 s instead of 0.06 s). Found by a review: `loop_` after a data item's value on its
+    /// line, or among another loop's values; a loop whose first tag is another category's, or
+    /// that shares its line with one; text fields that the old reading opened or closed where
+    /// pdbtbx did not (text after a closing `;`, a `;` inside quotes as pdbtbx closes them).
+    /// Each file below ends in the atom loop, whose row holds `zz` for x.
+    #[test]
+    fn every_loop_pdbtbx_reads_as_the_atoms_is_checked() {
+        let tags = &CIF_HEAD["data_W\nloop_\n".len()..];
+        let bad_row = "HETATM 1 O O HOH A 1 zz 0.0 0.0\n";
+        let atoms = format!("loop_\n{tags}{bad_row}");
+        let cases = [
+            format!("_struct.title foo {atoms}"),
+            format!("loop_\n_foo.a\nx {atoms}"),
+            format!("loop_ _foo.a\n{tags}7 {bad_row}"),
+            format!("loop_\n_foo.a\n{tags}7 {bad_row}"),
+            format!("loop_\n_foo.a\n;\nx\n; ;\ny\n;\n{atoms}"),
+            format!("loop_\n_foo.a\n_foo.b\n'a'\"b' ;c\"\n{atoms}"),
+            format!("loop_\n_foo.a\n_foo.b\n_foo.c\n'a'x ;b\nmore\n;\n{atoms}"),
+        ];
+        for body in cases {
+            let text = format!("data_W\n{body}");
+            let e = cif(&text).unwrap_err();
+            let line = text.lines().position(|l| l.contains(" zz ")).unwrap() + 1;
+            let want = format!("c.cif:{line}: _atom_site.Cartn_x is not a number: `zz`");
+            assert!(e.contains(&want), "want {want:?}, got {e:?} for\n{text}");
+        }
+        // pdbtbx reads these as loops with tags: a comment after `loop_`, a tag right after it.
+        let good = "HETATM 1 O O HOH A 1 0.0 0.0 0.0\n";
+        for head in ["loop_#c\n", "loop_"] {
+            assert_eq!(
+                cif(&format!("data_W\n{head}{tags}{good}")).unwrap().len(),
+                1,
+                "{head}"
+            );
+        }
+        // And these as loops without: a text field or a quoted word after `loop_`.
+        for tagless in ["loop_ ;\ntext\n;\n", "loop_ '_x' 1 2\n"] {
+            let e = cif(&format!("{CIF_HEAD}{good}{tagless}")).unwrap_err();
+            assert!(
+                e.contains("c.cif:14: a `loop_` without tags"),
+                "{tagless:?}: {e}"
             );
         }
     }
@@ -2200,16 +2416,15 @@ mod tests {
                 good.replacen("0.757 0.5 0.0", "1e39 0.5 0.0", 1),
                 "c.cif:14: _atom_site.Cartn_x is beyond f32's range (3.4e38): `1e39`",
             ),
-            // A comment after a row's values, whose words pdbtbx would read as values.
-            (
-                good.replacen("0.0 0.0 0.0\n", "0.0 0.0 0.0 # water\n", 1),
-                "c.cif:13: a comment (`#`, column 34) after the values of an _atom_site row",
-            ),
         ];
         for (text, want) in cases {
             let e = cif(&text).expect_err(want);
             assert!(e.starts_with(want), "want {want:?}, got {e:?}");
         }
+        // A comment after a row's values is a comment to pdbtbx too (this checker had refused
+        // it, on the belief that pdbtbx read its words as values).
+        let commented = good.replacen("0.0 0.0 0.0\n", "0.0 0.0 0.0 # water\n", 1);
+        assert_eq!(cif(&commented).unwrap().len(), 2);
     }
 
     #[test]
