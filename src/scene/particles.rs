@@ -2179,6 +2179,55 @@ mod tests {
         }
     }
 
+    /// The characters the damage below inserts: CIF's delimiters, the starts of its reserved
+    /// words and tags, number parts, a form feed, and a non-ASCII character's two bytes.
+    const CIF_DAMAGE: &[u8] = b" \t\n\r;'\"#_.?()loop_data_save_stop_atom_site.Aa09+-e\x0c\xc3\xa9";
+
+    proptest::proptest! {
+        #![proptest_config(proptest::prelude::ProptestConfig {
+            cases: 4096,
+            ..proptest::prelude::ProptestConfig::default()
+        })]
+
+        /// Hard case: mmCIF text damaged anywhere (bytes removed, inserted from [`CIF_DAMAGE`],
+        /// runs cut out) around an atom loop, text fields, quotes, numbers, a save frame and a
+        /// loop of another category. The checker never panics, and pdbtbx never gives up (panics)
+        /// on a file the checker let through: it would have read an atom loop the checker did not
+        /// check. (A million such files were tried once, 2026-12-25: none.)
+        #[test]
+        fn damaged_mmcif_never_reaches_pdbtbx_unchecked(
+            seed in 0usize..2,
+            damage in proptest::collection::vec(
+                (proptest::prelude::any::<u16>(), 0u8..3, proptest::prelude::any::<u8>()),
+                1..7,
+            ),
+        ) {
+            let seeds = [
+                format!("{CIF_HEAD}HETATM 1 O O HOH A 1 0.0 0.0 0.0\nHETATM 2 H H1 HOH B 2 0.757 0.5 0.0\n"),
+                format!(
+                    "data_W\n_struct.title ;x\nloop_\n;\nloop_ _foo.a 'a'b \"c\" ? . .5 1(2)\n{}\
+                     HETATM 1 O O HOH A 1 0.0 0.0 0.0\n#c\nsave_f\n_x 1\nsave_\n",
+                    &CIF_HEAD["data_W\nloop_\n".len()..]
+                ),
+            ];
+            let mut t = seeds[seed].clone().into_bytes();
+            for (at, kind, byte) in damage {
+                let at = at as usize % (t.len() + 1);
+                match kind {
+                    0 if at < t.len() => _ = t.remove(at),
+                    1 => t.insert(at, CIF_DAMAGE[byte as usize % CIF_DAMAGE.len()]),
+                    _ => _ = t.drain(at..(at + byte as usize % 8).min(t.len())),
+                }
+            }
+            if check_cif_atom_site(&t).is_ok()
+                && let Err(e) = parse(&t, Format::Mmcif, "f.cif")
+            {
+                let e = e.to_string();
+                proptest::prop_assert!(!e.contains("gave up"), "{e}\n{}", String::from_utf8_lossy(&t));
+            }
+        }
+    }
+
     /// Hard case: a UTF-8 byte-order mark before the first line. The first PDB record was
     /// skipped unsaid (its record name read as `\u{feff}ATOM`), and an XYZ file refused for a
     /// count of `\u{feff}2`; mmCIF too takes the file as if the mark were not there.
