@@ -764,6 +764,16 @@ impl Kind {
         }
     }
 
+    /// Whether pdbtbx takes `n` (as it computed it) for this kind: its `get_usize` and
+    /// `get_isize` ask for an integral value within `usize`'s or `isize`'s range.
+    fn holds(self, n: f64) -> bool {
+        match self {
+            Kind::Real => n.is_finite(),
+            Kind::Integer => (isize::MIN as f64..isize::MAX as f64).contains(&n) && n.trunc() == n,
+            Kind::Unsigned => (0.0..usize::MAX as f64).contains(&n) && n.trunc() == n,
+        }
+    }
+
     fn expected(self) -> &'static str {
         match self {
             Kind::Unsigned => "a non-negative integer",
@@ -1034,8 +1044,8 @@ enum CifValueKind {
     Inapplicable,
     /// A word up to whitespace: a number or text.
     Plain,
-    /// `'…'` or `"…"`, closed by the next such quote wherever it stands (pdbtbx does not ask for
-    /// whitespace after it, as CIF 1.1 does).
+    /// `'…'` or `"…"`, closed by the next such quote wherever it stands (pdbtbx does not ask
+    /// for whitespace after it, as CIF 1.1 does).
     Quoted,
     /// `;…;`: from a `;` to the next `;` that begins a line.
     TextField,
@@ -1066,6 +1076,10 @@ struct CifLexer<'a> {
     s: &'a [u8],
     i: usize,
     line: usize,
+    /// The line of the first value that starts with `.`, is no number, and has more after the
+    /// `.` (`.x`, `..`): pdbtbx reads it as `.` and then the rest, and for each `.` of a run it
+    /// scans the rest of the run, so that a long one takes quadratic time.
+    split_dot: Option<usize>,
 }
 
 impl<'a> CifLexer<'a> {
@@ -1135,14 +1149,19 @@ impl<'a> CifLexer<'a> {
         let b = self.bytes();
         let (start, line) = (self.i, self.line);
         let (kind, text) = match b[start] {
+            // A number starts with `.` only if a digit follows: the test is made first, as
+            // each `.` of a run of them would scan the rest of the run.
+            b'.' if b.get(start + 1).is_some_and(u8::is_ascii_digit)
+                && pdbtbx_number(self.word()).is_some() =>
+            {
+                (Plain, &self.s[start..self.i])
+            }
             b'.' => {
-                let w = self.word();
-                if pdbtbx_number(w).is_some() {
-                    (Plain, w)
-                } else {
-                    self.i = start + 1;
-                    (Inapplicable, &self.s[start..start + 1])
+                if b.get(start + 1).is_some_and(|c| !c.is_ascii_whitespace()) {
+                    self.split_dot.get_or_insert(line);
                 }
+                self.i = start + 1;
+                (Inapplicable, &self.s[start..start + 1])
             }
             // `AsciiOnly` gives pdbtbx a `?` for each non-ASCII byte.
             c if c == b'?' || !c.is_ascii() => {
@@ -1191,6 +1210,65 @@ impl<'a> CifLexer<'a> {
     }
 }
 
+/// The number pdbtbx makes of `word` (its `parse_numeric`, for a word [`pdbtbx_number`] takes
+/// without an uncertainty), and whether that is the number written. pdbtbx forms the integer
+/// part and the exponent in `u32`, which wraps in a release build: `4294967297` is read as 1, and
+/// `4294967296.5` as 0.5. The fraction is a sum of `digit / 10^k` and the exponent a multiply by
+/// `10^e`, so `0.07e2` is 7.000000000000001, which is no integer to it.
+fn pdbtbx_value(word: &[u8]) -> Option<(f64, bool)> {
+    if pdbtbx_number(word) != Some(false) {
+        return None;
+    }
+    let (sign, digits) = match word.first() {
+        Some(b'-') => (-1.0, &word[1..]),
+        Some(b'+') => (1.0, &word[1..]),
+        _ => (1.0, word),
+    };
+    let mut exact = true;
+    let mut whole = 0u32;
+    let mut i = 0;
+    while let Some(d) = digits.get(i).filter(|d| d.is_ascii_digit()) {
+        let next = whole
+            .checked_mul(10)
+            .and_then(|w| w.checked_add(u32::from(d - b'0')));
+        exact &= next.is_some();
+        whole = whole.wrapping_mul(10).wrapping_add(u32::from(d - b'0'));
+        i += 1;
+    }
+    let mut fraction = 0.0f64;
+    if digits.get(i) == Some(&b'.') {
+        i += 1;
+        let mut power = 1.0f64;
+        while let Some(d) = digits.get(i).filter(|d| d.is_ascii_digit()) {
+            power *= 10.0;
+            fraction += f64::from(d - b'0') / power;
+            i += 1;
+        }
+    }
+    let mut number = (f64::from(whole) + fraction) * sign;
+    if matches!(digits.get(i), Some(b'e' | b'E')) {
+        i += 1;
+        let negative = digits.get(i) == Some(&b'-');
+        i += usize::from(matches!(digits.get(i), Some(b'+' | b'-')));
+        let mut e = 0u32;
+        let mut any = false;
+        while let Some(d) = digits.get(i).filter(|d| d.is_ascii_digit()) {
+            let next = e
+                .checked_mul(10)
+                .and_then(|w| w.checked_add(u32::from(d - b'0')));
+            exact &= next.is_some_and(|e| e <= i32::MAX as u32);
+            e = e.wrapping_mul(10).wrapping_add(u32::from(d - b'0'));
+            any = true;
+            i += 1;
+        }
+        if any {
+            let e = e as i32;
+            number *= 10f64.powi(if negative { e.wrapping_neg() } else { e });
+        }
+    }
+    Some((number, exact))
+}
+
 /// How pdbtbx reads `word` as a number (its `parse_numeric`): `None` if not a number, else
 /// whether it carries an uncertainty (`1.5(2)`, which no coordinate may: pdbtbx refuses it
 /// there). A number is an optional sign, digits with an optional fraction (digits on at least
@@ -1235,7 +1313,7 @@ fn pdbtbx_number(word: &[u8]) -> Option<bool> {
 /// The `_atom_site` columns whose value pdbtbx needs in every row (it panics on `?` or `.`), and
 /// the numeric ones it refuses the file over when they hold something else, with their kinds.
 const CIF_NEEDS_VALUE: [&str; 4] = ["id", "type_symbol", "label_atom_id", "label_comp_id"];
-const CIF_NUMERIC: [(&str, Kind); 9] = [
+const CIF_NUMERIC: [(&str, Kind); 10] = [
     ("id", Kind::Unsigned),
     ("Cartn_x", Kind::Real),
     ("Cartn_y", Kind::Real),
@@ -1245,6 +1323,7 @@ const CIF_NUMERIC: [(&str, Kind); 9] = [
     ("pdbx_PDB_model_num", Kind::Unsigned),
     ("occupancy", Kind::Real),
     ("B_iso_or_equiv", Kind::Real),
+    ("pdbx_formal_charge", Kind::Integer),
 ];
 
 /// Checks the `_atom_site` loop of an mmCIF file before `pdbtbx` reads it, which would otherwise
@@ -1254,28 +1333,35 @@ const CIF_NUMERIC: [(&str, Kind); 9] = [
 /// needs ([`CIF_REQUIRED`]) and be ASCII; in every row `Cartn_x`, `Cartn_y` and `Cartn_z` must be
 /// numbers, the columns of [`CIF_NEEDS_VALUE`] must not be `?` or `.` (nor the chain,
 /// `auth_asym_id` or else `label_asym_id`), and the numeric columns of [`CIF_NUMERIC`] numbers of
-/// their kind, and no two rows may share an `id` (the category's key, by which [`parse_pdbtbx`]
-/// takes each record once). The line named is the one holding the bad value. Its tags are
+/// their kind as pdbtbx computes them ([`pdbtbx_value`]), `group_PDB` ATOM or HETATM, no value
+/// may hold a control character, and no two rows of a model may share an `id`, in any of the atom
+/// loops (the category's key, by which [`parse_pdbtbx`] takes each record once). The line named
+/// is the one holding the bad value. Its tags are
 /// spelt in the copy pdbtbx reads as pdbtbx spells them ([`CIF_TAGS`]), and its collapsed
 /// columns' values replaced ([`CIF_COLLAPSED`]); a value so replaced must stand between
 /// whitespace, so that the replacement is one value too. A text field among its rows is refused
 /// (the copy keeps the file's lines), and so is a `loop_` without tags anywhere (pdbtbx panics on
-/// it). What pdbtbx itself refuses outside the atom loop (an unclosed quote, a loop whose values
-/// do not fill its rows) is left to it.
+/// it), and a value anywhere that starts with `.` and is no number (pdbtbx reads it one
+/// character at a time, scanning the rest each time). What pdbtbx itself refuses outside the atom
+/// loop (an unclosed quote, a loop whose values do not fill its rows) is left to it.
 ///
-/// Returns the element symbol of each atom (by `_atom_site.id`, the category's key) whose
-/// `type_symbol` pdbtbx does not know (it would guess one from the atom name): one to three
-/// letters, such as a dummy atom's `Zz`, or `D` (hydrogen); any other is refused.
+/// Returns the element symbol of each atom of the first model (by `_atom_site.id`, the
+/// category's key) whose `type_symbol` pdbtbx does not know (it would guess one from the atom
+/// name): one to three letters, such as a dummy atom's `Zz`, or `D` (hydrogen); any other is
+/// refused.
 fn check_cif_atom_site(bytes: &[u8]) -> std::result::Result<CifChecked, Located> {
     let mut checker = AtomSiteCheck {
         original: bytes,
         unknown: HashMap::new(),
         edits: Vec::new(),
+        id_rows: HashMap::new(),
+        first_model: None,
     };
     let mut lx = CifLexer {
         s: bytes,
         i: 0,
         line: 1,
+        split_dot: None,
     };
     // pdbtbx's `parse_main`: one data block, its items and save frames. Where pdbtbx would
     // refuse the file (no `data_`, an item that is none, an unclosed frame), the check stops and
@@ -1303,6 +1389,13 @@ fn check_cif_atom_site(bytes: &[u8]) -> std::result::Result<CifChecked, Located>
             }
         }
     }
+    if let Some(line) = lx.split_dot {
+        return Err(Located::at(
+            line,
+            "a value that starts with `.` and is no number (`.x`, `..`), which the mmCIF reader \
+             takes as `.` and then the rest, one character at a time: quote it",
+        ));
+    }
     let AtomSiteCheck { unknown, edits, .. } = checker;
     let text = (!edits.is_empty()).then(|| edited_text(bytes, &edits));
     Ok(CifChecked { unknown, text })
@@ -1315,6 +1408,14 @@ struct AtomSiteCheck<'a> {
     unknown: HashMap<usize, String>,
     /// Byte ranges of the text to replace, in increasing order, each with its replacement.
     edits: Vec<(usize, usize, &'static str)>,
+    /// Each (model, id)'s line, for a repeat's message, over all the atom loops (pdbtbx reads
+    /// each): the id is the category's key, by which `parse_pdbtbx` takes each record once, so
+    /// a repeated one would drop an atom unsaid. (Per model: a file whose ids restart in each
+    /// model is read, as only its first model is drawn.)
+    id_rows: HashMap<(usize, usize), usize>,
+    /// The model of the first row: the one pdbtbx keeps, and the one whose unknown elements
+    /// count.
+    first_model: Option<usize>,
 }
 
 impl AtomSiteCheck<'_> {
@@ -1446,12 +1547,7 @@ impl AtomSiteCheck<'_> {
             |v: &CifValue| matches!(v.kind, CifValueKind::Unknown | CifValueKind::Inapplicable);
         let mut chain_given = false;
         let (mut id, mut element) = (0usize, None);
-        // Each (model, id)'s line, for a repeat's message: the id is the category's key, by
-        // which `parse_pdbtbx` takes each record once, so a repeated one would drop an atom
-        // unsaid. (Per model: a file whose ids restart in each model is read, as only its first
-        // model is drawn.)
-        let model_column = column("pdbx_PDB_model_num");
-        let mut id_rows: HashMap<(usize, usize), usize> = HashMap::new();
+        let (model_column, group_column) = (column("pdbx_PDB_model_num"), column("group_PDB"));
         let (mut model, mut id_at) = (0usize, (0usize, ""));
         let mut k = 0usize;
         let mut last_line = loop_line;
@@ -1499,24 +1595,37 @@ impl AtomSiteCheck<'_> {
             if needs_value[c] && null(&v) {
                 return bad("has no value, which the mmCIF reader needs in every row");
             }
+            if let Some(&b) = v.text.iter().find(|&&b| b < b' ' || b == 0x7f) {
+                // pdbtbx's atoms refuse them in a name, and it then reports no atoms.
+                return bad(&format!("holds a control character (0x{b:02X})"));
+            }
+            if Some(c) == group_column && !matches!(token, "ATOM" | "HETATM") {
+                return bad("is neither ATOM nor HETATM");
+            }
+            // The number as pdbtbx reads it (`pdbtbx_value`), for the checks and the ids.
+            let number = (v.kind == CifValueKind::Plain)
+                .then(|| pdbtbx_value(v.text))
+                .flatten();
             if let Some(kind) = numeric[c]
                 && (!null(&v) || kind_needs_value(&columns[c]))
-                && !(v.kind == CifValueKind::Plain
-                    && pdbtbx_number(v.text) == Some(false)
-                    && cif_number(kind, token))
             {
-                return bad(&format!("is not {}", kind.expected()));
-            }
-            if columns[c].starts_with("Cartn_")
-                && token.parse::<f64>().is_ok_and(|v| (v as f32).is_infinite())
-            {
-                return bad("is beyond f32's range (3.4e38)");
+                let Some((value, exact)) = number.filter(|&(n, _)| kind.holds(n)) else {
+                    return bad(&format!("is not {}", kind.expected()));
+                };
+                if !exact {
+                    return bad(&format!(
+                        "has more digits than the mmCIF reader reads (it would read {value})"
+                    ));
+                }
+                if columns[c].starts_with("Cartn_") && (value as f32).is_infinite() {
+                    return bad("is beyond f32's range (3.4e38)");
+                }
             }
             if Some(c) == auth_chain || Some(c) == label_chain {
                 chain_given |= !null(&v);
             }
             if Some(c) == id_column {
-                id = token.parse::<f64>().map_or(0, |v| v as usize);
+                id = number.map_or(0, |(v, _)| v as usize);
                 id_at = (line_no, token);
             }
             if Some(c) == type_column && pdbtbx::Element::from_symbol(token).is_none() {
@@ -1528,10 +1637,11 @@ impl AtomSiteCheck<'_> {
                 })?);
             }
             if Some(c) == model_column {
-                model = token.parse::<f64>().map_or(0, |v| v as usize);
+                model = number.map_or(0, |(v, _)| v as usize);
             }
             if c == columns.len() - 1 {
-                if let Some(first) = id_rows.insert((model, id), id_at.0) {
+                let first_model = *self.first_model.get_or_insert(model);
+                if let Some(first) = self.id_rows.insert((model, id), id_at.0) {
                     return Err(Located::at(
                         id_at.0,
                         format!(
@@ -1549,7 +1659,9 @@ impl AtomSiteCheck<'_> {
                          which the mmCIF reader needs",
                     ));
                 }
-                if let Some(e) = element.take() {
+                if let Some(e) = element.take()
+                    && model == first_model
+                {
                     self.unknown.insert(id, e);
                 }
                 chain_given = false;
@@ -1597,20 +1709,6 @@ fn edited_text(text: &[u8], edits: &[(usize, usize, &'static str)]) -> Vec<u8> {
 /// the id) rather than allowing `?` or `.`.
 fn kind_needs_value(column: &str) -> bool {
     matches!(column, "id" | "Cartn_x" | "Cartn_y" | "Cartn_z")
-}
-
-/// Whether `token` is a number of `kind` as pdbtbx reads an mmCIF value: integers are numbers
-/// with no fraction.
-fn cif_number(kind: Kind, token: &str) -> bool {
-    let Ok(v) = token.parse::<f64>() else {
-        return false;
-    };
-    v.is_finite()
-        && match kind {
-            Kind::Real => true,
-            Kind::Integer => v.fract() == 0.0,
-            Kind::Unsigned => v.fract() == 0.0 && v >= 0.0,
-        }
 }
 
 fn non_ascii_cif(text: &str) -> String {
@@ -2177,6 +2275,83 @@ mod tests {
                 "{tagless:?}: {e}"
             );
         }
+    }
+
+    /// Hard cases found by a second review, each a value pdbtbx reads otherwise than the checker
+    /// had, or refuses without a line (or reports as no atoms), or an atom it drops unsaid:
+    /// - numbers as pdbtbx computes them, its integer part and exponent in a wrapping `u32`
+    ///   (`4294967297` is 1 to it, `4294967296.5` is 0.5), its fraction a sum (`0.07e2` is no
+    ///   integer), and an id beyond `usize` (`1e52`: it panicked);
+    /// - a `group_PDB` that is neither ATOM nor HETATM, a formal charge that is no integer, a
+    ///   control character in a name;
+    /// - an id repeated in a second atom loop (pdbtbx reads both);
+    /// - a run of `.` (pdbtbx takes quadratic time over it: 80,000 took 9 s);
+    /// - an unknown element in a model pdbtbx does not read, which recoloured the first model's
+    ///   atom of that id.
+    #[test]
+    fn mmcif_values_are_checked_as_pdbtbx_reads_them() {
+        let rows = "HETATM 1 O O HOH A 1 0.0 0.0 0.0\nHETATM 2 H H1 HOH A 1 0.757 0.5 0.0\n";
+        let good = format!("{CIF_HEAD}{rows}");
+        let cases = [
+            (
+                good.replacen("HETATM 2 ", "HETATM 4294967297 ", 1),
+                "c.cif:14: _atom_site.id has more digits than the mmCIF reader reads (it would read 1)",
+            ),
+            (
+                good.replacen("0.757", "4294967296.5", 1),
+                "c.cif:14: _atom_site.Cartn_x has more digits than the mmCIF reader reads (it would read 0.5)",
+            ),
+            (
+                good.replacen("0.757", "1e-4294967295", 1),
+                "c.cif:14: _atom_site.Cartn_x has more digits",
+            ),
+            (
+                good.replacen("HETATM 2 ", "HETATM 0.07e2 ", 1),
+                "c.cif:14: _atom_site.id is not a non-negative integer: `0.07e2`",
+            ),
+            (
+                good.replacen("HETATM 2 ", "HETATM 1e52 ", 1),
+                "c.cif:14: _atom_site.id is not a non-negative integer: `1e52`",
+            ),
+            (
+                good.replacen("HETATM 2 ", "FOO 2 ", 1),
+                "c.cif:14: _atom_site.group_PDB is neither ATOM nor HETATM: `FOO`",
+            ),
+            (
+                good.replacen(" H1 ", " 'H\t1' ", 1),
+                "c.cif:14: _atom_site.label_atom_id holds a control character (0x09)",
+            ),
+            (
+                good.replacen(
+                    "_atom_site.Cartn_z\n",
+                    "_atom_site.Cartn_z\n_atom_site.pdbx_formal_charge\n",
+                    1,
+                )
+                .replace(" 0.0\n", " 0.0 1+\n"),
+                "c.cif:14: _atom_site.pdbx_formal_charge is not an integer: `1+`",
+            ),
+            (
+                format!("{good}#\n{}{}", &CIF_HEAD["data_W\n".len()..], &rows[..33]),
+                "c.cif:27: _atom_site.id `1` is also the id of the row at line 13",
+            ),
+            (
+                format!("{good}loop_\n_foo.a\n{}\n", ".".repeat(80_000)),
+                "c.cif:17: a value that starts with `.` and is no number",
+            ),
+        ];
+        for (text, want) in cases {
+            let e = cif(&text).expect_err(want);
+            assert!(e.starts_with(want), "want {want:?}, got {e:?}");
+        }
+        // Only the first model is read: its atoms keep their elements.
+        let models = CIF_HEAD.replacen(
+            "_atom_site.Cartn_z\n",
+            "_atom_site.Cartn_z\n_atom_site.pdbx_PDB_model_num\n",
+            1,
+        ) + "HETATM 1 O O HOH A 1 0.0 0.0 0.0 1\nHETATM 2 O O HOH A 1 3.0 0.0 0.0 1\n\
+               HETATM 1 Zz Zz HOH A 1 0.0 0.0 0.0 2\n";
+        let atoms = cif(&models).unwrap();
+        assert_eq!((atoms.len(), atoms.symbols), (2, vec!["O".to_string()]));
     }
 
     /// The characters the damage below inserts: CIF's delimiters, the starts of its reserved
