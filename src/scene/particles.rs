@@ -1076,10 +1076,10 @@ struct CifLexer<'a> {
     s: &'a [u8],
     i: usize,
     line: usize,
-    /// The line of the first value that starts with `.`, is no number, and has more after the
-    /// `.` (`.x`, `..`): pdbtbx reads it as `.` and then the rest, and for each `.` of a run it
-    /// scans the rest of the run, so that a long one takes quadratic time.
-    split_dot: Option<usize>,
+    /// The line and offset of the first value that starts with `.`, is no number, and has more
+    /// after the `.` (`.x`, `..`): pdbtbx reads it as `.` and then the rest, and for each `.` of
+    /// a run it scans the rest of the run, so that a long one takes quadratic time.
+    split_dot: Option<(usize, usize)>,
 }
 
 impl<'a> CifLexer<'a> {
@@ -1158,7 +1158,7 @@ impl<'a> CifLexer<'a> {
             }
             b'.' => {
                 if b.get(start + 1).is_some_and(|c| !c.is_ascii_whitespace()) {
-                    self.split_dot.get_or_insert(line);
+                    self.split_dot.get_or_insert((line, start));
                 }
                 self.i = start + 1;
                 (Inapplicable, &self.s[start..start + 1])
@@ -1389,11 +1389,18 @@ fn check_cif_atom_site(bytes: &[u8]) -> std::result::Result<CifChecked, Located>
             }
         }
     }
-    if let Some(line) = lx.split_dot {
+    if let Some((line, start)) = lx.split_dot {
+        lx.i = start;
+        let word = String::from_utf8_lossy(lx.word());
+        let shown: String = word.chars().take(20).collect();
+        let more = if shown.len() < word.len() { "…" } else { "" };
         return Err(Located::at(
             line,
-            "a value that starts with `.` and is no number (`.x`, `..`), which the mmCIF reader \
-             takes as `.` and then the rest, one character at a time: quote it",
+            format!(
+                "`{shown}{more}`: a value that starts with `.` and is no number, which the mmCIF \
+                 reader splits into `.` and `{}{more}`: quote it",
+                &shown[1..]
+            ),
         ));
     }
     let AtomSiteCheck { unknown, edits, .. } = checker;
@@ -1408,13 +1415,12 @@ struct AtomSiteCheck<'a> {
     unknown: HashMap<usize, String>,
     /// Byte ranges of the text to replace, in increasing order, each with its replacement.
     edits: Vec<(usize, usize, &'static str)>,
-    /// Each (model, id)'s line, for a repeat's message, over all the atom loops (pdbtbx reads
-    /// each): the id is the category's key, by which `parse_pdbtbx` takes each record once, so
-    /// a repeated one would drop an atom unsaid. (Per model: a file whose ids restart in each
-    /// model is read, as only its first model is drawn.)
-    id_rows: HashMap<(usize, usize), usize>,
-    /// The model of the first row: the one pdbtbx keeps, and the one whose unknown elements
-    /// count.
+    /// The line of each id of the rows pdbtbx reads (those of the first model), for a repeat's
+    /// message, over all the atom loops (pdbtbx reads each): the id is the category's key, by
+    /// which `parse_pdbtbx` takes each record once, so a repeated one would drop an atom unsaid.
+    /// (Rows of later models are not read, so a file whose ids restart in each model is read.)
+    id_rows: HashMap<usize, usize>,
+    /// The model of the first atom loop's first row, with which every atom loop must start.
     first_model: Option<usize>,
 }
 
@@ -1548,7 +1554,10 @@ impl AtomSiteCheck<'_> {
         let mut chain_given = false;
         let (mut id, mut element) = (0usize, None);
         let (model_column, group_column) = (column("pdbx_PDB_model_num"), column("group_PDB"));
-        let (mut model, mut id_at) = (0usize, (0usize, ""));
+        // pdbtbx reads a row without a model number as model 1, and a loop's rows up to the
+        // first whose model differs from its first row's (`only_first_model`), then no further.
+        let (mut model, mut id_at) = (1usize, (0usize, ""));
+        let (mut loop_model, mut read) = (None, true);
         let mut k = 0usize;
         let mut last_line = loop_line;
         let text = lx.s;
@@ -1596,10 +1605,18 @@ impl AtomSiteCheck<'_> {
                 return bad("has no value, which the mmCIF reader needs in every row");
             }
             if let Some(&b) = v.text.iter().find(|&&b| b < b' ' || b == 0x7f) {
-                // pdbtbx's atoms refuse them in a name, and it then reports no atoms.
-                return bad(&format!("holds a control character (0x{b:02X})"));
+                // pdbtbx's atoms refuse them in a name, and it then reports no atoms. (Not
+                // echoed: an escape would reach the terminal.)
+                return Err(Located::at(
+                    line_no,
+                    format!(
+                        "_atom_site.{} holds a control character (0x{b:02X})",
+                        columns[c]
+                    ),
+                ));
             }
-            if Some(c) == group_column && !matches!(token, "ATOM" | "HETATM") {
+            // (pdbtbx takes a null as ATOM.)
+            if Some(c) == group_column && !null(&v) && !matches!(token, "ATOM" | "HETATM") {
                 return bad("is neither ATOM nor HETATM");
             }
             // The number as pdbtbx reads it (`pdbtbx_value`), for the checks and the ids.
@@ -1637,11 +1654,26 @@ impl AtomSiteCheck<'_> {
                 })?);
             }
             if Some(c) == model_column {
-                model = number.map_or(0, |(v, _)| v as usize);
+                model = number.map_or(1, |(v, _)| v as usize);
             }
             if c == columns.len() - 1 {
-                let first_model = *self.first_model.get_or_insert(model);
-                if let Some(first) = self.id_rows.insert((model, id), id_at.0) {
+                let first_model = *loop_model.get_or_insert(model);
+                read &= model == first_model;
+                // A later loop that starts with another model would be read as that model
+                // beside the first (pdbtbx then overlays them, or refuses the file without a
+                // line when their atoms differ).
+                let file_model = *self.first_model.get_or_insert(first_model);
+                if first_model != file_model {
+                    return Err(Located::at(
+                        line_no,
+                        format!(
+                            "this _atom_site loop starts with model {first_model}, an earlier one \
+                             with model {file_model}: the mmCIF reader would read both, where \
+                             only the first model is drawn (put each model's rows in one loop)"
+                        ),
+                    ));
+                }
+                if read && let Some(first) = self.id_rows.insert(id, id_at.0) {
                     return Err(Located::at(
                         id_at.0,
                         format!(
@@ -1660,11 +1692,12 @@ impl AtomSiteCheck<'_> {
                     ));
                 }
                 if let Some(e) = element.take()
-                    && model == first_model
+                    && read
                 {
                     self.unknown.insert(id, e);
                 }
                 chain_given = false;
+                model = 1;
             }
         }
         if !k.is_multiple_of(columns.len()) {
@@ -2334,15 +2367,62 @@ mod tests {
                 format!("{good}#\n{}{}", &CIF_HEAD["data_W\n".len()..], &rows[..33]),
                 "c.cif:27: _atom_site.id `1` is also the id of the row at line 13",
             ),
-            (
-                format!("{good}loop_\n_foo.a\n{}\n", ".".repeat(80_000)),
-                "c.cif:17: a value that starts with `.` and is no number",
-            ),
         ];
         for (text, want) in cases {
             let e = cif(&text).expect_err(want);
             assert!(e.starts_with(want), "want {want:?}, got {e:?}");
         }
+        let dots = format!("{good}loop_\n_foo.a\n{}\n", ".".repeat(80_000));
+        let e = cif(&dots).unwrap_err();
+        let want = format!(
+            "c.cif:17: `{}…`: a value that starts with `.` and is no number",
+            ".".repeat(20)
+        );
+        assert!(e.starts_with(&want), "{e}");
+        let e = cif(&format!("{good}loop_\n_foo.a\n.x\n")).unwrap_err();
+        assert!(e.contains("c.cif:17: `.x`: a value that starts with `.` and is no number, which the mmCIF reader splits into `.` and `x`"), "{e}");
+        // Models as pdbtbx reads them (found by a third review): a row without a model number
+        // is model 1; a loop is read up to its first row of another model, and no further; a
+        // later atom loop that starts with another model is refused (pdbtbx would read it as a
+        // second model beside the first).
+        let with_model = |rows: &str| {
+            CIF_HEAD.replacen(
+                "_atom_site.Cartn_z\n",
+                "_atom_site.Cartn_z\n_atom_site.pdbx_PDB_model_num\n",
+                1,
+            ) + rows
+        };
+        let e = cif(&with_model(
+            "ATOM 1 O O HOH A 1 0.0 0.0 0.0 1\nATOM 1 N N HOH A 1 1.0 0.0 0.0 ?\n",
+        ))
+        .unwrap_err();
+        assert!(
+            e.contains("c.cif:15: _atom_site.id `1` is also the id of the row at line 14"),
+            "{e}"
+        );
+        let back = with_model(
+            "ATOM 1 O O HOH A 1 0.0 0.0 0.0 1\nATOM 1 Zz Zz HOH A 1 0.0 0.0 0.0 2\n\
+                               ATOM 1 C C HOH A 1 0.0 0.0 0.0 1\n",
+        );
+        let atoms = cif(&back).unwrap();
+        assert_eq!((atoms.len(), atoms.symbols), (1, vec!["O".to_string()]));
+        let second = format!(
+            "{}#\n{}ATOM 2 O O HOH A 1 0.0 0.0 0.0 2\n",
+            with_model("ATOM 1 O O HOH A 1 0.0 0.0 0.0 1\n"),
+            &with_model("")["data_W\n".len()..]
+        );
+        let e = cif(&second).unwrap_err();
+        assert!(
+            e.contains(
+                "c.cif:28: this _atom_site loop starts with model 2, an earlier one with model 1"
+            ),
+            "{e}"
+        );
+        // A null group is ATOM to pdbtbx.
+        assert_eq!(
+            cif(&good.replacen("HETATM 2 ", "? 2 ", 1)).unwrap().len(),
+            2
+        );
         // Only the first model is read: its atoms keep their elements.
         let models = CIF_HEAD.replacen(
             "_atom_site.Cartn_z\n",
