@@ -1334,16 +1334,17 @@ const CIF_NUMERIC: [(&str, Kind); 10] = [
 /// numbers, the columns of [`CIF_NEEDS_VALUE`] must not be `?` or `.` (nor the chain,
 /// `auth_asym_id` or else `label_asym_id`), and the numeric columns of [`CIF_NUMERIC`] numbers of
 /// their kind as pdbtbx computes them ([`pdbtbx_value`]), `group_PDB` ATOM or HETATM, no value
-/// may hold a control character, and no two rows of a model may share an `id`, in any of the atom
-/// loops (the category's key, by which [`parse_pdbtbx`] takes each record once). The line named
-/// is the one holding the bad value. Its tags are
-/// spelt in the copy pdbtbx reads as pdbtbx spells them ([`CIF_TAGS`]), and its collapsed
-/// columns' values replaced ([`CIF_COLLAPSED`]); a value so replaced must stand between
-/// whitespace, so that the replacement is one value too. A text field among its rows is refused
-/// (the copy keeps the file's lines), and so is a `loop_` without tags anywhere (pdbtbx panics on
-/// it), and a value anywhere that starts with `.` and is no number (pdbtbx reads it one
-/// character at a time, scanning the rest each time). What pdbtbx itself refuses outside the atom
-/// loop (an unclosed quote, a loop whose values do not fill its rows) is left to it.
+/// may hold a control character, and no two rows that pdbtbx reads (the first model's, see
+/// `AtomSiteCheck::id_rows`) may share an `id`, in any of the atom loops (the category's key, by
+/// which [`parse_pdbtbx`] takes each record once). The line named is the one holding the bad
+/// value. Its tags are spelt in the copy pdbtbx reads as pdbtbx spells them ([`CIF_TAGS`]), and
+/// its collapsed columns' values replaced ([`CIF_COLLAPSED`]); a value so replaced must stand
+/// between whitespace, so that the replacement is one value too. A text field among its rows is
+/// refused (the copy keeps the file's lines), and so is a `loop_` without tags anywhere (pdbtbx
+/// panics on it), and a value anywhere that starts with `.` and is no number (pdbtbx splits it
+/// into `.` and the rest, and scans the rest again for each `.` of a run). What pdbtbx itself
+/// refuses outside the atom loop (an unclosed quote, a loop whose values do not fill its rows)
+/// is left to it.
 ///
 /// Returns the element symbol of each atom of the first model (by `_atom_site.id`, the
 /// category's key) whose `type_symbol` pdbtbx does not know (it would guess one from the atom
