@@ -1467,20 +1467,6 @@ impl AtomSiteCheck<'_> {
         Ok(false)
     }
 
-    /// The line of the file as given that holds byte `at`, for a message.
-    fn line_text(&self, at: usize) -> String {
-        let b = self.original;
-        let start = b[..at]
-            .iter()
-            .rposition(|&c| c == b'\n')
-            .map_or(0, |k| k + 1);
-        let end = b[at..]
-            .iter()
-            .position(|&c| c == b'\n')
-            .map_or(b.len(), |k| at + k);
-        String::from_utf8_lossy(&b[start..end]).into_owned()
-    }
-
     /// Refuses a token of the atom loop (bytes `start..end`) that holds a non-ASCII byte.
     fn ascii_only(
         &self,
@@ -1488,10 +1474,10 @@ impl AtomSiteCheck<'_> {
         end: usize,
         line: usize,
     ) -> std::result::Result<(), Located> {
-        if self.original[start..end].is_ascii() {
-            return Ok(());
+        match self.original[start..end].iter().position(|b| !b.is_ascii()) {
+            None => Ok(()),
+            Some(k) => Err(Located::at(line, non_ascii_cif(self.original, start + k))),
         }
-        Err(Located::at(line, non_ascii_cif(&self.line_text(start))))
     }
 
     /// Checks the values of an `_atom_site` loop whose tags are `tags` (each a name without its
@@ -1745,21 +1731,32 @@ fn kind_needs_value(column: &str) -> bool {
     matches!(column, "id" | "Cartn_x" | "Cartn_y" | "Cartn_z")
 }
 
-fn non_ascii_cif(text: &str) -> String {
-    let (column, c) = text
+/// The message for the non-ASCII byte at `at` of the file `b`, a byte of a token of the atom
+/// loop: its column counts the characters of its line before it (as the scene file's messages
+/// count them), so it names this byte even when the line has another non-ASCII character
+/// before it, outside the loop (`_struct.title 'café' loop_ ...` on one line).
+fn non_ascii_cif(b: &[u8], at: usize) -> String {
+    let line_start = b[..at]
+        .iter()
+        .rposition(|&c| c == b'\n')
+        .map_or(0, |k| k + 1);
+    let line_end = b[at..]
+        .iter()
+        .position(|&c| c == b'\n')
+        .map_or(b.len(), |k| at + k);
+    // The bytes before `at` on its line end at an ASCII byte or at the token's start (after
+    // whitespace), so they decode as a prefix of the whole line's decoding.
+    let column = String::from_utf8_lossy(&b[line_start..at]).chars().count() + 1;
+    let c = String::from_utf8_lossy(&b[at..line_end])
         .chars()
-        .enumerate()
-        .find(|(_, c)| !c.is_ascii())
-        .unwrap_or((0, '?'));
+        .next()
+        .unwrap_or(char::REPLACEMENT_CHARACTER);
     let what = if c == char::REPLACEMENT_CHARACTER {
         "a byte that is not UTF-8".to_string()
     } else {
         format!("a non-ASCII character `{c}`")
     };
-    format!(
-        "{what} at column {} in the _atom_site loop: mmCIF (CIF 1.1) is ASCII",
-        column + 1
-    )
+    format!("{what} at column {column} in the _atom_site loop: mmCIF (CIF 1.1) is ASCII")
 }
 
 /// A `pdbtbx` error as `LINE: title: detail`, taking the line from its context.
@@ -2661,6 +2658,20 @@ mod tests {
             (
                 good.replacen("H H1", "H H\u{fe}", 1),
                 "c.cif:14: a non-ASCII character `\u{fe}` at column 13 in the _atom_site loop",
+            ),
+            // The column is the loop's byte's, not that of a non-ASCII character before it on
+            // the same line, outside the loop (a title's value, with the loop after it).
+            (
+                format!(
+                    "data_W\n_struct.title 'caf\u{e9}' loop_ {} {}\n",
+                    CIF_HEAD["data_W\nloop_\n".len()..]
+                        .trim_end()
+                        .replace('\n', " "),
+                    rows.trim_end()
+                        .replace('\n', " ")
+                        .replacen("H H1", "H H\u{fe}", 1),
+                ),
+                "c.cif:2: a non-ASCII character `\u{fe}` at column 287 in the _atom_site loop",
             ),
             (
                 good.replacen("_atom_site.label_seq_id\n", "", 1)
