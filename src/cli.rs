@@ -211,4 +211,18 @@ mod tests {
     fn this_cpu_has_what_this_build_uses() {
         assert_eq!(cpu_lacks(), Vec::<&str>::new());
     }
+
+    /// `cpu_has` reads the same bits as the standard library's runtime detection. In the
+    /// default-target build (CI's second test run) `is_x86_feature_detected!` really asks the
+    /// CPU, so every bit and leaf is compared; in the x86-64-v3 build it answers `true` for
+    /// these features, which the CPU running the tests has (the test above).
+    #[cfg(target_arch = "x86_64")]
+    #[test]
+    fn cpuid_reading_agrees_with_std_detection() {
+        let has = cpu_has();
+        assert_eq!(has.avx, std::is_x86_feature_detected!("avx"), "AVX");
+        assert_eq!(has.avx2, std::is_x86_feature_detected!("avx2"), "AVX2");
+        assert_eq!(has.fma, std::is_x86_feature_detected!("fma"), "FMA");
+        assert_eq!(has.bmi2, std::is_x86_feature_detected!("bmi2"), "BMI2");
+    }
 }
